@@ -1,0 +1,475 @@
+"""Read, validate and write ``omase-case/1`` cases (YAML + NPZ), as specified in CONVENTIONS.md.
+
+Every problem with the input raises :class:`omase.errors.CaseError` whose message names the file
+and the field. A valid case round-trips exactly through :func:`save_case` / :func:`load_case`.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .errors import CaseError
+
+FORMAT = "omase-case/1"
+UNITS = ("SI", "in-lb-s")
+RFA_METHODS = ("minimum-state", "roger")
+SENSOR_KINDS = ("rate", "acceleration")
+
+# Allowed keys per section; a reader rejects any other key, naming it.
+_KEYS: dict[str, tuple[str, ...]] = {
+    "": ("format", "name", "units", "reference", "structure", "aerodynamics", "control", "analysis"),
+    "reference": ("semichord", "velocity"),
+    "structure": ("npz", "modes"),
+    "aerodynamics": ("npz", "rfa"),
+    "aerodynamics.rfa": ("method", "lags", "n_lags", "weights", "exact_k", "max_iter", "tol", "fit"),
+    "control": ("surfaces", "actuators", "sensors", "gains"),
+    "control.actuators[]": ("surface", "a", "omega", "zeta"),
+    "control.sensors[]": ("name", "kind", "modal"),
+    "analysis": ("q_design", "q_max", "density"),
+}
+_REQUIRED: dict[str, tuple[str, ...]] = {
+    "": ("format", "reference", "structure", "aerodynamics"),
+    "reference": ("semichord", "velocity"),
+    "structure": ("npz",),
+    "aerodynamics": ("npz",),
+    "control": ("surfaces", "actuators", "sensors", "gains"),
+    "control.actuators[]": ("surface", "a", "omega", "zeta"),
+    "control.sensors[]": ("name", "kind", "modal"),
+}
+
+
+@dataclass
+class Actuator:
+    """Third-order irreversible actuator ``a w^2 / ((s + a)(s^2 + 2 zeta w s + w^2))`` (Eq. 6)."""
+
+    surface: str
+    a: float
+    omega: float
+    zeta: float
+
+
+@dataclass
+class Sensor:
+    """A rate (``y = c . xi_dot``) or acceleration (``y = c . xi_ddot``) sensor (Eq. 8)."""
+
+    name: str
+    kind: str
+    modal: np.ndarray
+
+
+@dataclass
+class Case:
+    """An ``omase-case/1`` case in memory.
+
+    Arrays: ``Ms, Ks, Bs`` (n, n); ``Mc`` (n, nc); ``k`` (nk,); ``Qs`` (nk, n, n) and ``Qc``
+    (nk, n, nc) complex; ``G`` (n_actuators, n_sensors). ``rfa`` is the ``aerodynamics.rfa``
+    mapping as written in the file; ``weights`` (nk, n, n + nc) are optional user RFA weights.
+    """
+
+    name: str
+    units: str
+    b: float
+    V: float
+    Ms: np.ndarray
+    Ks: np.ndarray
+    Bs: np.ndarray
+    Mc: np.ndarray
+    k: np.ndarray
+    Qs: np.ndarray
+    Qc: np.ndarray
+    modes: list[str] | None = None
+    rfa: dict[str, Any] = field(default_factory=dict)
+    weights: np.ndarray | None = None
+    surfaces: list[str] = field(default_factory=list)
+    actuators: list[Actuator] = field(default_factory=list)
+    sensors: list[Sensor] = field(default_factory=list)
+    G: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    q_design: float | None = None
+    q_max: float | None = None
+    density: float | None = None
+    path: Path | None = None
+    has_Bs: bool = False
+
+    @property
+    def n(self) -> int:
+        """Number of structural modes."""
+        return self.Ms.shape[0]
+
+    @property
+    def nc(self) -> int:
+        """Number of control modes (surfaces)."""
+        return self.Mc.shape[1]
+
+    @property
+    def directory(self) -> Path:
+        """Folder that relative paths of this case refer to."""
+        return self.path.parent if self.path is not None else Path.cwd()
+
+    @property
+    def file(self) -> str:
+        """The case file's name for messages."""
+        return str(self.path) if self.path is not None else "<case>"
+
+
+def _check_keys(file: str, where: str, section: Any, schema: str) -> dict:
+    if not isinstance(section, dict):
+        raise CaseError(file, where or "(top level)", f"expected a mapping, got {type(section).__name__}")
+    allowed = _KEYS[schema]
+    unknown = [k for k in section if k not in allowed]
+    if unknown:
+        raise CaseError(
+            file, where or "(top level)",
+            f"unknown key {unknown[0]!r} (allowed: {', '.join(allowed)})",
+        )
+    for key in _REQUIRED.get(schema, ()):
+        if key not in section:
+            raise CaseError(file, f"{where}.{key}" if where else key, "missing")
+    return section
+
+
+def _real(file: str, where: str, value: Any, positive: bool = False, allow_zero: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if isinstance(value, complex):
+            raise CaseError(file, where, f"must be real, got complex {value!r}")
+        raise CaseError(file, where, f"expected a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise CaseError(file, where, f"must be finite, got {value!r}")
+    if positive and (v < 0 or (v == 0 and not allow_zero)):
+        raise CaseError(file, where, f"must be positive, got {value!r}")
+    return v
+
+
+def _array(file: str, where: str, value: Any, shape: tuple, real: bool = True) -> np.ndarray:
+    """Validate an array: numeric, finite, real where required, and of the given shape.
+
+    ``shape`` holds ints or ``None`` (any length) per axis.
+    """
+    try:
+        arr = np.asarray(value)
+    except Exception as exc:  # ragged YAML lists
+        raise CaseError(file, where, f"not a numeric array ({exc})") from None
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
+        raise CaseError(file, where, "not a numeric array")
+    if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
+        want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
+        raise CaseError(file, where, f"expected shape {want}, got {tuple(arr.shape)}")
+    if np.iscomplexobj(arr):
+        if real:
+            raise CaseError(file, where, "must be real, got complex values")
+    elif not real:
+        arr = arr.astype(complex)
+    if real:
+        arr = arr.astype(float)
+    if not np.all(np.isfinite(arr)):
+        raise CaseError(file, where, "contains NaN or inf")
+    return arr
+
+
+def _load_npz(file: str, yaml_dir: Path, rel: Any, where: str) -> tuple[str, dict[str, np.ndarray]]:
+    if not isinstance(rel, str) or not rel:
+        raise CaseError(file, where, f"expected a file name, got {rel!r}")
+    path = yaml_dir / rel
+    if not path.is_file():
+        raise CaseError(file, where, f"file not found: {path}")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return str(path), {k: data[k] for k in data.files}
+    except Exception as exc:
+        raise CaseError(str(path), "", f"not a readable NPZ file ({exc})") from None
+
+
+def load_case(path: str | os.PathLike) -> Case:
+    """Read and validate an ``omase-case/1`` YAML file and the NPZ files it names."""
+    path = Path(path)
+    file = str(path)
+    if not path.is_file():
+        raise CaseError(file, "", "file not found")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f" at line {mark.line + 1}" if mark is not None else ""
+        raise CaseError(file, "", f"not valid YAML{line}") from None
+    except UnicodeDecodeError:
+        raise CaseError(file, "", "not a text file") from None
+    top = _check_keys(file, "", raw if raw is not None else {}, "")
+    if top["format"] != FORMAT:
+        raise CaseError(file, "format", f"expected {FORMAT!r}, got {top['format']!r}")
+    units = top.get("units", "SI")
+    if units not in UNITS:
+        raise CaseError(file, "units", f"expected one of {', '.join(UNITS)}, got {units!r}")
+    name = top.get("name", path.stem)
+    if not isinstance(name, str):
+        raise CaseError(file, "name", f"expected a string, got {name!r}")
+
+    ref = _check_keys(file, "reference", top["reference"], "reference")
+    b = _real(file, "reference.semichord", ref["semichord"], positive=True)
+    V = _real(file, "reference.velocity", ref["velocity"], positive=True)
+
+    ydir = path.parent
+    st = _check_keys(file, "structure", top["structure"], "structure")
+    sfile, sdata = _load_npz(file, ydir, st["npz"], "structure.npz")
+    for key in ("Ms", "Ks"):
+        if key not in sdata:
+            raise CaseError(sfile, key, "missing")
+    unknown = [k for k in sdata if k not in ("Ms", "Ks", "Bs", "Mc")]
+    # A shared structure/aerodynamics NPZ may hold the aerodynamic arrays too.
+    unknown = [k for k in unknown if k not in ("k", "Qs", "Qc", "W")]
+    if unknown:
+        raise CaseError(sfile, unknown[0], "unknown array (allowed: Ms, Ks, Bs, Mc)")
+    Ms = _array(sfile, "Ms", sdata["Ms"], (None, None))
+    n = Ms.shape[0]
+    if Ms.shape != (n, n) or n == 0:
+        raise CaseError(sfile, "Ms", f"expected a square (n, n) matrix, got {Ms.shape}")
+    Ks = _array(sfile, "Ks", sdata["Ks"], (n, n))
+    has_Bs = "Bs" in sdata
+    Bs = _array(sfile, "Bs", sdata["Bs"], (n, n)) if has_Bs else np.zeros((n, n))
+    modes = st.get("modes")
+    if modes is not None:
+        if not isinstance(modes, list) or not all(isinstance(m, str) for m in modes):
+            raise CaseError(file, "structure.modes", "expected a list of names")
+        if len(modes) != n:
+            raise CaseError(file, "structure.modes", f"expected {n} names (one per mode), got {len(modes)}")
+
+    ae = _check_keys(file, "aerodynamics", top["aerodynamics"], "aerodynamics")
+    afile, adata = _load_npz(file, ydir, ae["npz"], "aerodynamics.npz")
+    for key in ("k", "Qs"):
+        if key not in adata:
+            raise CaseError(afile, key, "missing")
+    k = _array(afile, "k", adata["k"], (None,))
+    nk = k.size
+    if nk < 2:
+        raise CaseError(afile, "k", f"need at least 2 reduced frequencies, got {nk}")
+    if np.any(k < 0):
+        raise CaseError(afile, "k", "reduced frequencies must be non-negative")
+    if np.any(np.diff(k) <= 0):
+        raise CaseError(afile, "k", "reduced frequencies must be strictly increasing")
+    Qs = _array(afile, "Qs", adata["Qs"], (nk, n, n), real=False)
+
+    rfa = ae.get("rfa", {}) or {}
+    rfa = _check_keys(file, "aerodynamics.rfa", rfa, "aerodynamics.rfa")
+    _validate_rfa(file, rfa)
+    if k[0] != 0.0:
+        raise CaseError(afile, "k", "the rational function fit needs k = 0 (steady) as the first reduced frequency")
+
+    # Control.
+    ctl = top.get("control")
+    surfaces: list[str] = []
+    actuators: list[Actuator] = []
+    sensors: list[Sensor] = []
+    if ctl is not None:
+        ctl = _check_keys(file, "control", ctl, "control")
+        surfaces = ctl["surfaces"]
+        if not isinstance(surfaces, list) or not surfaces or not all(isinstance(s, str) for s in surfaces):
+            raise CaseError(file, "control.surfaces", "expected a non-empty list of names")
+        if len(set(surfaces)) != len(surfaces):
+            raise CaseError(file, "control.surfaces", "names must be unique")
+    nc = len(surfaces)
+    if "Mc" in sdata:
+        Mc = _array(sfile, "Mc", sdata["Mc"], (n, nc))
+    elif nc:
+        raise CaseError(sfile, "Mc", f"missing (the case has {nc} control surfaces)")
+    else:
+        Mc = np.zeros((n, 0))
+    if "Qc" in adata:
+        Qc = _array(afile, "Qc", adata["Qc"], (nk, n, nc), real=False)
+    elif nc:
+        raise CaseError(afile, "Qc", f"missing (the case has {nc} control surfaces)")
+    else:
+        Qc = np.zeros((nk, n, 0), dtype=complex)
+    weights = None
+    if "W" in adata:
+        weights = _array(afile, "W", adata["W"], (nk, n, n + nc))
+        if np.any(weights < 0):
+            raise CaseError(afile, "W", "RFA weights must be non-negative")
+    if rfa.get("weights") == "user" and weights is None:
+        raise CaseError(afile, "W", "missing (aerodynamics.rfa.weights is 'user')")
+
+    G = np.zeros((0, 0))
+    if ctl is not None:
+        acts = ctl["actuators"]
+        if not isinstance(acts, list) or not acts:
+            raise CaseError(file, "control.actuators", "expected a non-empty list")
+        for i, a in enumerate(acts):
+            w = f"control.actuators[{i}]"
+            _check_keys(file, w, a, "control.actuators[]")
+            if a["surface"] not in surfaces:
+                raise CaseError(file, f"{w}.surface", f"unknown surface {a['surface']!r} (surfaces: {', '.join(surfaces)})")
+            actuators.append(
+                Actuator(
+                    surface=a["surface"],
+                    a=_real(file, f"{w}.a", a["a"], positive=True),
+                    omega=_real(file, f"{w}.omega", a["omega"], positive=True),
+                    zeta=_real(file, f"{w}.zeta", a["zeta"], positive=True),
+                )
+            )
+        driven = [a.surface for a in actuators]
+        for s in surfaces:
+            if driven.count(s) != 1:
+                raise CaseError(file, "control.actuators", f"surface {s!r} needs exactly one actuator, has {driven.count(s)}")
+        sens = ctl["sensors"]
+        if not isinstance(sens, list) or not sens:
+            raise CaseError(file, "control.sensors", "expected a non-empty list")
+        for j, s in enumerate(sens):
+            w = f"control.sensors[{j}]"
+            _check_keys(file, w, s, "control.sensors[]")
+            if not isinstance(s["name"], str):
+                raise CaseError(file, f"{w}.name", f"expected a string, got {s['name']!r}")
+            if s["kind"] not in SENSOR_KINDS:
+                raise CaseError(file, f"{w}.kind", f"expected one of {', '.join(SENSOR_KINDS)}, got {s['kind']!r}")
+            _real_list(file, f"{w}.modal", s["modal"])
+            sensors.append(Sensor(name=s["name"], kind=s["kind"], modal=_array(file, f"{w}.modal", s["modal"], (n,))))
+        if len({s.name for s in sensors}) != len(sensors):
+            raise CaseError(file, "control.sensors", "sensor names must be unique")
+        gains = ctl["gains"]
+        if not isinstance(gains, list) or not all(isinstance(r, list) for r in gains):
+            raise CaseError(file, "control.gains", "expected a list of rows (one per actuator)")
+        for row in gains:
+            _real_list(file, "control.gains", row)
+        G = _array(file, "control.gains", gains, (len(actuators), len(sensors)))
+
+    an = top.get("analysis") or {}
+    an = _check_keys(file, "analysis", an, "analysis")
+    q_design = _real(file, "analysis.q_design", an["q_design"], positive=True) if "q_design" in an else None
+    q_max = _real(file, "analysis.q_max", an["q_max"], positive=True) if "q_max" in an else None
+    density = _real(file, "analysis.density", an["density"], positive=True) if "density" in an else None
+
+    return Case(
+        name=name, units=units, b=b, V=V, Ms=Ms, Ks=Ks, Bs=Bs, Mc=Mc, k=k, Qs=Qs, Qc=Qc,
+        modes=modes, rfa=copy.deepcopy(rfa), weights=weights, surfaces=list(surfaces),
+        actuators=actuators, sensors=sensors, G=G, q_design=q_design, q_max=q_max,
+        density=density, path=path, has_Bs=has_Bs,
+    )
+
+
+def _real_list(file: str, where: str, values: Any) -> None:
+    """Reject non-numbers (strings such as '1+2j', booleans, nested lists) in a YAML list."""
+    if not isinstance(values, list):
+        raise CaseError(file, where, f"expected a list of numbers, got {values!r}")
+    for v in values:
+        _real(file, where, v)
+
+
+def _validate_rfa(file: str, rfa: dict) -> None:
+    method = rfa.get("method", "minimum-state")
+    if method not in RFA_METHODS:
+        raise CaseError(file, "aerodynamics.rfa.method", f"expected one of {', '.join(RFA_METHODS)}, got {method!r}")
+    if "lags" in rfa:
+        lags = rfa["lags"]
+        _real_list(file, "aerodynamics.rfa.lags", lags)
+        if not lags:
+            raise CaseError(file, "aerodynamics.rfa.lags", "expected at least one lag root")
+        if any(float(g) <= 0 for g in lags):
+            raise CaseError(file, "aerodynamics.rfa.lags", "lag roots are given as -R and must be positive")
+        if len(set(float(g) for g in lags)) != len(lags):
+            raise CaseError(file, "aerodynamics.rfa.lags", "lag roots must be distinct")
+    if "n_lags" in rfa:
+        nl = rfa["n_lags"]
+        if isinstance(nl, bool) or not isinstance(nl, int) or nl < 1:
+            raise CaseError(file, "aerodynamics.rfa.n_lags", f"expected a positive integer, got {nl!r}")
+    if "weights" in rfa and rfa["weights"] not in ("normalised", "uniform", "user"):
+        raise CaseError(file, "aerodynamics.rfa.weights", f"expected normalised, uniform or user, got {rfa['weights']!r}")
+    if "exact_k" in rfa:
+        _real_list(file, "aerodynamics.rfa.exact_k", rfa["exact_k"])
+        if any(float(x) <= 0 for x in rfa["exact_k"]):
+            raise CaseError(file, "aerodynamics.rfa.exact_k", "must be positive (k = 0 is always fitted exactly)")
+    if "max_iter" in rfa:
+        mi = rfa["max_iter"]
+        if isinstance(mi, bool) or not isinstance(mi, int) or mi < 1:
+            raise CaseError(file, "aerodynamics.rfa.max_iter", f"expected a positive integer, got {mi!r}")
+    if "tol" in rfa:
+        _real(file, "aerodynamics.rfa.tol", rfa["tol"], positive=True)
+    if "fit" in rfa and (not isinstance(rfa["fit"], str) or not rfa["fit"]):
+        raise CaseError(file, "aerodynamics.rfa.fit", f"expected a file name, got {rfa['fit']!r}")
+
+
+def _write_atomic(path: Path, write) -> None:
+    """Write through a temporary file in the same folder and rename, so no file is half written."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_atomic_text(path: str | os.PathLike, text: str) -> None:
+    """Write a text file atomically."""
+    _write_atomic(Path(path), lambda fh: fh.write(text.encode()))
+
+
+def save_npz_atomic(path: str | os.PathLike, **arrays: np.ndarray) -> None:
+    """Write an NPZ file atomically."""
+    _write_atomic(Path(path), lambda fh: np.savez(fh, **arrays))
+
+
+def case_to_dict(case: Case, npz_name: str) -> dict[str, Any]:
+    """The YAML mapping of a case whose arrays are stored in ``npz_name``."""
+    out: dict[str, Any] = {
+        "format": FORMAT,
+        "name": case.name,
+        "units": case.units,
+        "reference": {"semichord": case.b, "velocity": case.V},
+        "structure": {"npz": npz_name},
+        "aerodynamics": {"npz": npz_name},
+    }
+    if case.modes is not None:
+        out["structure"]["modes"] = list(case.modes)
+    if case.rfa:
+        out["aerodynamics"]["rfa"] = copy.deepcopy(case.rfa)
+    if case.actuators:
+        out["control"] = {
+            "surfaces": list(case.surfaces),
+            "actuators": [
+                {"surface": a.surface, "a": float(a.a), "omega": float(a.omega), "zeta": float(a.zeta)}
+                for a in case.actuators
+            ],
+            "sensors": [
+                {"name": s.name, "kind": s.kind, "modal": [float(v) for v in s.modal]} for s in case.sensors
+            ],
+            "gains": [[float(v) for v in row] for row in case.G],
+        }
+    an = {}
+    for key in ("q_design", "q_max", "density"):
+        val = getattr(case, key)
+        if val is not None:
+            an[key] = float(val)
+    if an:
+        out["analysis"] = an
+    return out
+
+
+def save_case(case: Case, path: str | os.PathLike) -> Path:
+    """Write ``case`` as ``path`` (YAML) plus ``<stem>.npz`` beside it, both atomically.
+
+    Returns the YAML path. Reading it back with :func:`load_case` gives the same case exactly.
+    """
+    path = Path(path)
+    npz_name = f"{path.stem}.npz"
+    arrays = {"Ms": case.Ms, "Ks": case.Ks, "k": case.k, "Qs": case.Qs}
+    if case.has_Bs:
+        arrays["Bs"] = case.Bs
+    if case.nc:
+        arrays["Mc"] = case.Mc
+        arrays["Qc"] = case.Qc
+    if case.weights is not None:
+        arrays["W"] = case.weights
+    save_npz_atomic(path.parent / npz_name, **arrays)
+    text = yaml.safe_dump(case_to_dict(case, npz_name), sort_keys=False, default_flow_style=None)
+    write_atomic_text(path, text)
+    case.path = path
+    return path

@@ -1,0 +1,436 @@
+"""Rational function approximation of tabulated aerodynamic matrices ``Q(ik)`` (Eq. 2-3).
+
+Both methods return the paper's minimum-state form (Eq. 2)::
+
+    Q~(s) = A0 + A1 s + A2 s^2 + D (s I - R)^-1 E s,     s = s_bar = i k
+
+with ``R`` diagonal and negative. Roger's approximation with lags ``gamma_1..gamma_L`` is the
+special case ``D = [I I ... I]``, ``R = diag(-gamma_1 I, ..., -gamma_L I)``, ``E`` the stacked lag
+matrices, so one state-space assembly serves both (Roger has ``n L`` aerodynamic states).
+
+The minimum-state fit (Karpel, J. Guidance 1990) alternates weighted least squares: with ``D``
+fixed, each column of ``[A1; A2; E]`` is a linear least-squares problem; with ``E`` fixed, each
+row of ``[A1, A2, D]``. Each half step minimises the same weighted error over its unknowns while
+the previous values stay feasible, so the error never increases. ``A0 = Q(0)`` makes the fit exact
+at k = 0; equality constraints make it exact at chosen ``exact_k`` as well.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+DEFAULT_N_LAGS = 4
+
+
+def default_lags(n_lags: int, k_max: float = 1.0) -> np.ndarray:
+    """Lag roots ``gamma_i = 1.7 k_max (i / (n + 1))^2`` (BENCHMARKS.md section 5), as ``-R``.
+
+    ``k_max`` is the top of the reduced-frequency range of interest; cases default to
+    ``min(1, largest tabulated k)`` (the rule's k_max = 1 of the ZAERO example).
+    """
+    i = np.arange(1, n_lags + 1)
+    return 1.7 * k_max * (i / (n_lags + 1.0)) ** 2
+
+
+@dataclass
+class RFA:
+    """Rational approximation in minimum-state form (Eq. 2), partitioned as in Eq. 3.
+
+    ``A0, A1, A2`` are (n, n + nc); ``D`` (n, nL); ``E`` (nL, n + nc); ``R`` (nL,) the negative
+    diagonal of ``[R]``. ``lags`` are the distinct lag roots ``-R`` given to the fit.
+    """
+
+    method: str
+    lags: np.ndarray
+    A0: np.ndarray
+    A1: np.ndarray
+    A2: np.ndarray
+    D: np.ndarray
+    E: np.ndarray
+    R: np.ndarray
+    n: int
+    error: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    history: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    iterations: int = 0
+    source_hash: str = ""
+    exact_k: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def n_states(self) -> int:
+        """Number of aerodynamic states ``x_a``."""
+        return self.R.size
+
+    def evaluate(self, k: np.ndarray) -> np.ndarray:
+        """``Q~(ik)`` of shape (nk, n, n + nc)."""
+        s = 1j * np.atleast_1d(np.asarray(k, dtype=float))
+        lag = s[:, None] / (s[:, None] - self.R[None, :])  # (nk, nL): s / (s - R)
+        Q = (
+            self.A0[None]
+            + s[:, None, None] * self.A1[None]
+            + (s * s)[:, None, None] * self.A2[None]
+            + np.einsum("ir,kr,rj->kij", self.D, lag, self.E)
+        )
+        return Q
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """Arrays for an NPZ file (see :func:`rfa_from_arrays`)."""
+        return {
+            "method": np.array(self.method), "lags": self.lags, "A0": self.A0, "A1": self.A1,
+            "A2": self.A2, "D": self.D, "E": self.E, "R": self.R, "n": np.array(self.n),
+            "error": self.error, "history": self.history, "iterations": np.array(self.iterations),
+            "source_hash": np.array(self.source_hash), "exact_k": self.exact_k,
+        }
+
+
+def rfa_from_arrays(data: dict[str, np.ndarray]) -> RFA:
+    """Inverse of :meth:`RFA.to_arrays`."""
+    return RFA(
+        method=str(data["method"]), lags=np.asarray(data["lags"], float), A0=data["A0"], A1=data["A1"],
+        A2=data["A2"], D=data["D"], E=data["E"], R=data["R"], n=int(data["n"]), error=data["error"],
+        history=data["history"], iterations=int(data["iterations"]), source_hash=str(data["source_hash"]),
+        exact_k=np.asarray(data["exact_k"], float),
+    )
+
+
+def normalised_weights(Q: np.ndarray, floor: float = 1e-3) -> np.ndarray:
+    """Default weights: each term weighted by ``1 / max_k |Q_ij(ik)|``, so every term's error is
+    relative to its own size; a floor at ``floor * max |Q|`` keeps near-zero terms from dominating."""
+    peak = np.max(np.abs(Q), axis=0)
+    peak = np.maximum(peak, floor * np.max(peak))
+    return np.broadcast_to(1.0 / peak, Q.shape).copy()
+
+
+def term_errors(Q: np.ndarray, Qfit: np.ndarray) -> np.ndarray:
+    """Per term error ``max_k |Q~_ij - Q_ij| / max_k |Q_ij|`` (n, n + nc); terms that vanish get
+    the error relative to the largest term."""
+    peak = np.max(np.abs(Q), axis=0)
+    peak = np.where(peak > 1e-12 * np.max(peak), peak, np.max(peak))
+    return np.max(np.abs(Qfit - Q), axis=0) / peak
+
+
+def source_hash(k: np.ndarray, Q: np.ndarray, n: int, settings: dict, weights: np.ndarray | None) -> str:
+    """Hash of everything a fit depends on, to detect a stored fit that no longer matches its case."""
+    h = hashlib.sha256()
+    for arr in (np.ascontiguousarray(k, float), np.ascontiguousarray(Q, complex)):
+        h.update(arr.tobytes())
+        h.update(str(arr.shape).encode())
+    h.update(str(n).encode())
+    h.update(repr(sorted(settings.items())).encode())
+    if weights is not None:
+        h.update(np.ascontiguousarray(weights, float).tobytes())
+    return h.hexdigest()
+
+
+def _lstsq_eq(A: np.ndarray, b: np.ndarray, C: np.ndarray | None, d: np.ndarray | None) -> np.ndarray:
+    """Minimise ``|A u - b|`` subject to ``C u = d`` (null-space method)."""
+    if C is None or C.shape[0] == 0:
+        return sla.lstsq(A, b, lapack_driver="gelsy")[0]
+    up = sla.lstsq(C, d, lapack_driver="gelsy")[0]
+    N = sla.null_space(C)
+    if N.shape[1] == 0:
+        return up
+    z = sla.lstsq(A @ N, b - A @ up, lapack_driver="gelsy")[0]
+    return up + N @ z
+
+
+def _ri(M: np.ndarray) -> np.ndarray:
+    """Stack real and imaginary parts along the first axis (complex equations -> real ones)."""
+    return np.concatenate([M.real, M.imag], axis=0)
+
+
+def fit_roger(
+    k: np.ndarray,
+    Q: np.ndarray,
+    n: int,
+    lags: np.ndarray,
+    weights: np.ndarray | None = None,
+    exact_k: np.ndarray | None = None,
+    Q_exact: np.ndarray | None = None,
+) -> RFA:
+    """Roger's approximation ``A0 + A1 s + A2 s^2 + sum_l A_{l+2} s / (s + gamma_l)`` (Eq. 2 form).
+
+    Each term is fitted independently by weighted least squares, exact at k = 0 (and at
+    ``exact_k``, with the complex values ``Q_exact`` there).
+    """
+    k = np.asarray(k, float)
+    lags = np.asarray(lags, float)
+    nk, nr, m = Q.shape
+    W = np.ones(Q.shape) if weights is None else weights
+    A0 = Q[0].real.copy()
+    s = 1j * k
+    basis = np.column_stack([s, s * s] + [s / (s + g) for g in lags])  # (nk, 2 + L)
+    ex = np.zeros(0) if exact_k is None else np.asarray(exact_k, float)
+    sc = 1j * ex
+    cbasis = np.column_stack([sc, sc * sc] + [sc / (sc + g) for g in lags]) if ex.size else None
+    L = lags.size
+    coef = np.zeros((2 + L, nr, m))
+    for i in range(nr):
+        for j in range(m):
+            w = W[:, i, j]
+            A = _ri(w[:, None] * basis)
+            b = _ri(w * (Q[:, i, j] - A0[i, j]))
+            C = d = None
+            if cbasis is not None:
+                C = _ri(cbasis)
+                d = _ri(Q_exact[:, i, j] - A0[i, j])
+            coef[:, i, j] = _lstsq_eq(A, b, C, d)
+    D = np.tile(np.eye(nr), (1, L))
+    E = coef[2:].reshape(L * nr, m)
+    R = -np.repeat(lags, nr)
+    rfa = RFA("roger", lags, A0, coef[0], coef[1], D, E, R, n, exact_k=ex)
+    rfa.error = term_errors(Q, rfa.evaluate(k))
+    rfa.history = np.array([weighted_error(Q, rfa.evaluate(k), W)])
+    return rfa
+
+
+def weighted_error(Q: np.ndarray, Qfit: np.ndarray, W: np.ndarray) -> float:
+    """Total weighted squared error ``sum W^2 |Q~ - Q|^2`` minimised by the fits."""
+    return float(np.sum((W * np.abs(Qfit - Q)) ** 2))
+
+
+def fit_minimum_state(
+    k: np.ndarray,
+    Q: np.ndarray,
+    n: int,
+    lags: np.ndarray,
+    weights: np.ndarray | None = None,
+    exact_k: np.ndarray | None = None,
+    Q_exact: np.ndarray | None = None,
+    max_iter: int = 200,
+    tol: float = 1e-9,
+    D0: np.ndarray | None = None,
+) -> RFA:
+    """Karpel's minimum-state approximation (Eq. 2) by alternating weighted least squares.
+
+    Parameters
+    ----------
+    k, Q : tabulated reduced frequencies (k[0] = 0) and ``Q(ik)`` of shape (nk, n, n + nc).
+    n : number of structural modes (rows of Q).
+    lags : the lag roots ``-R`` (positive, distinct); one aerodynamic state each.
+    weights : (nk, n, n + nc) weights; default uniform (callers pass normalised weights).
+    exact_k, Q_exact : extra reduced frequencies where the fit is exact, and Q there.
+    max_iter, tol : stop after ``max_iter`` iterations or when an iteration lowers the weighted
+        error by less than ``tol`` relative.
+    D0 : starting D (n, nL); by default the dominant singular vectors of Roger's lag matrices.
+
+    Returns
+    -------
+    RFA with ``history`` the weighted error after every iteration (non-increasing).
+    """
+    k = np.asarray(k, float)
+    lags = np.asarray(lags, float)
+    nk, nr, m = Q.shape
+    L = lags.size
+    W = np.ones(Q.shape) if weights is None else weights
+    ex = np.zeros(0) if exact_k is None else np.asarray(exact_k, float)
+    A0 = Q[0].real.copy()
+    s = 1j * k
+    lagf = s[:, None] / (s[:, None] + lags[None, :])  # (nk, L)
+    dQ = Q - A0[None]
+    sc = 1j * ex
+    lagc = sc[:, None] / (sc[:, None] + lags[None, :])
+    dQc = (Q_exact - A0[None]) if ex.size else None
+
+    if D0 is None:
+        roger = fit_roger(k, Q, n, lags, W, ex if ex.size else None, Q_exact)
+        D = np.zeros((nr, L))
+        for r in range(L):
+            Lr = roger.E[r * nr:(r + 1) * nr]
+            u, sv, _ = np.linalg.svd(Lr)
+            D[:, r] = u[:, 0] * np.sqrt(sv[0]) if sv[0] > 0 else 1.0
+    else:
+        D = np.array(D0, float)
+
+    def e_step(D):
+        # Unknowns per column j: A1[:, j], A2[:, j], E[:, j]; equations over (k, row i).
+        A1 = np.zeros((nr, m))
+        A2 = np.zeros((nr, m))
+        E = np.zeros((L, m))
+        base = np.concatenate(
+            [
+                np.einsum("l,ia->lia", s, np.eye(nr)),
+                np.einsum("l,ia->lia", s * s, np.eye(nr)),
+                np.einsum("ir,lr->lir", D, lagf),
+            ],
+            axis=2,
+        )  # (nk, nr, 2nr + L)
+        cbase = None
+        if ex.size:
+            cbase = np.concatenate(
+                [
+                    np.einsum("l,ia->lia", sc, np.eye(nr)),
+                    np.einsum("l,ia->lia", sc * sc, np.eye(nr)),
+                    np.einsum("ir,lr->lir", D, lagc),
+                ],
+                axis=2,
+            ).reshape(-1, 2 * nr + L)
+        for j in range(m):
+            w = W[:, :, j].reshape(-1)
+            A = _ri(w[:, None] * base.reshape(-1, 2 * nr + L))
+            b = _ri(w * dQ[:, :, j].reshape(-1))
+            C = d = None
+            if cbase is not None:
+                C = _ri(cbase)
+                d = _ri(dQc[:, :, j].reshape(-1))
+            u = _lstsq_eq(A, b, C, d)
+            A1[:, j], A2[:, j], E[:, j] = u[:nr], u[nr:2 * nr], u[2 * nr:]
+        return A1, A2, E
+
+    def d_step(E):
+        A1 = np.zeros((nr, m))
+        A2 = np.zeros((nr, m))
+        D = np.zeros((nr, L))
+        base = np.concatenate(
+            [
+                np.einsum("l,ja->lja", s, np.eye(m)),
+                np.einsum("l,ja->lja", s * s, np.eye(m)),
+                np.einsum("lr,rj->ljr", lagf, E),
+            ],
+            axis=2,
+        )  # (nk, m, 2m + L)
+        cbase = None
+        if ex.size:
+            cbase = np.concatenate(
+                [
+                    np.einsum("l,ja->lja", sc, np.eye(m)),
+                    np.einsum("l,ja->lja", sc * sc, np.eye(m)),
+                    np.einsum("lr,rj->ljr", lagc, E),
+                ],
+                axis=2,
+            ).reshape(-1, 2 * m + L)
+        for i in range(nr):
+            w = W[:, i, :].reshape(-1)
+            A = _ri(w[:, None] * base.reshape(-1, 2 * m + L))
+            b = _ri(w * dQ[:, i, :].reshape(-1))
+            C = d = None
+            if cbase is not None:
+                C = _ri(cbase)
+                d = _ri(dQc[:, i, :].reshape(-1))
+            u = _lstsq_eq(A, b, C, d)
+            A1[i], A2[i], D[i] = u[:m], u[m:2 * m], u[2 * m:]
+        return A1, A2, D
+
+    def current(A1, A2, D, E):
+        return RFA("minimum-state", lags, A0, A1, A2, D, E, -lags.copy(), n, exact_k=ex)
+
+    history = []
+    A1, A2, E = e_step(D)
+    history.append(weighted_error(Q, current(A1, A2, D, E).evaluate(k), W))
+    it = 0
+    for it in range(1, max_iter + 1):
+        A1, A2, D = d_step(E)
+        # Balance D and E (the product is unchanged) so neither drifts to huge or tiny values.
+        scale = np.maximum(np.max(np.abs(D), axis=0), 1e-300)
+        D = D / scale
+        A1, A2, E = e_step(D)
+        history.append(weighted_error(Q, current(A1, A2, D, E).evaluate(k), W))
+        prev, now = history[-2], history[-1]
+        if prev - now <= tol * max(prev, 1e-300):
+            break
+    rfa = current(A1, A2, D, E)
+    rfa.iterations = it
+    rfa.history = np.array(history)
+    rfa.error = term_errors(Q, rfa.evaluate(k))
+    return rfa
+
+
+def fit_settings(case) -> dict:
+    """The RFA settings of a case with defaults filled in (what the stored fit's hash covers)."""
+    spec = case.rfa
+    lags = spec.get("lags")
+    if lags is None:
+        lags = default_lags(int(spec.get("n_lags", DEFAULT_N_LAGS)), min(1.0, float(case.k[-1]))).tolist()
+    return {
+        "method": spec.get("method", "minimum-state"),
+        "lags": [float(g) for g in lags],
+        "weights": spec.get("weights", "normalised"),
+        "exact_k": [float(x) for x in spec.get("exact_k", [])],
+        "max_iter": int(spec.get("max_iter", 200)),
+        "tol": float(spec.get("tol", 1e-9)),
+    }
+
+
+def _case_weights(case, st: dict, Q: np.ndarray) -> np.ndarray:
+    if st["weights"] == "user":
+        return case.weights
+    if st["weights"] == "uniform":
+        return np.ones(Q.shape)
+    return normalised_weights(Q)
+
+
+def fit_case(case) -> RFA:
+    """Fit the case's tabulated ``[Qs Qc]`` with the method, lags and weights it asks for."""
+    from .errors import CaseError
+
+    st = fit_settings(case)
+    Q = np.concatenate([case.Qs, case.Qc], axis=2)
+    W = _case_weights(case, st, Q)
+    ex = np.array(st["exact_k"], float)
+    idx = []
+    for kk in ex:
+        hit = np.flatnonzero(np.isclose(case.k, kk, rtol=1e-12, atol=0.0))
+        if hit.size == 0:
+            raise CaseError(case.file, "aerodynamics.rfa.exact_k", f"k = {kk} is not a tabulated reduced frequency")
+        idx.append(hit[0])
+    Q_exact = Q[idx] if idx else None
+    lags = np.array(st["lags"], float)
+    if st["method"] == "roger":
+        rfa = fit_roger(case.k, Q, case.n, lags, W, ex if ex.size else None, Q_exact)
+    else:
+        rfa = fit_minimum_state(case.k, Q, case.n, lags, W, ex if ex.size else None, Q_exact,
+                                max_iter=st["max_iter"], tol=st["tol"])
+    rfa.source_hash = source_hash(case.k, Q, case.n, st, W)
+    return rfa
+
+
+def stored_fit_path(case):
+    """Where the case's fit is stored: ``aerodynamics.rfa.fit`` or ``<case stem>.rfa.npz``."""
+    name = case.rfa.get("fit")
+    if name:
+        return case.directory / name
+    stem = case.path.stem if case.path is not None else case.name
+    return case.directory / f"{stem}.rfa.npz"
+
+
+def save_fit(case, rfa: RFA):
+    """Store the fit beside the case (atomically); the case YAML itself is not rewritten."""
+    from .case import save_npz_atomic
+
+    path = stored_fit_path(case)
+    save_npz_atomic(path, **rfa.to_arrays())
+    return path
+
+
+def load_or_fit(case, warn=None) -> RFA:
+    """The case's stored fit if it matches the case's data and settings, else a new fit.
+
+    A stored fit whose hash does not match is an error (the tables or settings changed since
+    ``omase fit``), never silently replaced. With no stored fit the case is fitted in memory and
+    ``warn`` (a callable taking a message) is told so.
+    """
+    from .errors import CaseError
+
+    path = stored_fit_path(case)
+    if path.is_file():
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                rfa = rfa_from_arrays({k: data[k] for k in data.files})
+        except Exception as exc:
+            raise CaseError(str(path), "", f"not a readable RFA fit ({exc})") from None
+        st = fit_settings(case)
+        Q = np.concatenate([case.Qs, case.Qc], axis=2)
+        W = _case_weights(case, st, Q)
+        if rfa.source_hash != source_hash(case.k, Q, case.n, st, W):
+            raise CaseError(str(path), "source_hash",
+                            "stored RFA fit does not match the case's Q(ik) tables or aerodynamics.rfa "
+                            "settings; rerun `omase fit` to refit")
+        return rfa
+    rfa = fit_case(case)
+    if warn is not None:
+        warn(f"{case.file}: no stored RFA fit ({path.name}); fitted in memory "
+             f"({rfa.method}, {rfa.lags.size} lags). Run `omase fit` to store it.")
+    return rfa

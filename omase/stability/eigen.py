@@ -1,0 +1,296 @@
+"""Eigen-solutions of the closed-loop pencil along a parameter, with mode tracking and crossings.
+
+A *family* is the closed-loop pencil as a function of one real parameter ``t`` (dynamic
+pressure for flutter, log gain scale or phase for margins). :func:`sweep` follows every root
+along ``t`` (eigenvalue distance to a first-order prediction plus eigenvector correlation,
+with step halving where the match is ambiguous and refinement where a root may rise to the
+imaginary axis and fall back between points), and :func:`refine_crossing` finds where a tracked
+root crosses ``Re = 0`` by a safeguarded Newton iteration with ``dlambda/dt`` (Eq. 16).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import numpy as np
+import scipy.linalg as sla
+from scipy.optimize import linear_sum_assignment
+
+from ..errors import ConvergenceError
+
+
+class Counter:
+    """Counts eigen-solutions (the cost unit of a flutter or margin point)."""
+
+    def __init__(self) -> None:
+        self.n = 0
+
+
+EIG_COUNT = Counter()
+
+
+class Family(Protocol):
+    """Closed-loop pencil ``(F(t), E(t))`` and its derivative with respect to ``t``."""
+
+    real: bool  # conjugate-symmetric spectrum (real matrices)
+
+    def matrices(self, t: float) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def dmatrices(self, t: float) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+@dataclass
+class EigenPoint:
+    """Eigenvalues, right vectors ``X`` and pencil left vectors ``Y`` (columns) at ``t``, with
+    ``dlam`` = dlambda/dt of every root."""
+
+    t: float
+    lam: np.ndarray
+    X: np.ndarray
+    Y: np.ndarray
+    dlam: np.ndarray
+
+
+def eig_lr(F: np.ndarray, E: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eigenvalues with right vectors ``x`` and pencil left vectors ``y`` of ``F x = lambda E x``.
+
+    Solves the standard problem for ``E^-1 F`` (cheaper than QZ) and maps its left vectors
+    ``w`` to the pencil's by ``E^H y = w`` (so ``y^H E x = w^H x``).
+    """
+    EIG_COUNT.n += 1
+    A = np.linalg.solve(E, F)
+    lam, W, X = sla.eig(A, left=True, right=True, check_finite=False)
+    Y = np.linalg.solve(E.conj().T, W)
+    return lam, X, Y
+
+
+def eigen_point(family: Family, t: float) -> EigenPoint:
+    """All roots at ``t`` with vectors and their derivatives with respect to ``t``."""
+    F, E = family.matrices(t)
+    lam, X, Y = eig_lr(F, E)
+    dF, dE = family.dmatrices(t)
+    YH = Y.conj().T
+    den = np.einsum("ij,ji->i", YH, E @ X)
+    num = np.einsum("ij,ji->i", YH, dF @ X) - lam * np.einsum("ij,ji->i", YH, dE @ X)
+    return EigenPoint(t, lam, X, Y, num / den)
+
+
+def _match(prev: EigenPoint, cur: EigenPoint) -> tuple[np.ndarray, float]:
+    """Permutation of ``cur`` roots onto ``prev`` branches and the worst assignment cost."""
+    dt = cur.t - prev.t
+    pred = prev.lam + prev.dlam * dt
+    N = pred.size
+    sep = np.abs(pred[:, None] - pred[None, :])
+    sep[np.arange(N), np.arange(N)] = np.inf
+    scale = max(np.max(np.abs(pred)), 1e-300)
+    s = np.maximum(np.min(sep, axis=1), 1e-9 * scale) if N > 1 else np.full(N, scale)
+    dist = np.abs(pred[:, None] - cur.lam[None, :]) / s[:, None]
+    Xp = prev.X / np.linalg.norm(prev.X, axis=0)
+    Xc = cur.X / np.linalg.norm(cur.X, axis=0)
+    mac = np.abs(Xp.conj().T @ Xc)
+    cost = dist + (1.0 - mac)
+    rows, cols = linear_sum_assignment(cost)
+    perm = np.empty(N, dtype=int)
+    perm[rows] = cols
+    return perm, float(np.max(cost[rows, cols])) if N else 0.0
+
+
+def _permute(p: EigenPoint, perm: np.ndarray) -> EigenPoint:
+    return EigenPoint(p.t, p.lam[perm], p.X[:, perm], p.Y[:, perm], p.dlam[perm])
+
+
+@dataclass
+class Crossing:
+    """A root on the imaginary axis at ``t``: ``direction`` is 'unstable' when Re(lambda) grows
+    through zero with ``t`` increasing away from the sweep start, else 'stable'."""
+
+    t: float
+    lam: complex
+    x: np.ndarray
+    y: np.ndarray
+    dlam: complex
+    direction: str
+    branch: int
+    n_eig: int = 0
+
+    @property
+    def omega(self) -> float:
+        return float(abs(self.lam.imag))
+
+
+@dataclass
+class Sweep:
+    """Tracked roots: ``t`` (nt,), ``lam`` and ``dlam`` (nt, N) in branch order."""
+
+    t: np.ndarray
+    lam: np.ndarray
+    dlam: np.ndarray
+    points: list[EigenPoint]
+    neutral: np.ndarray
+    crossings: list[Crossing] = field(default_factory=list)
+    unstable_at_start: list[int] = field(default_factory=list)
+
+
+def _hermite_max(g0: float, g1: float, s0: float, s1: float, h: float) -> float:
+    """Largest value of the cubic Hermite interpolant on [0, h] of values g and slopes s."""
+    m0, m1 = s0 * h, s1 * h
+    # p(u) = a u^3 + b u^2 + m0 u + g0 on u in [0, 1]
+    a = 2 * g0 - 2 * g1 + m0 + m1
+    b = -3 * g0 + 3 * g1 - 2 * m0 - m1
+    cand = [0.0, 1.0]
+    roots = np.roots([3 * a, 2 * b, m0]) if abs(a) + abs(b) > 0 else []
+    cand += [r.real for r in np.atleast_1d(roots) if abs(r.imag) < 1e-12 and 0 < r.real < 1]
+    return max(a * u**3 + b * u**2 + m0 * u + g0 for u in cand)
+
+
+def sweep(
+    family: Family,
+    t_grid: np.ndarray,
+    max_rounds: int = 8,
+    min_step: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Sweep:
+    """Track every root of ``family`` over ``t_grid`` (monotone) and list its axis crossings.
+
+    Intervals are halved where the branch match is ambiguous, and where a root's Hermite
+    interpolant (values and exact slopes) rises near the axis between two stable points, so a
+    hump mode that goes unstable and back between grid points is caught.
+    """
+    t_grid = np.asarray(t_grid, float)
+    span = abs(t_grid[-1] - t_grid[0])
+    min_step = span * 1e-6 if min_step is None else min_step
+    cache: dict[float, EigenPoint] = {}
+
+    def at(t: float) -> EigenPoint:
+        if t not in cache:
+            cache[t] = eigen_point(family, t)
+            if progress is not None:
+                progress(len(cache), len(ts))
+        return cache[t]
+
+    ts = list(t_grid)
+    for _ in range(max_rounds):
+        # Tracking pass with step halving where ambiguous.
+        pts = [at(ts[0])]
+        i = 1
+        while i < len(ts):
+            cur = at(ts[i])
+            perm, worst = _match(pts[-1], cur)
+            if worst > 0.6 and abs(ts[i] - ts[i - 1]) > 2 * min_step:
+                ts.insert(i, 0.5 * (ts[i - 1] + ts[i]))
+                continue
+            pts.append(_permute(cur, perm))
+            i += 1
+        lam = np.array([p.lam for p in pts])
+        dlam = np.array([p.dlam for p in pts])
+        scale = max(np.max(np.abs(lam)), 1e-300)
+        neutral = np.max(np.abs(lam), axis=0) < 1e-8 * scale
+        # Refinement where a root may touch the axis between points.
+        new = []
+        g = lam.real
+        sgn = np.sign(ts[-1] - ts[0])
+        for j in range(len(ts) - 1):
+            h = ts[j + 1] - ts[j]
+            if abs(h) <= 2 * min_step:
+                continue
+            for r in np.flatnonzero(~neutral):
+                g0, g1 = g[j, r], g[j + 1, r]
+                if g0 >= 0 or g1 >= 0:
+                    continue
+                s0, s1 = dlam[j, r].real * sgn, dlam[j + 1, r].real * sgn
+                if not (s0 > 0 > s1):
+                    continue
+                peak = _hermite_max(g0, g1, s0, s1, abs(h))
+                if peak > -0.25 * max(abs(g0), abs(g1)):
+                    new.append(0.5 * (ts[j] + ts[j + 1]))
+                    break
+        if not new:
+            break
+        ts = sorted(set(ts) | set(new), reverse=bool(sgn < 0))
+    result = Sweep(np.array(ts), lam, dlam, pts, neutral)
+    result.unstable_at_start = [int(r) for r in np.flatnonzero(~neutral & (lam[0].real > 0))]
+    return result
+
+
+def find_crossings(family: Family, sw: Sweep, first_unstable_only: bool = False) -> list[Crossing]:
+    """Refine every sign change of Re(lambda) of a non-neutral branch (upper half-plane or real).
+
+    With ``first_unstable_only`` the search stops at the first destabilising crossing (margins).
+    """
+    out: list[Crossing] = []
+    lam = sw.lam
+    scale = max(np.max(np.abs(lam)), 1e-300)
+    tol_im = 1e-7 * scale
+    for j in range(len(sw.t) - 1):
+        found_here = []
+        for r in np.flatnonzero(~sw.neutral):
+            a, b = lam[j, r], lam[j + 1, r]
+            if np.sign(a.real) == np.sign(b.real) or a.real == 0.0:
+                continue
+            # Conjugate mirror of an upper-half-plane crossing: skip (real families only).
+            if family.real and a.imag < -tol_im and b.imag < -tol_im:
+                continue
+            if not family.real and a.imag <= tol_im and b.imag <= tol_im:
+                continue
+            c = refine_crossing(family, sw.points[j], sw.points[j + 1], r)
+            if family.real and c.lam.imag < -tol_im:
+                continue
+            if family.real and abs(c.lam.imag) <= tol_im:
+                c.lam = complex(c.lam.real, 0.0)
+            found_here.append(c)
+        found_here.sort(key=lambda c: abs(c.t - sw.t[0]))
+        out.extend(found_here)
+        if first_unstable_only and any(c.direction == "unstable" for c in found_here):
+            break
+    return out
+
+
+def refine_crossing(
+    family: Family, pa: EigenPoint, pb: EigenPoint, r: int, rtol: float = 1e-10, max_iter: int = 40
+) -> Crossing:
+    """Safeguarded Newton on ``Re lambda_r(t) = 0`` inside the bracket ``[pa.t, pb.t]``.
+
+    Each iterate picks the root nearest the branch's prediction (with eigenvector correlation);
+    a Newton step leaving the bracket is replaced by bisection. Converged when the step is below
+    ``rtol`` relative to ``t`` (absolute ``rtol`` for |t| < 1).
+    """
+    n0 = EIG_COUNT.n
+    ta, tb = pa.t, pb.t
+    ga, gb = pa.lam[r].real, pb.lam[r].real
+    direction = "unstable" if (gb > ga) else "stable"
+    ref = pa if abs(ga) < abs(gb) else pb
+    t_ref, lam_ref, x_ref, dl_ref = ref.t, ref.lam[r], ref.X[:, r], ref.dlam[r]
+    # First guess: Newton from the end nearer the axis, kept inside the bracket.
+    t = t_ref - lam_ref.real / dl_ref.real if dl_ref.real != 0 else 0.5 * (ta + tb)
+    if not (min(ta, tb) < t < max(ta, tb)):
+        t = ta - ga * (tb - ta) / (gb - ga)
+    for _ in range(max_iter):
+        F, E = family.matrices(t)
+        lam, X, Y = eig_lr(F, E)
+        # The branch's root: nearest the first-order prediction, with eigenvector correlation.
+        pred = lam_ref + dl_ref * (t - t_ref)
+        Xn = X / np.linalg.norm(X, axis=0)
+        xr = x_ref / np.linalg.norm(x_ref)
+        cost = np.abs(lam - pred) / max(abs(pred), 1e-300) + (1.0 - np.abs(xr.conj() @ Xn))
+        i = int(np.argmin(cost))
+        x, y, li = X[:, i], Y[:, i], lam[i]
+        dF, dE = family.dmatrices(t)
+        dl = (y.conj() @ (dF @ x) - li * (y.conj() @ (dE @ x))) / (y.conj() @ (E @ x))
+        g = li.real
+        if np.sign(g) == np.sign(ga):
+            ta, ga = t, g
+        else:
+            tb, gb = t, g
+        t_new = t - g / dl.real if dl.real != 0 else np.inf
+        if not np.isfinite(t_new) or not (min(ta, tb) <= t_new <= max(ta, tb)):
+            t_new = 0.5 * (ta + tb)
+        tol = rtol * max(abs(t), 1.0)
+        if abs(t_new - t) <= tol:
+            lam_star = li + dl * (t_new - t)
+            return Crossing(t_new, complex(lam_star), x, y, complex(dl), direction, r, EIG_COUNT.n - n0)
+        t_ref, lam_ref, x_ref, dl_ref = t, li, x, dl
+        t = t_new
+    raise ConvergenceError(
+        f"crossing refinement did not converge in {max_iter} iterations between t = {pa.t:.6g} and {pb.t:.6g}"
+    )

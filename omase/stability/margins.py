@@ -1,0 +1,176 @@
+"""Gain and phase margins at q_d for every nonzero gain, and their derivatives (Eq. 11-12, 31-39).
+
+The loop is broken at ``G_ij`` only; all other gains stay closed. Gain margins scale
+``G_ij = kappa G_ij,n`` (kappa from 1 up to 100 for the positive margin, down to 0.01 for the
+negative one): ``GM = 20 log10(kappa*)`` (Eq. 11). Phase margins rotate ``G_ij = G_ij,n e^{i theta}``
+with ``|theta| <= 180 deg``: ``PM = -(180/pi) theta*`` (Eq. 12), so the positive phase margin
+comes from ``theta < 0``. With a complex gain the roots are not conjugate pairs; margins are read
+from the critical root in the upper half-plane (CONVENTIONS.md). A margin without a crossing in
+its range is ``None``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..statespace import ASEModel, Pencil, eigen_derivatives
+from .eigen import Crossing, find_crossings, sweep
+from .sensitivity import Derivatives, map_derivatives
+
+DB = 20.0 / np.log(10.0)
+DEG = 180.0 / np.pi
+GAIN_RANGE = 100.0
+N_GAIN = 61
+N_PHASE = 73
+
+
+class GainFamily:
+    """Closed loop at fixed q with ``G_ij`` scaled by ``e^t`` (``kind='gain'``) or rotated by
+    ``e^{i t}`` (``kind='phase'``)."""
+
+    def __init__(self, pencil: Pencil, q: float, G: np.ndarray, i: int, j: int, kind: str):
+        self.pencil, self.q, self.G0, self.i, self.j, self.kind = pencil, q, G, i, j, kind
+        self.real = kind == "gain"
+        self.Gn = G[i, j]
+        self.Bi = pencil.B[:, i]
+        self.Cvj, self.Caj = pencil.Cv[j], pencil.Ca[j]
+
+    def factor(self, t: float) -> complex:
+        return np.exp(t) if self.kind == "gain" else np.exp(1j * t)
+
+    def gains(self, t: float) -> np.ndarray:
+        G = self.G0.astype(complex if self.kind == "phase" else float, copy=True)
+        G[self.i, self.j] = self.Gn * self.factor(t)
+        return G
+
+    def matrices(self, t: float):
+        return self.pencil.closed(self.q, self.gains(t))
+
+    def dmatrices(self, t: float):
+        dg = self.Gn * self.factor(t) * (1.0 if self.kind == "gain" else 1j)
+        dF = dg * np.outer(self.Bi, self.Cvj)
+        dE = -dg * np.outer(self.Bi, self.Caj)
+        return dF, dE
+
+
+@dataclass
+class Margin:
+    """One margin: ``value`` in dB or deg, ``omega`` of the critical root, the crossing, and the
+    parameter ``t*`` (ln kappa* or theta*)."""
+
+    value: float | None = None
+    omega: float | None = None
+    t: float | None = None
+    crossing: Crossing | None = None
+    G_star: np.ndarray | None = None
+
+
+@dataclass
+class LoopMargins:
+    """The four margins of the loop through gain ``G[i, j]``."""
+
+    i: int
+    j: int
+    actuator: str
+    sensor: str
+    gain: float
+    gm_pos: Margin = field(default_factory=Margin)
+    gm_neg: Margin = field(default_factory=Margin)
+    pm_pos: Margin = field(default_factory=Margin)
+    pm_neg: Margin = field(default_factory=Margin)
+
+    def to_json(self) -> dict:
+        out = {"actuator": self.actuator, "sensor": self.sensor, "gain": self.gain}
+        for key, unit in (("gm_pos", "db"), ("gm_neg", "db"), ("pm_pos", "deg"), ("pm_neg", "deg")):
+            m = getattr(self, key)
+            out[f"{key}_{unit}"] = m.value
+            out[f"{key}_omega"] = m.omega
+        return out
+
+
+@dataclass
+class MarginsResult:
+    """Margins at ``q_design``; ``stable`` is False when the nominal closed loop is unstable
+    there, in which case no margin is defined (all ``None``)."""
+
+    q_design: float
+    loops: list[LoopMargins]
+    stable: bool
+    pencil: Pencil
+
+    def to_json(self) -> dict:
+        return {"q_design": self.q_design, "loops": [lp.to_json() for lp in self.loops]}
+
+
+def _first_unstable(fam: GainFamily, t_end: float, n: int) -> Crossing | None:
+    sw = sweep(fam, np.linspace(0.0, t_end, n))
+    if sw.unstable_at_start:
+        return None
+    for c in find_crossings(fam, sw, first_unstable_only=True):
+        if c.direction == "unstable" and (fam.real or c.lam.imag > 0):
+            return c
+    return None
+
+
+def nominal_stable(pencil: Pencil, q: float, G: np.ndarray) -> bool:
+    """True when no root (other than neutral ones at the origin) is in the right half-plane."""
+    from .eigen import eig_lr
+
+    lam, _, _ = eig_lr(*pencil.closed(q, G))
+    scale = max(np.max(np.abs(lam)), 1e-300)
+    active = np.abs(lam) >= 1e-8 * scale
+    return bool(np.all(lam[active].real < 0))
+
+
+def margins(model: ASEModel, q_design: float, G: np.ndarray | None = None, pencil: Pencil | None = None) -> MarginsResult:
+    """Positive and negative gain and phase margins of every nonzero gain at ``q_design``."""
+    pencil = model.pencil() if pencil is None else pencil
+    G = np.array(model.G if G is None else G, float)
+    stable = nominal_stable(pencil, q_design, G)
+    loops = []
+    for i, j in zip(*np.nonzero(G)):
+        lp = LoopMargins(int(i), int(j), model.actuators[i].surface, model.sensors[j].name, float(G[i, j]))
+        loops.append(lp)
+        if not stable:
+            continue
+        for key, kind, t_end, npts in (
+            ("gm_pos", "gain", np.log(GAIN_RANGE), N_GAIN),
+            ("gm_neg", "gain", -np.log(GAIN_RANGE), N_GAIN),
+            ("pm_pos", "phase", -np.pi, N_PHASE),
+            ("pm_neg", "phase", np.pi, N_PHASE),
+        ):
+            fam = GainFamily(pencil, q_design, G, int(i), int(j), kind)
+            c = _first_unstable(fam, t_end, npts)
+            if c is None:
+                continue
+            value = DB * c.t if kind == "gain" else -DEG * c.t
+            setattr(lp, key, Margin(float(value), c.omega, float(c.t), c, fam.gains(c.t)))
+    return MarginsResult(float(q_design), loops, stable, pencil)
+
+
+def margin_derivatives(res: MarginsResult, loop: LoopMargins, key: str) -> Derivatives | None:
+    """Derivatives of one margin (dB or deg) with respect to every design variable and q_design.
+
+    Gain margins: Eq. 31 for the loop's own gain, Eq. 35 otherwise
+    (``dGM/dp = -(20/ln 10) (1/G*) Re(dlambda*/dp) / Re(dlambda*/dG_ij)``). Phase margins:
+    Eq. 36-39 with ``dlambda*/dtheta = i G_n e^{i theta*} dlambda*/dG_ij`` (Eq. 38). The
+    eigen-triplet is the critical root at ``(q_d, G*)``.
+    """
+    m: Margin = getattr(loop, key)
+    if m.crossing is None:
+        return None
+    c = m.crossing
+    d = eigen_derivatives(res.pencil, res.q_design, m.G_star, c.lam, c.x, c.y)
+    dt_dlam = c.dlam.real  # Re(dlambda*/dt) at the crossing
+    i, j = loop.i, loop.j
+    scale = DB if key.startswith("gm") else -DEG
+    out = map_derivatives(d, lambda v: scale * (-np.real(v) / dt_dlam))
+    if key.startswith("gm"):
+        out.G[i, j] = -DB / loop.gain  # Eq. 31: G* does not depend on G_ij,n
+    else:
+        rot = np.exp(1j * m.t)
+        out.G[i, j] = scale * (-np.real(rot * d.G[i, j]) / dt_dlam)
+    out.q_design = float(scale * (-np.real(d.q) / dt_dlam))
+    return out

@@ -1,0 +1,83 @@
+"""Derivatives of flutter and margin quantities from one eigen-solution (Eq. 15-19, 31-39).
+
+Every derivative of an output at a critical point is a real linear function of the complex
+eigenvalue derivatives ``dlambda/dp`` (:func:`omase.statespace.eigen_derivatives`), so one
+eigen-triplet serves every design variable.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Callable
+
+import numpy as np
+
+from ..statespace import ASEModel, EigenDerivatives
+
+GROUPS = ("G", "Ms", "Ks", "Bs", "Mc", "a", "omega", "zeta", "sensor")
+
+
+@dataclass
+class Derivatives:
+    """Real derivatives of one output with respect to every design variable group.
+
+    ``G`` (na, ns); ``Ms, Ks, Bs`` (n, n); ``Mc`` (n, nc); ``a, omega, zeta`` (na,) per actuator;
+    ``sensor`` (ns, n) sensor-row entries; ``q_design`` where the output depends on it.
+    """
+
+    G: np.ndarray
+    Ms: np.ndarray
+    Ks: np.ndarray
+    Bs: np.ndarray
+    Mc: np.ndarray
+    a: np.ndarray
+    omega: np.ndarray
+    zeta: np.ndarray
+    sensor: np.ndarray
+    q_design: float | None = None
+
+
+def map_derivatives(d: EigenDerivatives, f: Callable[[np.ndarray], np.ndarray]) -> Derivatives:
+    """Apply a real linear map ``f`` of dlambda/dp to every group."""
+    return Derivatives(*(np.asarray(f(getattr(d, g)), float) for g in GROUPS))
+
+
+def flutter_q_derivatives(d: EigenDerivatives) -> Derivatives:
+    """dq_f/dp = -Re(dlambda/dp) / Re(dlambda/dq) (Eq. 18)."""
+    return map_derivatives(d, lambda v: -np.real(v) / d.q.real)
+
+
+def flutter_omega_derivatives(d: EigenDerivatives) -> Derivatives:
+    """domega_f/dp = Im(dlambda/dq) dq_f/dp + Im(dlambda/dp) (Eq. 19)."""
+    return map_derivatives(d, lambda v: d.q.imag * (-np.real(v) / d.q.real) + np.imag(v))
+
+
+def named(d: Derivatives, model: ASEModel, structural: bool = True) -> dict[str, float]:
+    """Flatten to the CLI names of CONVENTIONS.md.
+
+    ``G[i,j]``, ``actuator[<surface>].a|omega|zeta``, ``struct[Ms[k,l]]`` (and Ks, Bs, Mc; only
+    entries that are nonzero in the model, i.e. the structural pattern), ``sensor[<name>].c[k]``
+    and ``q_design``.
+    """
+    out: dict[str, float] = {}
+    for i in range(d.G.shape[0]):
+        for j in range(d.G.shape[1]):
+            out[f"G[{i},{j}]"] = float(d.G[i, j])
+    for i, act in enumerate(model.actuators):
+        for p in ("a", "omega", "zeta"):
+            out[f"actuator[{act.surface}].{p}"] = float(getattr(d, p)[i])
+    if structural:
+        for name in ("Ms", "Ks", "Bs", "Mc"):
+            mat = getattr(model, name)
+            for k, l in zip(*np.nonzero(mat)):
+                out[f"struct[{name}[{k},{l}]]"] = float(getattr(d, name)[k, l])
+    for j, s in enumerate(model.sensors):
+        for k in range(model.n):
+            out[f"sensor[{s.name}].c[{k}]"] = float(d.sensor[j, k])
+    if d.q_design is not None:
+        out["q_design"] = float(d.q_design)
+    return out
+
+
+def field_names() -> list[str]:
+    return [f.name for f in fields(Derivatives)]

@@ -1,0 +1,250 @@
+"""The ASE state-space model (Eq. 4-9) as a pencil linear in q and G, and its derivatives (Eq. 15-30).
+
+State ``x = {xi, xi_dot, x_a, x_ac}`` (Eq. 5a, 7) with ``x_ac,i = (delta_i, delta_i', delta_i'')``.
+The open loop is ``E(q) x_dot = F(q) x + B u``, ``E = E0 + q E1``, ``F = F0 + q F1``; only the
+``xi_ddot`` row block depends on q (it holds ``M_bar_s = Ms + q b^2/V^2 As2``, Eq. 5). Rate
+sensors read ``y = Cv x``, acceleration sensors ``y = Ca x_dot`` (Eq. 8). Closing ``u = G y``
+(Eq. 9, positive feedback) keeps the pencil linear in q and in G::
+
+    (E - B G Ca) x_dot = (F + B G Cv) x.
+
+For an eigen-triplet ``(lambda, x, y)`` of the closed-loop pencil,
+``dlambda/dp = y^H (dF/dp - lambda dE/dp) x / (y^H E x)``, which is Eq. 15 without inverting
+``M_bar_s`` (it equals Eq. 15 with ``A_bar = E^-1 F``). :func:`eigen_derivatives` evaluates it for
+every design variable at once from the structure of ``dF/dp`` and ``dE/dp`` (rank one or a single
+block per variable), never forming an N x N matrix per variable.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .case import Actuator, Case, Sensor
+from .rfa import RFA
+
+
+@dataclass
+class ASEModel:
+    """Everything the pencil is built from.
+
+    ``Ms, Ks, Bs`` (n, n), ``Mc`` (n, nc), ``rfa`` the Eq. 2 approximation of ``[Qs Qc]``, ``b``
+    semichord, ``V`` true airspeed, ``actuators`` (one per surface), ``sensors`` and ``G``
+    (n_actuators, n_sensors). ``surface_of`` maps actuator i to its column of ``Mc``/``Qc``.
+    """
+
+    Ms: np.ndarray
+    Ks: np.ndarray
+    Bs: np.ndarray
+    Mc: np.ndarray
+    rfa: RFA
+    b: float
+    V: float
+    actuators: list[Actuator] = field(default_factory=list)
+    sensors: list[Sensor] = field(default_factory=list)
+    G: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    surface_of: list[int] = field(default_factory=list)
+    surfaces: list[str] = field(default_factory=list)
+    modes: list[str] | None = None
+
+    @classmethod
+    def from_case(cls, case: Case, rfa: RFA) -> ASEModel:
+        """Model of a case with a given fit of its aerodynamics."""
+        return cls(
+            Ms=case.Ms, Ks=case.Ks, Bs=case.Bs, Mc=case.Mc, rfa=rfa, b=case.b, V=case.V,
+            actuators=list(case.actuators), sensors=list(case.sensors), G=np.array(case.G, float),
+            surface_of=[case.surfaces.index(a.surface) for a in case.actuators],
+            surfaces=list(case.surfaces), modes=case.modes,
+        )
+
+    @property
+    def n(self) -> int:
+        return self.Ms.shape[0]
+
+    @property
+    def n_act(self) -> int:
+        return len(self.actuators)
+
+    @property
+    def n_sens(self) -> int:
+        return len(self.sensors)
+
+    def with_(self, **changes) -> ASEModel:
+        """A copy with some fields replaced (e.g. ``V``, ``G``, ``Ks``)."""
+        return replace(self, **changes)
+
+    def pencil(self) -> Pencil:
+        """Assemble the open-loop pencil of this model."""
+        return assemble(self)
+
+
+@dataclass
+class Pencil:
+    """``E(q) x_dot = F(q) x + B u``; ``y = Cv x + Ca x_dot`` (dense arrays) and state slices."""
+
+    E0: np.ndarray
+    E1: np.ndarray
+    F0: np.ndarray
+    F1: np.ndarray
+    B: np.ndarray
+    Cv: np.ndarray
+    Ca: np.ndarray
+    xi: slice
+    xd: slice
+    xa: slice
+    xac: slice
+    model: ASEModel
+
+    @property
+    def N(self) -> int:
+        return self.F0.shape[0]
+
+    def closed(self, q: float, G: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Closed-loop ``(F, E)`` at dynamic pressure q with gains G (default: the model's)."""
+        G = self.model.G if G is None else G
+        F = self.F0 + q * self.F1
+        E = self.E0 + q * self.E1
+        if G.size:
+            BG = self.B @ G
+            F = F + BG @ self.Cv
+            if np.any(self.Ca):
+                E = E - BG @ self.Ca
+        return F, E
+
+    def A_bar(self, q: float, G: np.ndarray | None = None) -> np.ndarray:
+        """The paper's explicit closed-loop system matrix ``A_bar = A + B G C`` (Eq. 9)."""
+        F, E = self.closed(q, G)
+        return np.linalg.solve(E, F)
+
+    def actuator_rows(self, i: int) -> slice:
+        """State indices ``(delta, delta_dot, delta_ddot)`` of actuator i."""
+        s = self.xac.start + 3 * i
+        return slice(s, s + 3)
+
+
+def actuator_coefficients(a: float, w: float, z: float) -> tuple[np.ndarray, float]:
+    """Last row of ``A_ac`` and the entry of ``B_ac`` for ``a w^2/((s+a)(s^2+2 z w s+w^2))`` (Eq. 6)."""
+    row = np.array([-a * w * w, -(w * w + 2 * a * z * w), -(a + 2 * z * w)])
+    return row, a * w * w
+
+
+def actuator_coefficient_derivatives(a: float, w: float, z: float) -> dict[str, tuple[np.ndarray, float]]:
+    """Derivatives of :func:`actuator_coefficients` with respect to a, omega and zeta (Eq. 29)."""
+    return {
+        "a": (np.array([-w * w, -2 * z * w, -1.0]), w * w),
+        "omega": (np.array([-2 * a * w, -(2 * w + 2 * a * z), -2 * z]), 2 * a * w),
+        "zeta": (np.array([0.0, -2 * a * w, -2 * w]), 0.0),
+    }
+
+
+def assemble(model: ASEModel) -> Pencil:
+    """Open-loop plant (Eq. 4-5) with actuators (Eq. 6-7) and sensors (Eq. 8) as a pencil in q."""
+    n, na, ns = model.n, model.n_act, model.n_sens
+    rfa = model.rfa
+    nL = rfa.n_states
+    bv = model.b / model.V
+    N = 2 * n + nL + 3 * na
+    xi, xd, xa = slice(0, n), slice(n, 2 * n), slice(2 * n, 2 * n + nL)
+    xac = slice(2 * n + nL, N)
+    As0, As1, As2 = (A[:, :n] for A in (rfa.A0, rfa.A1, rfa.A2))
+    Ac0, Ac1, Ac2 = (A[:, n:] for A in (rfa.A0, rfa.A1, rfa.A2))
+    Es, Ec = rfa.E[:, :n], rfa.E[:, n:]
+
+    E0 = np.eye(N)
+    E0[xd, xd] = model.Ms
+    E1 = np.zeros((N, N))
+    E1[xd, xd] = bv * bv * As2
+    F0 = np.zeros((N, N))
+    F1 = np.zeros((N, N))
+    F0[xi, xd] = np.eye(n)
+    F0[xd, xi] = -model.Ks
+    F0[xd, xd] = -model.Bs
+    F1[xd, xi] = -As0
+    F1[xd, xd] = -bv * As1
+    F1[xd, xa] = -rfa.D
+    F0[xa, xd] = Es
+    F0[xa, xa] = np.diag(rfa.R) / bv
+    B = np.zeros((N, na))
+    for i, act in enumerate(model.actuators):
+        j = model.surface_of[i]
+        d0 = xac.start + 3 * i
+        d1, d2 = d0 + 1, d0 + 2
+        F0[xd, d2] = -model.Mc[:, j]
+        F1[xd, d0] = -Ac0[:, j]
+        F1[xd, d1] = -bv * Ac1[:, j]
+        F1[xd, d2] = -bv * bv * Ac2[:, j]
+        F0[xa, d1] = Ec[:, j]
+        F0[d0, d1] = 1.0
+        F0[d1, d2] = 1.0
+        row, g = actuator_coefficients(act.a, act.omega, act.zeta)
+        F0[d2, d0:d0 + 3] = row
+        B[d2, i] = g
+    Cv = np.zeros((ns, N))
+    Ca = np.zeros((ns, N))
+    for j, s in enumerate(model.sensors):
+        (Cv if s.kind == "rate" else Ca)[j, xd] = s.modal
+    return Pencil(E0, E1, F0, F1, B, Cv, Ca, xi, xd, xa, xac, model)
+
+
+@dataclass
+class EigenDerivatives:
+    """``dlambda/dp`` of one eigenvalue for every design variable (Eq. 15, 16, 22-30).
+
+    ``q`` scalar; ``G`` (na, ns); ``Ms, Ks, Bs`` (n, n) entry-wise; ``Mc`` (n, nc); ``a, omega,
+    zeta`` (na,) per actuator; ``sensor`` (ns, n) entries of the sensor rows.
+    """
+
+    q: complex
+    G: np.ndarray
+    Ms: np.ndarray
+    Ks: np.ndarray
+    Bs: np.ndarray
+    Mc: np.ndarray
+    a: np.ndarray
+    omega: np.ndarray
+    zeta: np.ndarray
+    sensor: np.ndarray
+
+
+def eigen_derivatives(
+    pencil: Pencil, q: float, G: np.ndarray, lam: complex, x: np.ndarray, y: np.ndarray
+) -> EigenDerivatives:
+    """Eigenvalue derivatives for every design variable from one eigen-triplet.
+
+    ``x`` is the right and ``y`` the left eigenvector of the closed-loop pencil
+    (``y^H F = lambda y^H E``). Eq. 22-23 (q), 24 (Ms, Ks, Mc), 28 (G), 29 (actuators) and
+    30 (sensor rows), each written as a contraction with x and y.
+    """
+    m = pencil.model
+    F, E = pencil.closed(q, G)
+    yc = np.conj(y)
+    den = yc @ E @ x
+    xd = pencil.xd
+    x_xi, x_xd = x[pencil.xi], x[xd]
+    y_xd = yc[xd]
+    dq = (yc @ (pencil.F1 @ x) - lam * (yc @ (pencil.E1 @ x))) / den
+    yB = yc @ pencil.B  # (na,)
+    z = pencil.Cv @ x + lam * (pencil.Ca @ x)  # sensor outputs of the mode (ns,)
+    dG = np.outer(yB, z) / den
+    dMs = -lam * np.outer(y_xd, x_xd) / den
+    dKs = -np.outer(y_xd, x_xi) / den
+    dBs = -np.outer(y_xd, x_xd) / den
+    nc = m.Mc.shape[1]
+    dMc = np.zeros((m.n, nc), dtype=complex)
+    Gz = G @ z if G.size else np.zeros(m.n_act, complex)
+    da = np.zeros(m.n_act, complex)
+    dw = np.zeros(m.n_act, complex)
+    dz = np.zeros(m.n_act, complex)
+    for i, act in enumerate(m.actuators):
+        rows = pencil.actuator_rows(i)
+        x_ac = x[rows]
+        dMc[:, m.surface_of[i]] += -y_xd * x_ac[2] / den
+        r2 = yc[rows.start + 2]
+        derivs = actuator_coefficient_derivatives(act.a, act.omega, act.zeta)
+        da[i], dw[i], dz[i] = (r2 * (derivs[p][0] @ x_ac + derivs[p][1] * Gz[i]) / den for p in ("a", "omega", "zeta"))
+    yBG = yB @ G if G.size else np.zeros(m.n_sens, complex)
+    dS = np.zeros((m.n_sens, m.n), dtype=complex)
+    for j, s in enumerate(m.sensors):
+        dS[j] = yBG[j] * x_xd * (1.0 if s.kind == "rate" else lam) / den
+    return EigenDerivatives(dq, dG, dMs, dKs, dBs, dMc, da, dw, dz, dS)
