@@ -5,6 +5,10 @@
 (a) ``hp1``: Hodges & Pierce HP-1, 2 DOF (plunge h/b, pitch), open loop (BENCHMARKS.md section 1).
 (b) ``karpel3``: Karpel's 3-DOF section, the flap a third, spring-restrained structural mode
     (BENCHMARKS.md section 2).
+The minimum-state fits use 4 lags (default roots) and are exact at k = 0 and at one k in the
+flutter region (0.3 for HP-1, 0.25 for Karpel's section), as Karpel recommends.
+Each case is written with its stored RFA fit (``<name>.rfa.npz``), so analyses never refit.
+
 (c) ``ase``: the same section with the flap driven by a third-order actuator instead of a spring,
     a pitch-rate sensor and one gain; q_design below the closed-loop flutter point.
 """
@@ -17,7 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from omase.aero.theodorsen import section_gaf
-from omase.case import Actuator, Case, Sensor, save_case
+from omase.case import Actuator, Case, Sensor, load_case, save_case
+from omase.rfa import fit_case, save_fit
 
 HERE = Path(__file__).resolve().parent
 RHO = 1.225
@@ -43,7 +48,7 @@ def hp1() -> Case:
     return Case(
         name="HP-1 typical section (2 DOF, open loop)", units="SI", b=b, V=200.0, Ms=Ms, Ks=Ks,
         Bs=np.zeros((2, 2)), Mc=np.zeros((2, 0)), k=K_TABLE.copy(), Qs=Q, Qc=np.zeros((K_TABLE.size, 2, 0), complex),
-        modes=["plunge", "pitch"], rfa={"method": "minimum-state", "n_lags": 4},
+        modes=["plunge", "pitch"], rfa={"method": "minimum-state", "n_lags": 4, "exact_k": [0.3]},
         q_max=60000.0, density=RHO,
     )
 
@@ -70,7 +75,7 @@ def karpel3() -> Case:
         name="Karpel 3-DOF typical section (flap on a hinge spring)", units="SI", b=KARPEL["b"], V=300.0,
         Ms=Ms, Ks=Ks, Bs=np.zeros((3, 3)), Mc=np.zeros((3, 0)), k=K_TABLE.copy(), Qs=Q,
         Qc=np.zeros((K_TABLE.size, 3, 0), complex), modes=["plunge", "pitch", "flap"],
-        rfa={"method": "minimum-state", "n_lags": 4}, q_max=100000.0, density=RHO,
+        rfa={"method": "minimum-state", "n_lags": 4, "exact_k": [0.25]}, q_max=100000.0, density=RHO,
     )
 
 
@@ -81,7 +86,7 @@ def ase(gain: float = ASE_GAIN, q_design: float = ASE_Q_DESIGN) -> Case:
         name="ASE typical section (flap actuator, pitch-rate feedback)", units="SI", b=KARPEL["b"], V=300.0,
         Ms=Ms3[:2, :2].copy(), Ks=Ks3[:2, :2].copy(), Bs=np.zeros((2, 2)), Mc=Ms3[:2, 2:].copy(),
         k=K_TABLE.copy(), Qs=Q3[:, :2, :2].copy(), Qc=Q3[:, :2, 2:].copy(), modes=["plunge", "pitch"],
-        rfa={"method": "minimum-state", "n_lags": 4}, surfaces=["flap"],
+        rfa={"method": "minimum-state", "n_lags": 4, "exact_k": [0.25]}, surfaces=["flap"],
         actuators=[Actuator("flap", **ASE_ACTUATOR)],
         sensors=[Sensor("pitch_rate", "rate", np.array([0.0, 1.0]))],
         G=np.array([[gain]]), q_design=q_design, q_max=150000.0,
@@ -92,7 +97,9 @@ def main(argv: list[str]) -> int:
     out = Path(argv[0]) if argv else HERE
     for name, make in (("hp1", hp1), ("karpel3", karpel3), ("ase", ase)):
         path = save_case(make(), out / f"{name}.yaml")
-        print(f"wrote {path}")
+        case = load_case(path)
+        fit = save_fit(case, fit_case(case))
+        print(f"wrote {path} and its RFA fit {fit.name}")
     return 0
 
 

@@ -1,0 +1,24 @@
+format: omase-case/1
+name: ASE typical section (flap actuator, pitch-rate feedback)
+units: SI
+reference: {semichord: 1.0, velocity: 300.0}
+structure:
+  npz: ase.npz
+  modes: [plunge, pitch]
+aerodynamics:
+  npz: ase.npz
+  rfa:
+    method: minimum-state
+    n_lags: 4
+    exact_k: [0.25]
+control:
+  surfaces: [flap]
+  actuators:
+  - {surface: flap, a: 300.0, omega: 400.0, zeta: 0.7}
+  sensors:
+  - name: pitch_rate
+    kind: rate
+    modal: [0.0, 1.0]
+  gains:
+  - [0.03]
+analysis: {q_design: 40000.0, q_max: 150000.0}

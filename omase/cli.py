@@ -1,0 +1,292 @@
+"""Command line: ``omase flutter | margins | sensitivities | fit | rootlocus`` (CONVENTIONS.md).
+
+Human output is an aligned table with units; ``--json`` prints exactly the contract. Exit status
+0 on success, 2 on bad input (one line naming the file and field), 1 on a numerical failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+from . import __version__
+from .errors import CaseError, ConvergenceError
+
+UNITS = {
+    "SI": {"q": "Pa", "V": "m/s", "rho": "kg/m^3"},
+    "in-lb-s": {"q": "psi", "V": "in/s", "rho": "lb-s^2/in^4"},
+}
+
+
+def _eprint(msg: str) -> None:
+    print(msg, file=sys.stderr)
+
+
+class _Progress:
+    """Eigen-solution counter on stderr, only when stderr is a terminal."""
+
+    def __init__(self, label: str):
+        self.label = label
+        self.on = sys.stderr.isatty()
+        self.shown = False
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.on and done % 5 == 0:
+            sys.stderr.write(f"\r{self.label}: {done} eigen-solutions ({total} sweep points)   ")
+            sys.stderr.flush()
+            self.shown = True
+
+    def close(self) -> None:
+        if self.shown:
+            sys.stderr.write("\r" + " " * 70 + "\r")
+            sys.stderr.flush()
+
+
+def _fmt(v, spec: str = ".6g") -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def _table(rows: list[tuple[str, str]]) -> str:
+    w = max(len(r[0]) for r in rows)
+    return "\n".join(f"  {k:<{w}}  {v}" for k, v in rows)
+
+
+def _load(path: str):
+    from .case import load_case
+
+    return load_case(path)
+
+
+def cmd_flutter(args) -> int:
+    from .analysis import flutter_of, model_of, require
+
+    case = _load(args.case)
+    q_max = require(case, args.q_max, "q_max", "--q-max")
+    if args.density is not None and not (args.density > 0 and math.isfinite(args.density)):
+        raise CaseError("--density", "", f"must be positive and finite, got {args.density}")
+    model = model_of(case, _eprint)
+    prog = _Progress("flutter sweep")
+    try:
+        res = flutter_of(model, q_max, args.density, progress=prog)
+    finally:
+        prog.close()
+    js = res.to_json()
+    if args.json:
+        print(json.dumps(js))
+        return 0
+    u = UNITS[case.units]
+    print(f"{case.name}: flutter, q in (0, {q_max:g}] {u['q']}"
+          + (f", matched point at density {args.density:g} {u['rho']}" if args.density else f", V = {res.V:g} {u['V']}"))
+    if res.q_f is None:
+        print("  no flutter below q_max")
+    rows = [("q_f", f"{_fmt(res.q_f)} {u['q']}" if res.q_f is not None else "none below q_max"),
+            ("omega_f", f"{_fmt(res.omega_f)} rad/s ({_fmt(res.omega_f / (2 * math.pi) if res.omega_f else None, '.4g')} Hz)"),
+            ("k_f", _fmt(res.k_f, ".4f")),
+            ("mode", _fmt(res.mode, "d") if res.mode is None else (model.modes[res.mode] if model.modes else str(res.mode))),
+            ("divergence_q", f"{_fmt(res.divergence_q)} {u['q']}" if res.divergence_q else "none below q_max")]
+    if args.density is not None:
+        rows.insert(0, ("V_f", f"{_fmt(res.V_f)} {u['V']}"))
+    if res.unstable_at_start:
+        rows.append(("note", "unstable already at the smallest q analysed (q -> 0)"))
+    print(_table(rows))
+    if res.crossings:
+        print("  crossings:")
+        print(f"    {'q [' + u['q'] + ']':>14}  {'omega [rad/s]':>14}  direction")
+        for c in res.crossings:
+            print(f"    {c.t:14.6g}  {c.omega:14.6g}  {c.direction}")
+    return 0
+
+
+def cmd_margins(args) -> int:
+    from .analysis import margins_of, model_of, require
+
+    case = _load(args.case)
+    q_d = require(case, args.q_design, "q_design", "--q-design")
+    if not case.actuators:
+        raise CaseError(case.file, "control", "missing: an open-loop case has no loops to take margins of")
+    model = model_of(case, _eprint)
+    res = margins_of(model, q_d)
+    if args.json:
+        print(json.dumps(res.to_json()))
+        return 0
+    u = UNITS[case.units]
+    print(f"{case.name}: stability margins at q_d = {q_d:g} {u['q']} (loop broken at one gain, others closed)")
+    if not res.stable:
+        print("  the nominal closed loop is UNSTABLE at q_d: margins are not defined")
+    hdr = f"  {'loop':<24} {'gain':>10} {'GM+ [dB]':>9} {'at rad/s':>9} {'GM- [dB]':>9} {'at rad/s':>9} " \
+          f"{'PM+ [deg]':>10} {'at rad/s':>9} {'PM- [deg]':>10} {'at rad/s':>9}"
+    print(hdr)
+    for lp in res.loops:
+        cells = []
+        for key, spec in (("gm_pos", ".3f"), ("gm_neg", ".3f"), ("pm_pos", ".2f"), ("pm_neg", ".2f")):
+            m = getattr(lp, key)
+            cells += [_fmt(m.value, spec), _fmt(m.omega, ".5g")]
+        print(f"  {lp.actuator + ' <- ' + lp.sensor:<24} {lp.gain:>10.4g} {cells[0]:>9} {cells[1]:>9} {cells[2]:>9} "
+              f"{cells[3]:>9} {cells[4]:>10} {cells[5]:>9} {cells[6]:>10} {cells[7]:>9}")
+    print("  '-': no crossing in the searched range (gain 0.01x..100x, phase +-180 deg)")
+    return 0
+
+
+def cmd_sensitivities(args) -> int:
+    from .analysis import model_of, require, sensitivities
+
+    case = _load(args.case)
+    q_max = require(case, args.q_max, "q_max", "--q-max")
+    q_d = args.q_design if args.q_design is not None else case.q_design
+    if q_d is not None:
+        q_d = require(case, q_d, "q_design", "--q-design")
+    model = model_of(case, _eprint)
+    out = sensitivities(model, q_max, q_d)
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    u = UNITS[case.units]
+    print(f"{case.name}: analytic sensitivities (Eq. 18-19, 31-39)")
+    print(f"  q_f = {_fmt(out['q_f'])} {u['q']}, omega_f = {_fmt(out['omega_f'])} rad/s"
+          + (f", margins at q_d = {q_d:g} {u['q']}" if q_d else ""))
+    outputs = list(out["d"])
+    if not outputs:
+        print("  no flutter below q_max and no margins: nothing to differentiate")
+        return 0
+    names = list(out["d"][outputs[0]])
+    w = max(len(n) for n in names)
+    print("  " + f"{'d(row)/d(column)':<{w}}" + "".join(f" {o:>16}" for o in outputs))
+    for n in names:
+        print("  " + f"{n:<{w}}" + "".join(f" {out['d'][o].get(n, float('nan')):>16.6g}" for o in outputs))
+    return 0
+
+
+def cmd_fit(args) -> int:
+    import numpy as np
+
+    from .plots import rfa_fit
+    from .rfa import fit_case, save_fit
+
+    case = _load(args.case)
+    rfa = fit_case(case)
+    path = save_fit(case, rfa)
+    Q = np.concatenate([case.Qs, case.Qc], axis=2)
+    names = (case.modes or [f"mode {i}" for i in range(case.n)]) + list(case.surfaces)
+    png = Path(args.png) if args.png else path.with_suffix(".png")
+    rfa_fit(case.k, Q, rfa, png, names)
+    if args.json:
+        print(json.dumps({
+            "method": rfa.method, "lags": rfa.lags.tolist(), "n_states": rfa.n_states,
+            "iterations": rfa.iterations, "weighted_error": float(rfa.history[-1]),
+            "error": rfa.error.tolist(), "fit": str(path), "png": str(png),
+        }))
+        return 0
+    print(f"{case.name}: {rfa.method} fit, lags {', '.join(f'{g:.4g}' for g in rfa.lags)} "
+          f"({rfa.n_states} aerodynamic states), {rfa.iterations} iterations")
+    print(f"  weighted error {rfa.history[0]:.4e} -> {rfa.history[-1]:.4e}; exact at k = 0"
+          + (f" and k = {', '.join(f'{x:g}' for x in rfa.exact_k)}" if rfa.exact_k.size else ""))
+    print("  error per term, max_k |Q~ - Q| / max_k |Q| (rows: modes, columns: modes then surfaces):")
+    w = max(len(nm) for nm in names)
+    print("  " + " " * w + "".join(f" {nm[:10]:>10}" for nm in names))
+    for i in range(case.n):
+        print("  " + f"{names[i]:<{w}}" + "".join(f" {rfa.error[i, j]:>10.3%}" for j in range(Q.shape[2])))
+    print(f"  stored: {path}\n  picture: {png}")
+    return 0
+
+
+def cmd_rootlocus(args) -> int:
+    from .analysis import model_of, require
+    from .plots import damping_frequency, root_locus
+    from .stability.flutter import flutter
+
+    case = _load(args.case)
+    q_max = require(case, args.q_max, "q_max", "--q-max")
+    model = model_of(case, _eprint)
+    prog = _Progress("root-locus sweep")
+    try:
+        res = flutter(model, q_max, n_q=args.n_q, progress=prog)
+    finally:
+        prog.close()
+    u = UNITS[case.units]
+    out = Path(args.output) if args.output else Path(case.directory) / f"{case.path.stem}-rootlocus.png"
+    root_locus(res, out, title=f"{case.name}: closed-loop root loci, q up to {q_max:g} {u['q']}", q_unit=u["q"],
+               max_omega=args.max_omega)
+    print(f"root loci: {out}")
+    if args.vg:
+        damping_frequency(res, args.vg, title=f"{case.name}: damping and frequency versus q", q_unit=u["q"])
+        print(f"damping/frequency: {args.vg}")
+    if res.q_f is not None:
+        print(f"flutter: q_f = {res.q_f:.6g} {u['q']}, omega_f = {res.omega_f:.6g} rad/s")
+    else:
+        print("no flutter below q_max")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="omase", description="Aeroservoelastic flutter, margins and sensitivities (Karpel).")
+    p.add_argument("--version", action="version", version=f"omase {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    f = sub.add_parser("flutter", help="flutter dynamic pressure, frequency and every crossing")
+    f.add_argument("case")
+    f.add_argument("--q-max", type=float)
+    f.add_argument("--density", type=float, help="matched point: airspeed V_f at which flutter occurs at this density")
+    f.add_argument("--json", action="store_true")
+    f.set_defaults(func=cmd_flutter)
+
+    m = sub.add_parser("margins", help="gain and phase margins of every nonzero gain at q_design")
+    m.add_argument("case")
+    m.add_argument("--q-design", type=float)
+    m.add_argument("--json", action="store_true")
+    m.set_defaults(func=cmd_margins)
+
+    s = sub.add_parser("sensitivities", help="analytic derivatives of q_f, omega_f and the margins")
+    s.add_argument("case")
+    s.add_argument("--q-max", type=float)
+    s.add_argument("--q-design", type=float)
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_sensitivities)
+
+    r = sub.add_parser("fit", help="fit and store the rational approximation; error table and picture")
+    r.add_argument("case")
+    r.add_argument("--png", help="picture of tabulated vs fitted terms (default: beside the stored fit)")
+    r.add_argument("--json", action="store_true")
+    r.set_defaults(func=cmd_fit)
+
+    rl = sub.add_parser("rootlocus", help="picture of the closed-loop root loci over q")
+    rl.add_argument("case")
+    rl.add_argument("--q-max", type=float)
+    rl.add_argument("-o", "--output", help="PNG file (default: <case>-rootlocus.png beside the case)")
+    rl.add_argument("--vg", help="also write damping and frequency versus q to this PNG")
+    rl.add_argument("--n-q", type=int, default=121, help="sweep points (refined adaptively)")
+    rl.add_argument("--max-omega", type=float, help="upper limit of the frequency axis [rad/s]")
+    rl.set_defaults(func=cmd_rootlocus)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``omase`` console script."""
+    from threadpoolctl import threadpool_limits
+
+    args = build_parser().parse_args(argv)
+    try:
+        # Small dense eigenproblems: one BLAS thread is fastest and repeatable (PEERS.md).
+        with threadpool_limits(limits=int(os.environ.get("OMASE_BLAS_THREADS", "1")), user_api="blas"):
+            return int(args.func(args) or 0)
+    except CaseError as exc:
+        _eprint(f"omase: error: {exc}")
+        return 2
+    except ConvergenceError as exc:
+        _eprint(f"omase: numerical failure: {exc}")
+        return 1
+    except KeyboardInterrupt:
+        _eprint("omase: interrupted")
+        return 130
+    except Exception as exc:  # a bug: one line unless asked for the traceback
+        if os.environ.get("OMASE_DEBUG"):
+            raise
+        _eprint(f"omase: internal error: {type(exc).__name__}: {exc} (set OMASE_DEBUG=1 for the traceback)")
+        return 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,118 @@
+"""Pictures an engineer reads: root loci over q, damping/frequency versus q, RFA fit quality."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .case import _write_atomic  # noqa: E402
+
+
+def _save(fig, path: str | os.PathLike) -> Path:
+    path = Path(path)
+    _write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=130, bbox_inches="tight"))
+    plt.close(fig)
+    return path
+
+
+def _oscillatory_branches(lam: np.ndarray) -> np.ndarray:
+    """Branches in the upper half-plane for most of the sweep (one of each conjugate pair)."""
+    scale = max(np.max(np.abs(lam)), 1e-300)
+    return np.flatnonzero(np.mean(lam.imag > 1e-6 * scale, axis=0) > 0.5)
+
+
+def root_locus(result, path: str | os.PathLike, title: str = "", q_unit: str = "Pa", max_omega: float | None = None) -> Path:
+    """Closed-loop root loci over q (the paper's Fig. 2), flutter point marked."""
+    sw = result.sweep
+    lam = sw.lam
+    fig, ax = plt.subplots(figsize=(7.5, 5.5))
+    branches = _oscillatory_branches(lam)
+    norm = plt.Normalize(sw.t[0], sw.t[-1])
+    cmap = plt.get_cmap("viridis")
+    for r in branches:
+        ax.plot(lam[:, r].real, lam[:, r].imag, color="0.75", lw=0.8, zorder=1)
+        sc = ax.scatter(lam[:, r].real, lam[:, r].imag, c=sw.t, cmap=cmap, norm=norm, s=8, zorder=2)
+        ax.annotate(f"{r}", (lam[0, r].real, lam[0, r].imag), fontsize=7, color="0.4")
+    if branches.size:
+        fig.colorbar(sc, ax=ax, label=f"q [{q_unit}]")
+    if result.critical is not None:
+        c = result.critical
+        ax.plot([0], [abs(c.lam.imag)], marker="*", ms=14, color="crimson", zorder=3,
+                label=f"flutter q_f = {result.q_f:.5g} {q_unit}, omega_f = {result.omega_f:.4g} rad/s")
+        ax.legend(loc="upper left", fontsize=8)
+    ax.axvline(0.0, color="k", lw=0.8)
+    if branches.size:
+        im = lam[:, branches]
+        top = max_omega or 1.15 * np.max(im.imag)
+        keep = im.imag <= top
+        lo = np.percentile(im.real[keep], 2) if keep.any() else -1.0
+        hi = max(np.max(im.real[keep]), 0.0) if keep.any() else 1.0
+        pad = 0.1 * (hi - lo + 1e-12)
+        ax.set_xlim(lo - pad, hi + pad)
+        ax.set_ylim(0, top)
+    ax.set_xlabel("Re(lambda) [1/s]")
+    ax.set_ylabel("Im(lambda) [rad/s]")
+    ax.set_title(title or "Closed-loop root loci over q")
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def damping_frequency(result, path: str | os.PathLike, title: str = "", q_unit: str = "Pa") -> Path:
+    """Damping ratio and frequency of every oscillatory root versus q (the V-g / V-f plot)."""
+    sw = result.sweep
+    lam = sw.lam
+    branches = _oscillatory_branches(lam)
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.5, 7), sharex=True)
+    for r in branches:
+        l = lam[:, r]
+        zeta = -l.real / np.abs(l)
+        a1.plot(sw.t, zeta, lw=1.2, label=f"root {r}")
+        a2.plot(sw.t, np.abs(l.imag), lw=1.2)
+    a1.axhline(0.0, color="k", lw=0.8)
+    if result.q_f is not None:
+        for a in (a1, a2):
+            a.axvline(result.q_f, color="crimson", ls="--", lw=1)
+    a1.set_ylabel("damping ratio -Re/|lambda|")
+    lo = np.nanpercentile(-lam[:, branches].real / np.abs(lam[:, branches]), 1) if branches.size else -0.1
+    a1.set_ylim(max(lo, -0.5), None)
+    a2.set_ylabel("frequency [rad/s]")
+    a2.set_xlabel(f"q [{q_unit}]")
+    a1.legend(fontsize=7, ncol=3)
+    a1.set_title(title or "Damping and frequency versus q")
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def rfa_fit(k: np.ndarray, Q: np.ndarray, rfa, path: str | os.PathLike, names: list[str] | None = None,
+            max_terms: int = 4) -> Path:
+    """Tabulated (markers) versus fitted (lines) real and imaginary parts of each term."""
+    n, m = Q.shape[1], Q.shape[2]
+    rows, cols = min(n, max_terms), min(m, max_terms)
+    kk = np.linspace(0.0, k[-1], 300)
+    Qf = rfa.evaluate(kk)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows), squeeze=False)
+    names = names or [str(i) for i in range(m)]
+    for i in range(rows):
+        for j in range(cols):
+            ax = axes[i, j]
+            ax.plot(k, Q[:, i, j].real, "o", ms=3, color="C0")
+            ax.plot(k, Q[:, i, j].imag, "s", ms=3, color="C1")
+            ax.plot(kk, Qf[:, i, j].real, "-", lw=1, color="C0", label="Re")
+            ax.plot(kk, Qf[:, i, j].imag, "-", lw=1, color="C1", label="Im")
+            ax.set_title(f"Q[{names[i] if i < len(names) else i}, {names[j]}]  err {rfa.error[i, j]:.2%}", fontsize=8)
+            ax.tick_params(labelsize=7)
+            ax.grid(alpha=0.3)
+            if i == rows - 1:
+                ax.set_xlabel("k", fontsize=8)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f"{rfa.method} fit, {rfa.lags.size} lags ({rfa.n_states} aerodynamic states): markers tabulated, lines fitted",
+                 fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path)

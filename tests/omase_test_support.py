@@ -1,0 +1,21 @@
+"""Constants and helpers shared by the tests (a uniquely named module, not a package)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CASES = ROOT / "cases" / "typical_section"
+SHARED = ROOT.parent / "shared"
+
+# BENCHMARKS.md section 1 (HP-1) and section 2 (Karpel's 3-DOF section), exact Theodorsen.
+HP1_SPEED_RATIO, HP1_FREQ_RATIO = 2.1839, 0.6490
+KARPEL_U_F, KARPEL_W_F = 301.67, 70.57
+
+
+def model_of_case(case):
+    """ASE model of a case with a fresh fit of its aerodynamics."""
+    from omase.rfa import fit_case
+    from omase.statespace import ASEModel
+
+    return ASEModel.from_case(case, fit_case(case))

@@ -1,0 +1,123 @@
+"""Flutter (Eq. 10, 16): benchmarks, exact frequency-domain agreement, tracking edge cases."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from omase.aero.theodorsen import section_gaf
+from omase.stability.eigen import EIG_COUNT, eig_lr
+from omase.stability.flutter import flutter, matched_flutter
+from omase.stability.frequency_domain import FDSystem, flutter_boundary
+
+from omase_test_support import HP1_FREQ_RATIO, HP1_SPEED_RATIO, KARPEL_U_F, KARPEL_W_F, model_of_case
+
+RHO = 1.225
+
+
+def test_hp1_matched_point_within_0p3_percent(generator):
+    """BENCHMARKS.md section 1: U_F/(b w_theta) = 2.1839, w_F/w_theta = 0.6490 (exact Theodorsen)."""
+    case = generator.hp1()
+    res = matched_flutter(model_of_case(case), RHO, case.q_max)
+    w_theta = 100.0
+    assert res.V_f / (case.b * w_theta) == pytest.approx(HP1_SPEED_RATIO, rel=3e-3)
+    assert res.omega_f / w_theta == pytest.approx(HP1_FREQ_RATIO, rel=3e-3)
+    assert res.q_f == pytest.approx(0.5 * RHO * res.V_f**2, rel=1e-9)
+
+
+def test_karpel_three_dof_matched_point_within_0p3_percent(generator):
+    """BENCHMARKS.md section 2: U_F = 301.67 m/s, w_F = 70.57 rad/s."""
+    case = generator.karpel3()
+    res = matched_flutter(model_of_case(case), RHO, case.q_max)
+    assert res.V_f == pytest.approx(KARPEL_U_F, rel=3e-3)
+    assert res.omega_f == pytest.approx(KARPEL_W_F, rel=3e-3)
+
+
+def test_frequency_domain_reference_reproduces_the_benchmark(generator):
+    """The reference solver itself: at V = U_F (matched), its fixed-V flutter q is rho U_F^2 / 2."""
+    case = generator.karpel3()
+    p = generator.KARPEL
+    sysfd = FDSystem(case.Ms, case.Ks, case.Bs, case.Mc, lambda k: section_gaf([k], p["b"], p["a"], p["c"])[0],
+                     case.b, KARPEL_U_F, [], [], [], np.zeros((0, 0)))
+    q, w = flutter_boundary(sysfd, 400.0, n_omega=800)[0]
+    assert q == pytest.approx(0.5 * RHO * KARPEL_U_F**2, rel=5e-4)
+    assert w == pytest.approx(KARPEL_W_F, rel=5e-4)
+
+
+def test_ase_closed_loop_flutter_matches_exact_frequency_domain(ase_model, ase_exact):
+    """Every crossing of the closed loop agrees with det Z(i omega, q) = 0 within 0.3 % in q."""
+    res = flutter(ase_model, 3e5)
+    exact = flutter_boundary(ase_exact, 1500.0, q_max=3e5)
+    assert len(res.crossings) == len(exact) >= 1
+    for c, (q, w) in zip(res.crossings, exact):
+        assert c.t == pytest.approx(q, rel=3e-3)
+        assert c.omega == pytest.approx(w, rel=3e-3)
+    assert res.q_f == pytest.approx(exact[0][0], rel=3e-3)
+    assert res.crossings[0].direction == "unstable"
+
+
+def test_newton_refinement_converges_tightly_in_few_eigen_solutions(ase_model):
+    res = flutter(ase_model, 3e5)
+    c = res.critical
+    assert c.n_eig <= 8
+    # At q_f a root sits on the imaginary axis to round-off: |Re| tiny against |lambda|.
+    lam, _, _ = eig_lr(*res.pencil.closed(res.q_f))
+    nearest = lam[np.argmin(np.abs(lam - c.lam))]
+    assert abs(nearest.real) < 1e-9 * abs(nearest)
+    # Newton with Eq. 16 converges quadratically: one more step changes q_f by ~ nothing.
+    assert abs(c.lam.real / c.dlam.real) < 1e-10 * res.q_f
+
+
+@pytest.mark.parametrize("n_q", [4, 7, 61])
+def test_hump_mode_between_sweep_points_is_caught(ase_model, ase_exact, n_q):
+    """With G = 0.04 the pitch root goes unstable and stable again (a hump): found even when the
+    grid has only a few points, and in agreement with the exact frequency-domain boundary."""
+    G = np.array([[0.04]])
+    res = flutter(ase_model, 3e5, G=G, n_q=n_q)
+    sysfd = FDSystem(**{**ase_exact.__dict__, "G": G})
+    exact = flutter_boundary(sysfd, 1500.0, q_max=3e5)
+    assert [c.direction for c in res.crossings] == ["unstable", "stable", "unstable"]
+    assert len(exact) == 3
+    for c, (q, _) in zip(res.crossings, exact):
+        assert c.t == pytest.approx(q, rel=3e-3)
+
+
+def test_divergence_reported_as_such(generator):
+    """HP-1 at fixed V: pitch divergence at q_D = K_alpha / (4 pi (a + 1/2) b^2) (steady Theodorsen
+    moment about the elastic axis), reported with omega = 0 and not as flutter."""
+    case = generator.hp1()
+    res = flutter(model_of_case(case), case.q_max)
+    a = -0.2
+    q_div = case.Ks[1, 1] / (4 * np.pi * (a + 0.5) * case.b**2)
+    assert res.divergence_q == pytest.approx(q_div, rel=1e-9)
+    div = [c for c in res.crossings if c.omega == 0.0]
+    assert len(div) == 1 and div[0].direction == "unstable"
+    assert res.q_f < res.divergence_q and res.omega_f > 0
+
+
+def test_rigid_body_mode_is_neutral_not_flutter(generator):
+    """HP-1 with free plunge: a root stays at the origin for every q; it must not be a crossing,
+    and the flutter point still matches the exact frequency-domain answer."""
+    case = generator.hp1()
+    case.Ks = case.Ks.copy()
+    case.Ks[0, 0] = 0.0
+    res = flutter(model_of_case(case), case.q_max)
+    assert res.sweep.neutral.sum() >= 1
+    sysfd = FDSystem(case.Ms, case.Ks, case.Bs, case.Mc, lambda k: section_gaf([k], case.b, -0.2)[0], case.b, case.V,
+                     [], [], [], np.zeros((0, 0)))
+    exact = flutter_boundary(sysfd, 300.0, n_omega=600, q_max=case.q_max)
+    assert res.q_f == pytest.approx(exact[0][0], rel=3e-3)
+    assert all(c.t > 0.01 * case.q_max for c in res.crossings)
+
+
+def test_no_flutter_below_q_max_is_an_answer(generator):
+    case = generator.hp1()
+    res = flutter(model_of_case(case), 20000.0)
+    js = res.to_json()
+    assert js["q_f"] is None and js["omega_f"] is None and js["k_f"] is None and js["crossings"] == []
+
+
+def test_eigen_solutions_counted(ase_model):
+    n0 = EIG_COUNT.n
+    flutter(ase_model, 3e5)
+    assert EIG_COUNT.n > n0
