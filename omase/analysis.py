@@ -6,7 +6,7 @@ result objects behind it, so scripts, the CLI and the OpenMDAO layer share one p
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from .case import Case
 from .errors import CaseError
@@ -35,8 +35,9 @@ def require(case: Case, value: float | None, field: str, flag: str) -> float:
     return float(value)
 
 
-def flutter_of(model: ASEModel, q_max: float, density: float | None = None,
-               progress: Callable[[int, int], None] | None = None) -> FlutterResult:
+def flutter_of(
+    model: ASEModel, q_max: float, density: float | None = None, progress: Callable[[int, int], None] | None = None
+) -> FlutterResult:
     """Flutter at the case's V, or the matched point at ``density``."""
     if density is not None:
         return matched_flutter(model, density, q_max)

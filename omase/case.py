@@ -127,7 +127,8 @@ def _check_keys(file: str, where: str, section: Any, schema: str) -> dict:
     unknown = [k for k in section if k not in allowed]
     if unknown:
         raise CaseError(
-            file, where or "(top level)",
+            file,
+            where or "(top level)",
             f"unknown key {unknown[0]!r} (allowed: {', '.join(allowed)})",
         )
     for key in _REQUIRED.get(schema, ()):
@@ -304,7 +305,9 @@ def load_case(path: str | os.PathLike) -> Case:
             w = f"control.actuators[{i}]"
             _check_keys(file, w, a, "control.actuators[]")
             if a["surface"] not in surfaces:
-                raise CaseError(file, f"{w}.surface", f"unknown surface {a['surface']!r} (surfaces: {', '.join(surfaces)})")
+                raise CaseError(
+                    file, f"{w}.surface", f"unknown surface {a['surface']!r} (surfaces: {', '.join(surfaces)})"
+                )
             actuators.append(
                 Actuator(
                     surface=a["surface"],
@@ -316,7 +319,9 @@ def load_case(path: str | os.PathLike) -> Case:
         driven = [a.surface for a in actuators]
         for s in surfaces:
             if driven.count(s) != 1:
-                raise CaseError(file, "control.actuators", f"surface {s!r} needs exactly one actuator, has {driven.count(s)}")
+                raise CaseError(
+                    file, "control.actuators", f"surface {s!r} needs exactly one actuator, has {driven.count(s)}"
+                )
         sens = ctl["sensors"]
         if not isinstance(sens, list) or not sens:
             raise CaseError(file, "control.sensors", "expected a non-empty list")
@@ -345,10 +350,29 @@ def load_case(path: str | os.PathLike) -> Case:
     density = _real(file, "analysis.density", an["density"], positive=True) if "density" in an else None
 
     return Case(
-        name=name, units=units, b=b, V=V, Ms=Ms, Ks=Ks, Bs=Bs, Mc=Mc, k=k, Qs=Qs, Qc=Qc,
-        modes=modes, rfa=copy.deepcopy(rfa), weights=weights, surfaces=list(surfaces),
-        actuators=actuators, sensors=sensors, G=G, q_design=q_design, q_max=q_max,
-        density=density, path=path, has_Bs=has_Bs,
+        name=name,
+        units=units,
+        b=b,
+        V=V,
+        Ms=Ms,
+        Ks=Ks,
+        Bs=Bs,
+        Mc=Mc,
+        k=k,
+        Qs=Qs,
+        Qc=Qc,
+        modes=modes,
+        rfa=copy.deepcopy(rfa),
+        weights=weights,
+        surfaces=list(surfaces),
+        actuators=actuators,
+        sensors=sensors,
+        G=G,
+        q_design=q_design,
+        q_max=q_max,
+        density=density,
+        path=path,
+        has_Bs=has_Bs,
     )
 
 
@@ -378,7 +402,9 @@ def _validate_rfa(file: str, rfa: dict) -> None:
         if isinstance(nl, bool) or not isinstance(nl, int) or nl < 1:
             raise CaseError(file, "aerodynamics.rfa.n_lags", f"expected a positive integer, got {nl!r}")
     if "weights" in rfa and rfa["weights"] not in ("normalised", "uniform", "user"):
-        raise CaseError(file, "aerodynamics.rfa.weights", f"expected normalised, uniform or user, got {rfa['weights']!r}")
+        raise CaseError(
+            file, "aerodynamics.rfa.weights", f"expected normalised, uniform or user, got {rfa['weights']!r}"
+        )
     if "exact_k" in rfa:
         _real_list(file, "aerodynamics.rfa.exact_k", rfa["exact_k"])
         if any(float(x) <= 0 for x in rfa["exact_k"]):
@@ -438,9 +464,7 @@ def case_to_dict(case: Case, npz_name: str) -> dict[str, Any]:
                 {"surface": a.surface, "a": float(a.a), "omega": float(a.omega), "zeta": float(a.zeta)}
                 for a in case.actuators
             ],
-            "sensors": [
-                {"name": s.name, "kind": s.kind, "modal": [float(v) for v in s.modal]} for s in case.sensors
-            ],
+            "sensors": [{"name": s.name, "kind": s.kind, "modal": [float(v) for v in s.modal]} for s in case.sensors],
             "gains": [[float(v) for v in row] for row in case.G],
         }
     an = {}

@@ -1,4 +1,4 @@
-"""Command line: ``omase flutter | margins | sensitivities | fit | rootlocus`` (CONVENTIONS.md).
+"""Command line: ``omase analyse | flutter | margins | sensitivities | fit | rootlocus`` (CONVENTIONS.md).
 
 Human output is an aligned table with units; ``--json`` prints exactly the contract. Exit status
 0 on success, 2 on bad input (one line naming the file and field), 1 on a numerical failure.
@@ -79,15 +79,25 @@ def cmd_flutter(args) -> int:
         print(json.dumps(js))
         return 0
     u = UNITS[case.units]
-    print(f"{case.name}: flutter, q in (0, {q_max:g}] {u['q']}"
-          + (f", matched point at density {args.density:g} {u['rho']}" if args.density else f", V = {res.V:g} {u['V']}"))
+    print(
+        f"{case.name}: flutter, q in (0, {q_max:g}] {u['q']}"
+        + (f", matched point at density {args.density:g} {u['rho']}" if args.density else f", V = {res.V:g} {u['V']}")
+    )
     if res.q_f is None:
         print("  no flutter below q_max")
-    rows = [("q_f", f"{_fmt(res.q_f)} {u['q']}" if res.q_f is not None else "none below q_max"),
-            ("omega_f", f"{_fmt(res.omega_f)} rad/s ({_fmt(res.omega_f / (2 * math.pi) if res.omega_f else None, '.4g')} Hz)"),
-            ("k_f", _fmt(res.k_f, ".4f")),
-            ("mode", _fmt(res.mode, "d") if res.mode is None else (model.modes[res.mode] if model.modes else str(res.mode))),
-            ("divergence_q", f"{_fmt(res.divergence_q)} {u['q']}" if res.divergence_q else "none below q_max")]
+    rows = [
+        ("q_f", f"{_fmt(res.q_f)} {u['q']}" if res.q_f is not None else "none below q_max"),
+        (
+            "omega_f",
+            f"{_fmt(res.omega_f)} rad/s ({_fmt(res.omega_f / (2 * math.pi) if res.omega_f else None, '.4g')} Hz)",
+        ),
+        ("k_f", _fmt(res.k_f, ".4f")),
+        (
+            "mode",
+            _fmt(res.mode, "d") if res.mode is None else (model.modes[res.mode] if model.modes else str(res.mode)),
+        ),
+        ("divergence_q", f"{_fmt(res.divergence_q)} {u['q']}" if res.divergence_q else "none below q_max"),
+    ]
     if args.density is not None:
         rows.insert(0, ("V_f", f"{_fmt(res.V_f)} {u['V']}"))
     if res.unstable_at_start:
@@ -117,16 +127,20 @@ def cmd_margins(args) -> int:
     print(f"{case.name}: stability margins at q_d = {q_d:g} {u['q']} (loop broken at one gain, others closed)")
     if not res.stable:
         print("  the nominal closed loop is UNSTABLE at q_d: margins are not defined")
-    hdr = f"  {'loop':<24} {'gain':>10} {'GM+ [dB]':>9} {'at rad/s':>9} {'GM- [dB]':>9} {'at rad/s':>9} " \
-          f"{'PM+ [deg]':>10} {'at rad/s':>9} {'PM- [deg]':>10} {'at rad/s':>9}"
+    hdr = (
+        f"  {'loop':<24} {'gain':>10} {'GM+ [dB]':>9} {'at rad/s':>9} {'GM- [dB]':>9} {'at rad/s':>9} "
+        f"{'PM+ [deg]':>10} {'at rad/s':>9} {'PM- [deg]':>10} {'at rad/s':>9}"
+    )
     print(hdr)
     for lp in res.loops:
         cells = []
         for key, spec in (("gm_pos", ".3f"), ("gm_neg", ".3f"), ("pm_pos", ".2f"), ("pm_neg", ".2f")):
             m = getattr(lp, key)
             cells += [_fmt(m.value, spec), _fmt(m.omega, ".5g")]
-        print(f"  {lp.actuator + ' <- ' + lp.sensor:<24} {lp.gain:>10.4g} {cells[0]:>9} {cells[1]:>9} {cells[2]:>9} "
-              f"{cells[3]:>9} {cells[4]:>10} {cells[5]:>9} {cells[6]:>10} {cells[7]:>9}")
+        print(
+            f"  {lp.actuator + ' <- ' + lp.sensor:<24} {lp.gain:>10.4g} {cells[0]:>9} {cells[1]:>9} {cells[2]:>9} "
+            f"{cells[3]:>9} {cells[4]:>10} {cells[5]:>9} {cells[6]:>10} {cells[7]:>9}"
+        )
     print("  '-': no crossing in the searched range (gain 0.01x..100x, phase +-180 deg)")
     return 0
 
@@ -146,8 +160,10 @@ def cmd_sensitivities(args) -> int:
         return 0
     u = UNITS[case.units]
     print(f"{case.name}: analytic sensitivities (Eq. 18-19, 31-39)")
-    print(f"  q_f = {_fmt(out['q_f'])} {u['q']}, omega_f = {_fmt(out['omega_f'])} rad/s"
-          + (f", margins at q_d = {q_d:g} {u['q']}" if q_d else ""))
+    print(
+        f"  q_f = {_fmt(out['q_f'])} {u['q']}, omega_f = {_fmt(out['omega_f'])} rad/s"
+        + (f", margins at q_d = {q_d:g} {u['q']}" if q_d else "")
+    )
     outputs = list(out["d"])
     if not outputs:
         print("  no flutter below q_max and no margins: nothing to differentiate")
@@ -174,16 +190,29 @@ def cmd_fit(args) -> int:
     png = Path(args.png) if args.png else path.with_suffix(".png")
     rfa_fit(case.k, Q, rfa, png, names)
     if args.json:
-        print(json.dumps({
-            "method": rfa.method, "lags": rfa.lags.tolist(), "n_states": rfa.n_states,
-            "iterations": rfa.iterations, "weighted_error": float(rfa.history[-1]),
-            "error": rfa.error.tolist(), "fit": str(path), "png": str(png),
-        }))
+        print(
+            json.dumps(
+                {
+                    "method": rfa.method,
+                    "lags": rfa.lags.tolist(),
+                    "n_states": rfa.n_states,
+                    "iterations": rfa.iterations,
+                    "weighted_error": float(rfa.history[-1]),
+                    "error": rfa.error.tolist(),
+                    "fit": str(path),
+                    "png": str(png),
+                }
+            )
+        )
         return 0
-    print(f"{case.name}: {rfa.method} fit, lags {', '.join(f'{g:.4g}' for g in rfa.lags)} "
-          f"({rfa.n_states} aerodynamic states), {rfa.iterations} iterations")
-    print(f"  weighted error {rfa.history[0]:.4e} -> {rfa.history[-1]:.4e}; exact at k = 0"
-          + (f" and k = {', '.join(f'{x:g}' for x in rfa.exact_k)}" if rfa.exact_k.size else ""))
+    print(
+        f"{case.name}: {rfa.method} fit, lags {', '.join(f'{g:.4g}' for g in rfa.lags)} "
+        f"({rfa.n_states} aerodynamic states), {rfa.iterations} iterations"
+    )
+    print(
+        f"  weighted error {rfa.history[0]:.4e} -> {rfa.history[-1]:.4e}; exact at k = 0"
+        + (f" and k = {', '.join(f'{x:g}' for x in rfa.exact_k)}" if rfa.exact_k.size else "")
+    )
     print("  error per term, max_k |Q~ - Q| / max_k |Q| (rows: modes, columns: modes then surfaces):")
     w = max(len(nm) for nm in names)
     print("  " + " " * w + "".join(f" {nm[:10]:>10}" for nm in names))
@@ -208,8 +237,13 @@ def cmd_rootlocus(args) -> int:
         prog.close()
     u = UNITS[case.units]
     out = Path(args.output) if args.output else Path(case.directory) / f"{case.path.stem}-rootlocus.png"
-    root_locus(res, out, title=f"{case.name}: closed-loop root loci, q up to {q_max:g} {u['q']}", q_unit=u["q"],
-               max_omega=args.max_omega)
+    root_locus(
+        res,
+        out,
+        title=f"{case.name}: closed-loop root loci, q up to {q_max:g} {u['q']}",
+        q_unit=u["q"],
+        max_omega=args.max_omega,
+    )
     print(f"root loci: {out}")
     if args.vg:
         damping_frequency(res, args.vg, title=f"{case.name}: damping and frequency versus q", q_unit=u["q"])
@@ -221,10 +255,131 @@ def cmd_rootlocus(args) -> int:
     return 0
 
 
+REQUIREMENTS = {"FM": 0.44, "GM": 6.0, "PM": 60.0}  # paper / BENCHMARKS.md section 6
+
+
+def cmd_analyse(args) -> int:
+    """Clearance summary: flutter and flutter margin, gain and phase margins against requirements."""
+    from .analysis import margins_of, model_of, require
+    from .case import write_atomic_text
+    from .plots import damping_frequency, root_locus
+    from .stability.flutter import flutter
+
+    case = _load(args.case)
+    q_max = require(case, args.q_max, "q_max", "--q-max")
+    q_d = case.q_design if args.q_design is None else args.q_design
+    if q_d is not None:
+        q_d = require(case, q_d, "q_design", "--q-design")
+    model = model_of(case, _eprint)
+    u = UNITS[case.units]
+    prog = _Progress("flutter sweep")
+    try:
+        fr = flutter(model, q_max, n_q=121, progress=prog)
+    finally:
+        prog.close()
+    lines = [
+        f"# {case.name}",
+        "",
+        f"Case `{case.path.name}`: {case.n} structural modes, {case.nc} control surface{'s' if case.nc != 1 else ''}, "
+        f"{model.rfa.n_states} aerodynamic states ({model.rfa.method}), {fr.pencil.N} states in all; "
+        f"V = {case.V:g} {u['V']}, q swept to {q_max:g} {u['q']}.",
+        "",
+    ]
+    rows = [
+        ("q_f", f"{_fmt(fr.q_f)} {u['q']}" if fr.q_f is not None else f"none below {q_max:g} {u['q']}"),
+        ("omega_f", f"{_fmt(fr.omega_f)} rad/s"),
+        ("k_f", _fmt(fr.k_f, ".4f")),
+        ("divergence_q", f"{_fmt(fr.divergence_q)} {u['q']}" if fr.divergence_q else "none below q_max"),
+    ]
+    verdicts = []
+    if q_d is not None:
+        fm = None if fr.q_f is None else (fr.q_f - q_d) / q_d  # Eq. 10
+        ok = fm is None or fm >= REQUIREMENTS["FM"]
+        verdicts.append(ok)
+        rows.append(
+            (
+                "flutter margin FM",
+                (f"> {(q_max - q_d) / q_d:.3f}" if fm is None else f"{fm:.3f}")
+                + f" at q_d = {q_d:g} {u['q']} (required >= {REQUIREMENTS['FM']}: {'ok' if ok else 'VIOLATED'})",
+            )
+        )
+    print(f"{case.name}")
+    print(_table(rows))
+    lines += ["| quantity | value |", "|---|---|"] + [f"| {k} | {v} |" for k, v in rows] + [""]
+    if q_d is not None and case.actuators:
+        mr = margins_of(model, q_d)
+        req = f"required |GM| >= {REQUIREMENTS['GM']:g} dB, |PM| >= {REQUIREMENTS['PM']:g} deg"
+        print(f"  margins at q_d = {q_d:g} {u['q']} ({req}):")
+        if not mr.stable:
+            print("    the nominal closed loop is UNSTABLE at q_d: margins are not defined")
+            verdicts.append(False)
+        lines += [
+            f"Margins at q_d = {q_d:g} {u['q']} (loop broken at one gain, the others closed):",
+            "",
+            "| loop | gain | GM+ [dB] | GM- [dB] | PM+ [deg] | PM- [deg] |",
+            "|---|---|---|---|---|---|",
+        ]
+        for lp in mr.loops:
+            cells = []
+            for key, req in (("gm_pos", "GM"), ("gm_neg", "GM"), ("pm_pos", "PM"), ("pm_neg", "PM")):
+                m = getattr(lp, key)
+                ok = m.value is None or abs(m.value) >= REQUIREMENTS[req]
+                verdicts.append(ok)
+                cells.append(
+                    "none" if m.value is None else f"{m.value:.2f} at {m.omega:.4g} rad/s" + ("" if ok else " (low)")
+                )
+            print(
+                f"    {lp.actuator} <- {lp.sensor} (G = {lp.gain:g}): "
+                f"GM+ {cells[0]}, GM- {cells[1]}, PM+ {cells[2]}, PM- {cells[3]}"
+            )
+            lines.append(f"| {lp.actuator} <- {lp.sensor} | {lp.gain:g} | " + " | ".join(cells) + " |")
+        lines.append("")
+    verdict = "meets" if all(verdicts) else "does NOT meet"
+    if verdicts:
+        print(f"  the case {verdict} the margin requirements (FM >= 0.44, |GM| >= 6 dB, |PM| >= 60 deg)")
+        lines += [f"The case {verdict} the margin requirements FM >= 0.44, |GM| >= 6 dB, |PM| >= 60 deg.", ""]
+    if args.report:
+        out = Path(args.report)
+        stem = case.path.stem
+        root_locus(
+            fr,
+            out / f"{stem}-rootlocus.png",
+            title=f"{case.name}: root loci over q",
+            q_unit=u["q"],
+            max_omega=args.max_omega,
+        )
+        damping_frequency(
+            fr, out / f"{stem}-damping.png", title=f"{case.name}: damping and frequency versus q", q_unit=u["q"]
+        )
+        lines += [
+            f"![root loci]({stem}-rootlocus.png)",
+            "",
+            f"![damping and frequency versus q]({stem}-damping.png)",
+            "",
+            f"Written by `omase analyse {args.case} --report {args.report}`.",
+            "",
+        ]
+        write_atomic_text(out / f"{stem}.md", "\n".join(lines))
+        print(f"  report: {out / (stem + '.md')}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="omase", description="Aeroservoelastic flutter, margins and sensitivities (Karpel).")
+    p = argparse.ArgumentParser(
+        prog="omase", description="Aeroservoelastic flutter, margins and sensitivities (Karpel)."
+    )
     p.add_argument("--version", action="version", version=f"omase {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
+
+    an = sub.add_parser(
+        "analyse", aliases=["analyze"], help="clearance summary: flutter, flutter margin, gain and phase margins"
+    )
+    an.add_argument("case")
+    an.add_argument("--q-max", type=float)
+    an.add_argument("--q-design", type=float)
+    an.add_argument("--report", help="folder for a markdown summary, root loci and damping/frequency pictures")
+    an.add_argument("--max-omega", type=float, help="upper limit of the root-locus frequency axis [rad/s]")
+    an.set_defaults(func=cmd_analyse)
 
     f = sub.add_parser("flutter", help="flutter dynamic pressure, frequency and every crossing")
     f.add_argument("case")

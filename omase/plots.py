@@ -27,7 +27,9 @@ def _oscillatory_branches(lam: np.ndarray) -> np.ndarray:
     return np.flatnonzero(np.mean(lam.imag > 1e-6 * scale, axis=0) > 0.5)
 
 
-def root_locus(result, path: str | os.PathLike, title: str = "", q_unit: str = "Pa", max_omega: float | None = None) -> Path:
+def root_locus(
+    result, path: str | os.PathLike, title: str = "", q_unit: str = "Pa", max_omega: float | None = None
+) -> Path:
     """Closed-loop root loci over q (the paper's Fig. 2), flutter point marked."""
     sw = result.sweep
     lam = sw.lam
@@ -43,8 +45,15 @@ def root_locus(result, path: str | os.PathLike, title: str = "", q_unit: str = "
         fig.colorbar(sc, ax=ax, label=f"q [{q_unit}]")
     if result.critical is not None:
         c = result.critical
-        ax.plot([0], [abs(c.lam.imag)], marker="*", ms=14, color="crimson", zorder=3,
-                label=f"flutter q_f = {result.q_f:.5g} {q_unit}, omega_f = {result.omega_f:.4g} rad/s")
+        ax.plot(
+            [0],
+            [abs(c.lam.imag)],
+            marker="*",
+            ms=14,
+            color="crimson",
+            zorder=3,
+            label=f"flutter q_f = {result.q_f:.5g} {q_unit}, omega_f = {result.omega_f:.4g} rad/s",
+        )
         ax.legend(loc="upper left", fontsize=8)
     ax.axvline(0.0, color="k", lw=0.8)
     if branches.size:
@@ -90,8 +99,9 @@ def damping_frequency(result, path: str | os.PathLike, title: str = "", q_unit: 
     return _save(fig, path)
 
 
-def rfa_fit(k: np.ndarray, Q: np.ndarray, rfa, path: str | os.PathLike, names: list[str] | None = None,
-            max_terms: int = 4) -> Path:
+def rfa_fit(
+    k: np.ndarray, Q: np.ndarray, rfa, path: str | os.PathLike, names: list[str] | None = None, max_terms: int = 4
+) -> Path:
     """Tabulated (markers) versus fitted (lines) real and imaginary parts of each term."""
     n, m = Q.shape[1], Q.shape[2]
     rows, cols = min(n, max_terms), min(m, max_terms)
@@ -112,7 +122,9 @@ def rfa_fit(k: np.ndarray, Q: np.ndarray, rfa, path: str | os.PathLike, names: l
             if i == rows - 1:
                 ax.set_xlabel("k", fontsize=8)
     axes[0, 0].legend(fontsize=7)
-    fig.suptitle(f"{rfa.method} fit, {rfa.lags.size} lags ({rfa.n_states} aerodynamic states): markers tabulated, lines fitted",
-                 fontsize=9)
+    fig.suptitle(
+        f"{rfa.method} fit, {rfa.lags.size} lags ({rfa.n_states} aerodynamic states): markers tabulated, lines fitted",
+        fontsize=9,
+    )
     fig.tight_layout()
     return _save(fig, path)

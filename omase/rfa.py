@@ -79,19 +79,39 @@ class RFA:
     def to_arrays(self) -> dict[str, np.ndarray]:
         """Arrays for an NPZ file (see :func:`rfa_from_arrays`)."""
         return {
-            "method": np.array(self.method), "lags": self.lags, "A0": self.A0, "A1": self.A1,
-            "A2": self.A2, "D": self.D, "E": self.E, "R": self.R, "n": np.array(self.n),
-            "error": self.error, "history": self.history, "iterations": np.array(self.iterations),
-            "source_hash": np.array(self.source_hash), "exact_k": self.exact_k,
+            "method": np.array(self.method),
+            "lags": self.lags,
+            "A0": self.A0,
+            "A1": self.A1,
+            "A2": self.A2,
+            "D": self.D,
+            "E": self.E,
+            "R": self.R,
+            "n": np.array(self.n),
+            "error": self.error,
+            "history": self.history,
+            "iterations": np.array(self.iterations),
+            "source_hash": np.array(self.source_hash),
+            "exact_k": self.exact_k,
         }
 
 
 def rfa_from_arrays(data: dict[str, np.ndarray]) -> RFA:
     """Inverse of :meth:`RFA.to_arrays`."""
     return RFA(
-        method=str(data["method"]), lags=np.asarray(data["lags"], float), A0=data["A0"], A1=data["A1"],
-        A2=data["A2"], D=data["D"], E=data["E"], R=data["R"], n=int(data["n"]), error=data["error"],
-        history=data["history"], iterations=int(data["iterations"]), source_hash=str(data["source_hash"]),
+        method=str(data["method"]),
+        lags=np.asarray(data["lags"], float),
+        A0=data["A0"],
+        A1=data["A1"],
+        A2=data["A2"],
+        D=data["D"],
+        E=data["E"],
+        R=data["R"],
+        n=int(data["n"]),
+        error=data["error"],
+        history=data["history"],
+        iterations=int(data["iterations"]),
+        source_hash=str(data["source_hash"]),
         exact_k=np.asarray(data["exact_k"], float),
     )
 
@@ -239,7 +259,7 @@ def fit_minimum_state(
         roger = fit_roger(k, Q, n, lags, W, ex if ex.size else None, Q_exact)
         D = np.zeros((nr, L))
         for r in range(L):
-            Lr = roger.E[r * nr:(r + 1) * nr]
+            Lr = roger.E[r * nr : (r + 1) * nr]
             u, sv, _ = np.linalg.svd(Lr)
             D[:, r] = u[:, 0] * np.sqrt(sv[0]) if sv[0] > 0 else 1.0
     else:
@@ -277,7 +297,7 @@ def fit_minimum_state(
                 C = _ri(cbase)
                 d = _ri(dQc[:, :, j].reshape(-1))
             u = _lstsq_eq(A, b, C, d)
-            A1[:, j], A2[:, j], E[:, j] = u[:nr], u[nr:2 * nr], u[2 * nr:]
+            A1[:, j], A2[:, j], E[:, j] = u[:nr], u[nr : 2 * nr], u[2 * nr :]
         return A1, A2, E
 
     def d_step(E):
@@ -311,7 +331,7 @@ def fit_minimum_state(
                 C = _ri(cbase)
                 d = _ri(dQc[:, i, :].reshape(-1))
             u = _lstsq_eq(A, b, C, d)
-            A1[i], A2[i], D[i] = u[:m], u[m:2 * m], u[2 * m:]
+            A1[i], A2[i], D[i] = u[:m], u[m : 2 * m], u[2 * m :]
         return A1, A2, D
 
     def current(A1, A2, D, E):
@@ -320,8 +340,7 @@ def fit_minimum_state(
     history = []
     A1, A2, E = e_step(D)
     history.append(weighted_error(Q, current(A1, A2, D, E).evaluate(k), W))
-    it = 0
-    for it in range(1, max_iter + 1):
+    for _ in range(max_iter):
         A1, A2, D = d_step(E)
         # Balance D and E (the product is unchanged) so neither drifts to huge or tiny values.
         scale = np.maximum(np.max(np.abs(D), axis=0), 1e-300)
@@ -332,7 +351,7 @@ def fit_minimum_state(
         if prev - now <= tol * max(prev, 1e-300):
             break
     rfa = current(A1, A2, D, E)
-    rfa.iterations = it
+    rfa.iterations = len(history) - 1
     rfa.history = np.array(history)
     rfa.error = term_errors(Q, rfa.evaluate(k))
     return rfa
@@ -381,8 +400,9 @@ def fit_case(case) -> RFA:
     if st["method"] == "roger":
         rfa = fit_roger(case.k, Q, case.n, lags, W, ex if ex.size else None, Q_exact)
     else:
-        rfa = fit_minimum_state(case.k, Q, case.n, lags, W, ex if ex.size else None, Q_exact,
-                                max_iter=st["max_iter"], tol=st["tol"])
+        rfa = fit_minimum_state(
+            case.k, Q, case.n, lags, W, ex if ex.size else None, Q_exact, max_iter=st["max_iter"], tol=st["tol"]
+        )
     rfa.source_hash = source_hash(case.k, Q, case.n, st, W)
     return rfa
 
@@ -425,12 +445,17 @@ def load_or_fit(case, warn=None) -> RFA:
         Q = np.concatenate([case.Qs, case.Qc], axis=2)
         W = _case_weights(case, st, Q)
         if rfa.source_hash != source_hash(case.k, Q, case.n, st, W):
-            raise CaseError(str(path), "source_hash",
-                            "stored RFA fit does not match the case's Q(ik) tables or aerodynamics.rfa "
-                            "settings; rerun `omase fit` to refit")
+            raise CaseError(
+                str(path),
+                "source_hash",
+                "stored RFA fit does not match the case's Q(ik) tables or aerodynamics.rfa "
+                "settings; rerun `omase fit` to refit",
+            )
         return rfa
     rfa = fit_case(case)
     if warn is not None:
-        warn(f"{case.file}: no stored RFA fit ({path.name}); fitted in memory "
-             f"({rfa.method}, {rfa.lags.size} lags). Run `omase fit` to store it.")
+        warn(
+            f"{case.file}: no stored RFA fit ({path.name}); fitted in memory "
+            f"({rfa.method}, {rfa.lags.size} lags). Run `omase fit` to store it."
+        )
     return rfa

@@ -52,10 +52,19 @@ class ASEModel:
     def from_case(cls, case: Case, rfa: RFA) -> ASEModel:
         """Model of a case with a given fit of its aerodynamics."""
         return cls(
-            Ms=case.Ms, Ks=case.Ks, Bs=case.Bs, Mc=case.Mc, rfa=rfa, b=case.b, V=case.V,
-            actuators=list(case.actuators), sensors=list(case.sensors), G=np.array(case.G, float),
+            Ms=case.Ms,
+            Ks=case.Ks,
+            Bs=case.Bs,
+            Mc=case.Mc,
+            rfa=rfa,
+            b=case.b,
+            V=case.V,
+            actuators=list(case.actuators),
+            sensors=list(case.sensors),
+            G=np.array(case.G, float),
             surface_of=[case.surfaces.index(a.surface) for a in case.actuators],
-            surfaces=list(case.surfaces), modes=case.modes,
+            surfaces=list(case.surfaces),
+            modes=case.modes,
         )
 
     @property
@@ -178,7 +187,7 @@ def assemble(model: ASEModel) -> Pencil:
         F0[d0, d1] = 1.0
         F0[d1, d2] = 1.0
         row, g = actuator_coefficients(act.a, act.omega, act.zeta)
-        F0[d2, d0:d0 + 3] = row
+        F0[d2, d0 : d0 + 3] = row
         B[d2, i] = g
     Cv = np.zeros((ns, N))
     Ca = np.zeros((ns, N))

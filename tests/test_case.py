@@ -7,11 +7,10 @@ import shutil
 import numpy as np
 import pytest
 import yaml
+from omase_test_support import CASES
 
 from omase.case import load_case, save_case
 from omase.cli import main
-
-from omase_test_support import CASES
 
 
 def _copy_case(tmp_path, name="ase"):
@@ -56,7 +55,11 @@ YAML_ERRORS = [
     ("complex gain string", lambda d: d["control"].update(gains=[["1+2j"]]), "control.gains"),
     ("sensor length", lambda d: d["control"]["sensors"][0].update(modal=[1.0]), "control.sensors[0].modal"),
     ("sensor kind", lambda d: d["control"]["sensors"][0].update(kind="strain"), "control.sensors[0].kind"),
-    ("unknown surface", lambda d: d["control"]["actuators"][0].update(surface="rudder"), "control.actuators[0].surface"),
+    (
+        "unknown surface",
+        lambda d: d["control"]["actuators"][0].update(surface="rudder"),
+        "control.actuators[0].surface",
+    ),
     ("missing npz", lambda d: d["structure"].update(npz="nope.npz"), "structure.npz"),
     ("bad rfa method", lambda d: d["aerodynamics"]["rfa"].update(method="pade"), "aerodynamics.rfa.method"),
     ("negative lag", lambda d: d["aerodynamics"]["rfa"].update(lags=[0.1, -0.2]), "aerodynamics.rfa.lags"),

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from omase_test_support import HP1_FREQ_RATIO, HP1_SPEED_RATIO, KARPEL_U_F, KARPEL_W_F, model_of_case
 
 from omase.aero.theodorsen import section_gaf
 from omase.stability.eigen import EIG_COUNT, eig_lr
 from omase.stability.flutter import flutter, matched_flutter
 from omase.stability.frequency_domain import FDSystem, flutter_boundary
-
-from omase_test_support import HP1_FREQ_RATIO, HP1_SPEED_RATIO, KARPEL_U_F, KARPEL_W_F, model_of_case
 
 RHO = 1.225
 
@@ -37,8 +36,19 @@ def test_frequency_domain_reference_reproduces_the_benchmark(generator):
     """The reference solver itself: at V = U_F (matched), its fixed-V flutter q is rho U_F^2 / 2."""
     case = generator.karpel3()
     p = generator.KARPEL
-    sysfd = FDSystem(case.Ms, case.Ks, case.Bs, case.Mc, lambda k: section_gaf([k], p["b"], p["a"], p["c"])[0],
-                     case.b, KARPEL_U_F, [], [], [], np.zeros((0, 0)))
+    sysfd = FDSystem(
+        case.Ms,
+        case.Ks,
+        case.Bs,
+        case.Mc,
+        lambda k: section_gaf([k], p["b"], p["a"], p["c"])[0],
+        case.b,
+        KARPEL_U_F,
+        [],
+        [],
+        [],
+        np.zeros((0, 0)),
+    )
     q, w = flutter_boundary(sysfd, 400.0, n_omega=800)[0]
     assert q == pytest.approx(0.5 * RHO * KARPEL_U_F**2, rel=5e-4)
     assert w == pytest.approx(KARPEL_W_F, rel=5e-4)
@@ -103,8 +113,19 @@ def test_rigid_body_mode_is_neutral_not_flutter(generator):
     case.Ks[0, 0] = 0.0
     res = flutter(model_of_case(case), case.q_max)
     assert res.sweep.neutral.sum() >= 1
-    sysfd = FDSystem(case.Ms, case.Ks, case.Bs, case.Mc, lambda k: section_gaf([k], case.b, -0.2)[0], case.b, case.V,
-                     [], [], [], np.zeros((0, 0)))
+    sysfd = FDSystem(
+        case.Ms,
+        case.Ks,
+        case.Bs,
+        case.Mc,
+        lambda k: section_gaf([k], case.b, -0.2)[0],
+        case.b,
+        case.V,
+        [],
+        [],
+        [],
+        np.zeros((0, 0)),
+    )
     exact = flutter_boundary(sysfd, 300.0, n_omega=600, q_max=case.q_max)
     assert res.q_f == pytest.approx(exact[0][0], rel=3e-3)
     assert all(c.t > 0.01 * case.q_max for c in res.crossings)

@@ -6,6 +6,7 @@ import shutil
 
 import numpy as np
 import pytest
+from omase_test_support import CASES
 
 from omase.case import load_case
 from omase.errors import CaseError
@@ -20,8 +21,6 @@ from omase.rfa import (
     weighted_error,
 )
 
-from omase_test_support import CASES
-
 K = np.array([0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.7, 0.9, 1.2, 1.6, 2.0])
 
 
@@ -29,7 +28,11 @@ def synthetic_gaf(n=3, m=4, lags=(0.05, 0.13, 0.3, 0.55, 0.9, 1.4), seed=1):
     """A rational Q(ik) with full-rank lag matrices (not representable with fewer lag states)."""
     rng = np.random.default_rng(seed)
     s = 1j * K
-    Q = rng.normal(size=(n, m)) + s[:, None, None] * rng.normal(size=(n, m)) + (s * s)[:, None, None] * 0.1 * rng.normal(size=(n, m))
+    Q = (
+        rng.normal(size=(n, m))
+        + s[:, None, None] * rng.normal(size=(n, m))
+        + (s * s)[:, None, None] * 0.1 * rng.normal(size=(n, m))
+    )
     for p in lags:
         Q = Q + (s / (s + p))[:, None, None] * rng.normal(size=(n, m))
     return Q
@@ -51,10 +54,12 @@ def test_minimum_state_with_nL_lags_equals_roger_with_nL_times_n_states(generato
     roger = fit_roger(case.k, Q, 2, lags, W)
     assert roger.n_states == 3 * 2
     for r in range(3):
-        sv = np.linalg.svd(roger.E[2 * r:2 * r + 2])[1]
+        sv = np.linalg.svd(roger.E[2 * r : 2 * r + 2])[1]
         assert sv[1] < 1e-9 * sv[0]  # rank one
     # Start the alternating least squares away from Roger's solution.
-    ms = fit_minimum_state(case.k, Q, 2, lags, W, D0=np.array([[1.0, 0.3, -0.5], [0.2, 1.0, 0.7]]), max_iter=500, tol=1e-14)
+    ms = fit_minimum_state(
+        case.k, Q, 2, lags, W, D0=np.array([[1.0, 0.3, -0.5], [0.2, 1.0, 0.7]]), max_iter=500, tol=1e-14
+    )
     assert ms.n_states == 3
     kk = np.linspace(0.0, 2.0, 101)
     assert np.allclose(ms.evaluate(kk), roger.evaluate(kk), rtol=0, atol=1e-6 * np.abs(Q).max())
@@ -98,8 +103,15 @@ def test_minimum_state_recovers_an_exact_rational_function():
     s = 1j * K
     A = [rng.normal(size=(n, m)) for _ in range(3)]
     D, E = rng.normal(size=(n, 3)), rng.normal(size=(3, m))
-    Q = A[0] + s[:, None, None] * A[1] + (s * s)[:, None, None] * A[2] + np.einsum("ir,kr,rj->kij", D, s[:, None] / (s[:, None] + lags), E)
-    fit = fit_minimum_state(K, Q, n, lags, np.ones(Q.shape), D0=np.ones((n, 3)) + np.eye(n, 3), max_iter=2000, tol=1e-15)
+    Q = (
+        A[0]
+        + s[:, None, None] * A[1]
+        + (s * s)[:, None, None] * A[2]
+        + np.einsum("ir,kr,rj->kij", D, s[:, None] / (s[:, None] + lags), E)
+    )
+    fit = fit_minimum_state(
+        K, Q, n, lags, np.ones(Q.shape), D0=np.ones((n, 3)) + np.eye(n, 3), max_iter=2000, tol=1e-15
+    )
     assert np.abs(fit.evaluate(K) - Q).max() < 1e-6 * np.abs(Q).max()
 
 

@@ -10,7 +10,12 @@ from omase.case import Sensor
 
 def _Qtilde(rfa, sbar):
     """Eq. 2 at a complex s_bar (the definition, written out)."""
-    return rfa.A0 + rfa.A1 * sbar + rfa.A2 * sbar**2 + rfa.D @ np.linalg.solve(sbar * np.eye(rfa.R.size) - np.diag(rfa.R), rfa.E) * sbar
+    return (
+        rfa.A0
+        + rfa.A1 * sbar
+        + rfa.A2 * sbar**2
+        + rfa.D @ np.linalg.solve(sbar * np.eye(rfa.R.size) - np.diag(rfa.R), rfa.E) * sbar
+    )
 
 
 def test_pencil_represents_equation_1_with_the_rfa(ase_model):

@@ -30,8 +30,9 @@ RHO = 1.225
 K_TABLE = np.array([0.0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.5, 0.6, 0.8, 1.0, 1.25, 1.5, 2.0])
 
 # Karpel's section (BENCHMARKS.md section 2).
-KARPEL = dict(b=1.0, a=-0.4, c=0.6, mu=40.0, x_th=0.2, x_b=-0.025, r_th2=0.25, r_b2=0.00625,
-              w_h=50.0, w_th=100.0, w_b=300.0)
+KARPEL = dict(
+    b=1.0, a=-0.4, c=0.6, mu=40.0, x_th=0.2, x_b=-0.025, r_th2=0.25, r_b2=0.00625, w_h=50.0, w_th=100.0, w_b=300.0
+)
 # The ASE section's actuator, sensor and control law.
 ASE_ACTUATOR = dict(a=300.0, omega=400.0, zeta=0.7)
 ASE_GAIN = 0.03  # rad flap per rad/s pitch rate: flap down for nose-up rate adds pitch damping
@@ -46,10 +47,21 @@ def hp1() -> Case:
     Ks = m * b * b * np.diag([(sigma * w_th) ** 2, r2 * w_th**2])
     Q = section_gaf(K_TABLE, b, a)
     return Case(
-        name="HP-1 typical section (2 DOF, open loop)", units="SI", b=b, V=200.0, Ms=Ms, Ks=Ks,
-        Bs=np.zeros((2, 2)), Mc=np.zeros((2, 0)), k=K_TABLE.copy(), Qs=Q, Qc=np.zeros((K_TABLE.size, 2, 0), complex),
-        modes=["plunge", "pitch"], rfa={"method": "minimum-state", "n_lags": 4, "exact_k": [0.3]},
-        q_max=60000.0, density=RHO,
+        name="HP-1 typical section (2 DOF, open loop)",
+        units="SI",
+        b=b,
+        V=200.0,
+        Ms=Ms,
+        Ks=Ks,
+        Bs=np.zeros((2, 2)),
+        Mc=np.zeros((2, 0)),
+        k=K_TABLE.copy(),
+        Qs=Q,
+        Qc=np.zeros((K_TABLE.size, 2, 0), complex),
+        modes=["plunge", "pitch"],
+        rfa={"method": "minimum-state", "n_lags": 4, "exact_k": [0.3]},
+        q_max=60000.0,
+        density=RHO,
     )
 
 
@@ -58,11 +70,18 @@ def _karpel_matrices():
     b, a, c = p["b"], p["a"], p["c"]
     m = p["mu"] * np.pi * RHO * b * b
     x_th, x_b, r_th2, r_b2 = p["x_th"], p["x_b"], p["r_th2"], p["r_b2"]
-    Ms = m * b * b * np.array([
-        [1.0, x_th, x_b],
-        [x_th, r_th2, r_b2 + x_b * (c - a)],
-        [x_b, r_b2 + x_b * (c - a), r_b2],
-    ])
+    Ms = (
+        m
+        * b
+        * b
+        * np.array(
+            [
+                [1.0, x_th, x_b],
+                [x_th, r_th2, r_b2 + x_b * (c - a)],
+                [x_b, r_b2 + x_b * (c - a), r_b2],
+            ]
+        )
+    )
     Ks = m * b * b * np.diag([p["w_h"] ** 2, r_th2 * p["w_th"] ** 2, r_b2 * p["w_b"] ** 2])
     Q = section_gaf(K_TABLE, b, a, c)
     return Ms, Ks, Q
@@ -72,10 +91,21 @@ def karpel3() -> Case:
     """Karpel's 3-DOF section, flap on a hinge spring (w_beta = 300 rad/s)."""
     Ms, Ks, Q = _karpel_matrices()
     return Case(
-        name="Karpel 3-DOF typical section (flap on a hinge spring)", units="SI", b=KARPEL["b"], V=300.0,
-        Ms=Ms, Ks=Ks, Bs=np.zeros((3, 3)), Mc=np.zeros((3, 0)), k=K_TABLE.copy(), Qs=Q,
-        Qc=np.zeros((K_TABLE.size, 3, 0), complex), modes=["plunge", "pitch", "flap"],
-        rfa={"method": "minimum-state", "n_lags": 4, "exact_k": [0.25]}, q_max=100000.0, density=RHO,
+        name="Karpel 3-DOF typical section (flap on a hinge spring)",
+        units="SI",
+        b=KARPEL["b"],
+        V=300.0,
+        Ms=Ms,
+        Ks=Ks,
+        Bs=np.zeros((3, 3)),
+        Mc=np.zeros((3, 0)),
+        k=K_TABLE.copy(),
+        Qs=Q,
+        Qc=np.zeros((K_TABLE.size, 3, 0), complex),
+        modes=["plunge", "pitch", "flap"],
+        rfa={"method": "minimum-state", "n_lags": 4, "exact_k": [0.25]},
+        q_max=100000.0,
+        density=RHO,
     )
 
 
@@ -83,13 +113,25 @@ def ase(gain: float = ASE_GAIN, q_design: float = ASE_Q_DESIGN) -> Case:
     """Karpel's section with the flap driven by an actuator: 2 structural modes, 1 control mode."""
     Ms3, Ks3, Q3 = _karpel_matrices()
     return Case(
-        name="ASE typical section (flap actuator, pitch-rate feedback)", units="SI", b=KARPEL["b"], V=300.0,
-        Ms=Ms3[:2, :2].copy(), Ks=Ks3[:2, :2].copy(), Bs=np.zeros((2, 2)), Mc=Ms3[:2, 2:].copy(),
-        k=K_TABLE.copy(), Qs=Q3[:, :2, :2].copy(), Qc=Q3[:, :2, 2:].copy(), modes=["plunge", "pitch"],
-        rfa={"method": "minimum-state", "n_lags": 4, "exact_k": [0.25]}, surfaces=["flap"],
+        name="ASE typical section (flap actuator, pitch-rate feedback)",
+        units="SI",
+        b=KARPEL["b"],
+        V=300.0,
+        Ms=Ms3[:2, :2].copy(),
+        Ks=Ks3[:2, :2].copy(),
+        Bs=np.zeros((2, 2)),
+        Mc=Ms3[:2, 2:].copy(),
+        k=K_TABLE.copy(),
+        Qs=Q3[:, :2, :2].copy(),
+        Qc=Q3[:, :2, 2:].copy(),
+        modes=["plunge", "pitch"],
+        rfa={"method": "minimum-state", "n_lags": 4, "exact_k": [0.25]},
+        surfaces=["flap"],
         actuators=[Actuator("flap", **ASE_ACTUATOR)],
         sensors=[Sensor("pitch_rate", "rate", np.array([0.0, 1.0]))],
-        G=np.array([[gain]]), q_design=q_design, q_max=150000.0,
+        G=np.array([[gain]]),
+        q_design=q_design,
+        q_max=150000.0,
     )
 
 

@@ -36,9 +36,11 @@ def t_functions(a: float, c: float) -> dict[str, float]:
     t = {}
     t[1] = -(2.0 + c * c) / 3.0 * s + c * ac
     t[2] = c * (1.0 - c * c) - (1.0 + c * c) * s * ac + c * ac * ac
-    t[3] = -(1.0 / 8.0 + c * c) * ac * ac + 0.25 * c * s * ac * (7.0 + 2.0 * c * c) - (1.0 / 8.0) * (
-        1.0 - c * c
-    ) * (5.0 * c * c + 4.0)
+    t[3] = (
+        -(1.0 / 8.0 + c * c) * ac * ac
+        + 0.25 * c * s * ac * (7.0 + 2.0 * c * c)
+        - (1.0 / 8.0) * (1.0 - c * c) * (5.0 * c * c + 4.0)
+    )
     t[4] = -ac + c * s
     t[5] = -(1.0 - c * c) - ac * ac + 2.0 * c * s * ac
     t[6] = t[2]
@@ -83,9 +85,7 @@ def section_matrices(a: float, c: float | None = None) -> tuple[np.ndarray, np.n
     w[0, 1] = 1.0
     w[1, 1] = 0.5 - a
     if with_flap:
-        T1, T3, T4, T5, T7, T8, T9, T10, T11, T12, T13 = (
-            T[f"T{i}"] for i in (1, 3, 4, 5, 7, 8, 9, 10, 11, 12, 13)
-        )
+        T1, T3, T4, T5, T7, T8, T9, T10, T11, T12, T13 = (T[f"T{i}"] for i in (1, 3, 4, 5, 7, 8, 9, 10, 11, 12, 13))
         P[1, 0, 2] = -2 * T4
         P[2, 0, 2] = -2 * T1
         P[0, 1, 2] = 2 * (T4 + T10)

@@ -10,8 +10,9 @@ root crosses ``Re = 0`` by a safeguarded Newton iteration with ``dlambda/dt`` (E
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable, Protocol
+from typing import Protocol
 
 import numpy as np
 import scipy.linalg as sla

@@ -8,8 +8,8 @@ with ``omega > 0``; a crossing at ``omega = 0`` is divergence. Roots at the orig
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -70,11 +70,12 @@ class FlutterResult:
     def to_json(self) -> dict:
         """The CLI contract of ``omase flutter --json`` (CONVENTIONS.md)."""
         out = {
-            "q_f": self.q_f, "omega_f": self.omega_f, "k_f": self.k_f, "mode": self.mode,
+            "q_f": self.q_f,
+            "omega_f": self.omega_f,
+            "k_f": self.k_f,
+            "mode": self.mode,
             "divergence_q": self.divergence_q,
-            "crossings": [
-                {"q": float(c.t), "omega": c.omega, "direction": c.direction} for c in self.crossings
-            ],
+            "crossings": [{"q": float(c.t), "omega": c.omega, "direction": c.direction} for c in self.crossings],
         }
         if self.density is not None:
             out["V_f"] = self.V_f
@@ -123,8 +124,18 @@ def flutter(
     flut = [c for c in unstable if c.lam.imag != 0.0]
     div = [c for c in unstable if c.lam.imag == 0.0]
     res = FlutterResult(
-        q_max=q_max, V=model.V, b=model.b, q_f=None, omega_f=None, mode=None, divergence_q=None,
-        crossings=crossings, critical=None, sweep=sw, pencil=pencil, G=G,
+        q_max=q_max,
+        V=model.V,
+        b=model.b,
+        q_f=None,
+        omega_f=None,
+        mode=None,
+        divergence_q=None,
+        crossings=crossings,
+        critical=None,
+        sweep=sw,
+        pencil=pencil,
+        G=G,
     )
     res.eig_refine = EIG_COUNT.n - n0
     if sw.unstable_at_start:
@@ -161,6 +172,7 @@ def matched_flutter(
     The Q(ik) tables depend on k only, so the same fit serves every V. Secant iteration on
     ``h(V) = q_f(V) - rho V^2 / 2`` starting from the case's V; ``q_max`` bounds each search.
     """
+
     def solve(V: float) -> FlutterResult:
         return flutter(model.with_(V=V), q_max, G=G, n_q=n_q)
 

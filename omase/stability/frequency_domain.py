@@ -15,8 +15,8 @@ along omega exactly. These are the references that the state-space results are t
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 import scipy.linalg as sla
@@ -60,7 +60,9 @@ class FDSystem:
         nc = self.Mc.shape[1]
         out = np.zeros((nc, len(self.actuators)), complex)
         for i, a in enumerate(self.actuators):
-            out[self.surface_of[i], i] = a.a * a.omega**2 / ((s + a.a) * (s * s + 2 * a.zeta * a.omega * s + a.omega**2))
+            out[self.surface_of[i], i] = (
+                a.a * a.omega**2 / ((s + a.a) * (s * s + 2 * a.zeta * a.omega * s + a.omega**2))
+            )
         return out
 
     def C(self, s: complex) -> np.ndarray:
@@ -74,7 +76,7 @@ class FDSystem:
         n = self.n
         Qk = self.Q(omega * self.b / self.V)
         Qs, Qc = Qk[:, :n], Qk[:, n:]
-        Z0 = -omega**2 * self.Ms + s * self.Bs + self.Ks
+        Z0 = -(omega**2) * self.Ms + s * self.Bs + self.Ks
         Z1 = Qs.astype(complex)
         if G.size:
             loop = self.T(s) @ G @ self.C(s)  # (nc, n)
@@ -83,7 +85,9 @@ class FDSystem:
         return Z0, Z1
 
 
-def flutter_boundary(sys: FDSystem, omega_max: float, n_omega: int = 4000, q_max: float = np.inf) -> list[tuple[float, float]]:
+def flutter_boundary(
+    sys: FDSystem, omega_max: float, n_omega: int = 4000, q_max: float = np.inf
+) -> list[tuple[float, float]]:
     """All real positive q (with omega) at which ``det Z(i omega, q) = 0``, sorted by q.
 
     For each omega the pencil ``Z0 xi = -q Z1 xi`` gives q; a boundary point is where one of
@@ -106,9 +110,11 @@ def flutter_boundary(sys: FDSystem, omega_max: float, n_omega: int = 4000, q_max
             j = int(np.argmin(np.abs(cur - a)))
             bq = cur[j]
             if a.real > 0 and np.sign(a.imag) != np.sign(bq.imag):
+
                 def f(w, a=a):
                     r = qs(w)
                     return r[np.argmin(np.abs(r - a))].imag
+
                 try:
                     wf = brentq(f, w0, w1, xtol=1e-14, rtol=1e-14)
                 except ValueError:
@@ -130,7 +136,7 @@ def _loop_function(sys: FDSystem, q: float, i: int, j: int, omega: float) -> com
     s = 1j * omega
     n = sys.n
     Qc = sys.Q(omega * sys.b / sys.V)[:, n:]
-    u = (-omega**2 * sys.Mc + q * Qc) @ sys.T(s)[:, i]
+    u = (-(omega**2) * sys.Mc + q * Qc) @ sys.T(s)[:, i]
     v = sys.C(s)[j]
     return -1.0 / (v @ np.linalg.solve(Za, u))
 

@@ -124,7 +124,9 @@ def nominal_stable(pencil: Pencil, q: float, G: np.ndarray) -> bool:
     return bool(np.all(lam[active].real < 0))
 
 
-def margins(model: ASEModel, q_design: float, G: np.ndarray | None = None, pencil: Pencil | None = None) -> MarginsResult:
+def margins(
+    model: ASEModel, q_design: float, G: np.ndarray | None = None, pencil: Pencil | None = None
+) -> MarginsResult:
     """Positive and negative gain and phase margins of every nonzero gain at ``q_design``."""
     pencil = model.pencil() if pencil is None else pencil
     G = np.array(model.G if G is None else G, float)

@@ -7,8 +7,8 @@ eigen-triplet serves every design variable.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, fields
-from typing import Callable
 
 import numpy as np
 

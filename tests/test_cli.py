@@ -1,0 +1,126 @@
+"""Command line per CONVENTIONS.md: JSON contracts, exit statuses, pictures, stored fits."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+from omase_test_support import CASES
+
+from omase.cli import main
+
+
+@pytest.fixture
+def workdir(tmp_path):
+    for name in ("hp1", "ase"):
+        for suffix in (".yaml", ".npz", ".rfa.npz"):
+            shutil.copy(CASES / f"{name}{suffix}", tmp_path / f"{name}{suffix}")
+    return tmp_path
+
+
+def run(capsys, args):
+    code = main(args)
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_flutter_json_contract(workdir, capsys):
+    code, out, err = run(capsys, ["flutter", str(workdir / "ase.yaml"), "--json"])
+    assert code == 0 and err == ""
+    js = json.loads(out)
+    assert set(js) == {"q_f", "omega_f", "k_f", "mode", "divergence_q", "crossings"}
+    assert isinstance(js["q_f"], float) and isinstance(js["mode"], int)
+    assert js["k_f"] == pytest.approx(js["omega_f"] * 1.0 / 300.0)
+    assert all(set(c) == {"q", "omega", "direction"} for c in js["crossings"])
+    assert js["crossings"][0]["direction"] == "unstable"
+
+
+def test_flutter_matched_point_adds_V_f(workdir, capsys):
+    code, out, _ = run(capsys, ["flutter", str(workdir / "hp1.yaml"), "--density", "1.225", "--json"])
+    js = json.loads(out)
+    assert code == 0 and set(js) == {"q_f", "omega_f", "k_f", "mode", "divergence_q", "crossings", "V_f"}
+    assert js["q_f"] == pytest.approx(0.5 * 1.225 * js["V_f"] ** 2, rel=1e-9)
+    assert js["k_f"] == pytest.approx(js["omega_f"] * 1.0 / js["V_f"], rel=1e-12)
+
+
+def test_no_flutter_is_null_not_an_error(workdir, capsys):
+    code, out, _ = run(capsys, ["flutter", str(workdir / "hp1.yaml"), "--q-max", "20000", "--json"])
+    assert code == 0 and json.loads(out)["q_f"] is None
+    code, out, _ = run(capsys, ["flutter", str(workdir / "hp1.yaml"), "--q-max", "20000"])
+    assert "no flutter below q_max" in out
+
+
+def test_human_tables_carry_units(workdir, capsys):
+    code, out, _ = run(capsys, ["flutter", str(workdir / "ase.yaml")])
+    assert code == 0 and " Pa" in out and "rad/s" in out and "direction" in out
+    code, out, _ = run(capsys, ["margins", str(workdir / "ase.yaml")])
+    assert code == 0 and "GM+ [dB]" in out and "PM- [deg]" in out
+
+
+def test_margins_and_sensitivities_json(workdir, capsys):
+    code, out, _ = run(capsys, ["margins", str(workdir / "ase.yaml"), "--json"])
+    js = json.loads(out)
+    assert code == 0 and js["q_design"] == 40000.0 and len(js["loops"]) == 1
+    code, out, _ = run(capsys, ["sensitivities", str(workdir / "ase.yaml"), "--json"])
+    js = json.loads(out)
+    assert code == 0 and {"q_f", "omega_f", "d"} <= set(js)
+    assert {"q_f", "omega_f", "gm_pos_db[0,0]", "pm_pos_deg[0,0]", "pm_neg_deg[0,0]"} == set(js["d"])
+    names = set(js["d"]["q_f"])
+    assert {
+        "G[0,0]",
+        "actuator[flap].a",
+        "actuator[flap].omega",
+        "actuator[flap].zeta",
+        "struct[Ms[0,0]]",
+        "struct[Ks[1,1]]",
+        "struct[Mc[0,0]]",
+        "sensor[pitch_rate].c[1]",
+    } <= names
+    assert "q_design" in js["d"]["gm_pos_db[0,0]"]
+
+
+def test_fit_stores_the_fit_and_a_picture(workdir, capsys):
+    (workdir / "ase.rfa.npz").unlink()
+    code, out, err = run(capsys, ["flutter", str(workdir / "ase.yaml"), "--json"])
+    assert code == 0 and "no stored RFA fit" in err  # never silent
+    code, out, _ = run(capsys, ["fit", str(workdir / "ase.yaml"), "--json"])
+    js = json.loads(out)
+    assert code == 0 and (workdir / "ase.rfa.npz").is_file()
+    assert (workdir / "ase.rfa.png").stat().st_size > 10_000
+    assert len(js["error"]) == 2 and len(js["error"][0]) == 3 and js["n_states"] == 4
+    code, out, err = run(capsys, ["flutter", str(workdir / "ase.yaml"), "--json"])
+    assert code == 0 and err == ""
+    code, out, _ = run(capsys, ["fit", str(workdir / "ase.yaml")])
+    assert "error per term" in out and "%" in out
+
+
+def test_rootlocus_writes_pictures(workdir, capsys):
+    png, vg = workdir / "rl.png", workdir / "vg.png"
+    code, out, _ = run(capsys, ["rootlocus", str(workdir / "ase.yaml"), "-o", str(png), "--vg", str(vg)])
+    assert code == 0 and png.stat().st_size > 20_000 and vg.stat().st_size > 20_000
+    assert "q_f" in out
+
+
+def test_console_script_exit_statuses(workdir):
+    exe = [sys.executable, "-m", "omase.cli"]
+    ok = subprocess.run(exe + ["flutter", str(workdir / "ase.yaml"), "--json"], capture_output=True, text=True)
+    assert ok.returncode == 0 and json.loads(ok.stdout)["q_f"] > 0
+    bad = subprocess.run(exe + ["flutter", str(workdir / "missing.yaml")], capture_output=True, text=True)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "missing.yaml" in bad.stderr
+    usage = subprocess.run(exe + ["nonsense"], capture_output=True, text=True)
+    assert usage.returncode == 2
+
+
+def test_analyse_summarises_clearance_and_writes_a_report(workdir, capsys):
+    rep = workdir / "report"
+    code, out, _ = run(capsys, ["analyse", str(workdir / "ase.yaml"), "--report", str(rep)])
+    assert code == 0
+    assert "flutter margin FM" in out and "GM+" in out and "margin requirements" in out
+    md = (rep / "ase.md").read_text()
+    assert "| q_f |" in md and "![root loci](ase-rootlocus.png)" in md
+    assert (rep / "ase-rootlocus.png").stat().st_size > 20_000 and (rep / "ase-damping.png").stat().st_size > 20_000
+    code, out, _ = run(capsys, ["analyse", str(workdir / "hp1.yaml")])
+    assert code == 0 and "q_f" in out  # open loop, no q_design: flutter only

@@ -1,0 +1,71 @@
+"""Gain and phase margins at q_d (Eq. 11-12) against the exact broken-loop frequency-domain answer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from omase.stability.frequency_domain import FDSystem, margins_exact
+from omase.stability.margins import margins
+
+KEYS = ("gm_pos", "gm_neg", "pm_pos", "pm_neg")
+
+
+def _compare(model, exact_sys, q_d):
+    res = margins(model, q_d)
+    assert res.stable
+    checked = 0
+    for lp in res.loops:
+        ex = margins_exact(exact_sys, q_d, lp.i, lp.j, 1500.0)
+        for key in KEYS:
+            m, e = getattr(lp, key), ex[key]
+            if e is None:
+                assert m.value is None, (lp.sensor, key)
+                continue
+            tol = 0.2 if key.startswith("gm") else 1.0  # dB / deg
+            assert m.value == pytest.approx(e[0], abs=tol), (lp.sensor, key)
+            assert m.omega == pytest.approx(e[1], rel=5e-3), (lp.sensor, key)
+            checked += 1
+    return res, checked
+
+
+def test_ase_section_margins_match_exact(ase_model, ase_exact, ase_case):
+    res, checked = _compare(ase_model, ase_exact, ase_case.q_design)
+    assert checked == 3  # GM+, PM+, PM- exist; GM- does not (open loop is stable at q_d)
+    lp = res.loops[0]
+    assert lp.gm_neg.value is None and lp.gm_pos.value > 0 and lp.pm_pos.value > 0 > lp.pm_neg.value
+
+
+def test_two_loop_margins_break_one_gain_only(ase_model_two_sensors, ase_exact):
+    m = ase_model_two_sensors
+    sysfd = FDSystem(**{**ase_exact.__dict__, "sensors": m.sensors, "G": m.G})
+    res, checked = _compare(m, sysfd, 40000.0)
+    assert len(res.loops) == 2 and checked >= 4
+
+
+def test_margins_json_contract_and_unstable_nominal(ase_model):
+    js = margins(ase_model, 40000.0).to_json()
+    assert set(js) == {"q_design", "loops"}
+    assert set(js["loops"][0]) == {
+        "actuator",
+        "sensor",
+        "gain",
+        "gm_pos_db",
+        "gm_pos_omega",
+        "gm_neg_db",
+        "gm_neg_omega",
+        "pm_pos_deg",
+        "pm_pos_omega",
+        "pm_neg_deg",
+        "pm_neg_omega",
+    }
+    # Beyond the closed-loop flutter point the nominal loop is unstable: no margin is defined.
+    res = margins(ase_model, 70000.0)
+    assert not res.stable
+    assert all(getattr(res.loops[0], k).value is None for k in KEYS)
+
+
+def test_zero_gains_have_no_loop(ase_model_two_sensors):
+    m = ase_model_two_sensors.with_(G=np.array([[0.03, 0.0]]))
+    res = margins(m, 40000.0)
+    assert [(lp.i, lp.j) for lp in res.loops] == [(0, 0)]
