@@ -397,10 +397,10 @@ def _validate_rfa(file: str, rfa: dict) -> None:
             raise CaseError(file, "aerodynamics.rfa.lags", "lag roots are given as -R and must be positive")
         if len(set(float(g) for g in lags)) != len(lags):
             raise CaseError(file, "aerodynamics.rfa.lags", "lag roots must be distinct")
-    if "n_lags" in rfa:
-        nl = rfa["n_lags"]
-        if isinstance(nl, bool) or not isinstance(nl, int) or nl < 1:
-            raise CaseError(file, "aerodynamics.rfa.n_lags", f"expected a positive integer, got {nl!r}")
+    for key in ("n_lags", "max_iter"):
+        v = rfa.get(key, 1)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise CaseError(file, f"aerodynamics.rfa.{key}", f"expected a positive integer, got {v!r}")
     if "weights" in rfa and rfa["weights"] not in ("normalised", "uniform", "user"):
         raise CaseError(
             file, "aerodynamics.rfa.weights", f"expected normalised, uniform or user, got {rfa['weights']!r}"
@@ -409,10 +409,6 @@ def _validate_rfa(file: str, rfa: dict) -> None:
         _real_list(file, "aerodynamics.rfa.exact_k", rfa["exact_k"])
         if any(float(x) <= 0 for x in rfa["exact_k"]):
             raise CaseError(file, "aerodynamics.rfa.exact_k", "must be positive (k = 0 is always fitted exactly)")
-    if "max_iter" in rfa:
-        mi = rfa["max_iter"]
-        if isinstance(mi, bool) or not isinstance(mi, int) or mi < 1:
-            raise CaseError(file, "aerodynamics.rfa.max_iter", f"expected a positive integer, got {mi!r}")
     if "tol" in rfa:
         _real(file, "aerodynamics.rfa.tol", rfa["tol"], positive=True)
     if "fit" in rfa and (not isinstance(rfa["fit"], str) or not rfa["fit"]):

@@ -265,74 +265,49 @@ def fit_minimum_state(
     else:
         D = np.array(D0, float)
 
-    def e_step(D):
-        # Unknowns per column j: A1[:, j], A2[:, j], E[:, j]; equations over (k, row i).
-        A1 = np.zeros((nr, m))
-        A2 = np.zeros((nr, m))
-        E = np.zeros((L, m))
-        base = np.concatenate(
-            [
-                np.einsum("l,ia->lia", s, np.eye(nr)),
-                np.einsum("l,ia->lia", s * s, np.eye(nr)),
-                np.einsum("ir,lr->lir", D, lagf),
-            ],
-            axis=2,
-        )  # (nk, nr, 2nr + L)
-        cbase = None
-        if ex.size:
-            cbase = np.concatenate(
+    def right_factor(Lf, lag, lagc_, dQ_, dQc_, W_):
+        """With the left factor ``Lf`` (r, L) fixed, solve each column j of the data for
+        ``A1[:, j], A2[:, j]`` and the right factor's column (the E-step; on transposed data,
+        where D and E swap roles, it is the D-step)."""
+        r, c = dQ_.shape[1], dQ_.shape[2]
+        A1 = np.zeros((r, c))
+        A2 = np.zeros((r, c))
+        Rf = np.zeros((L, c))
+
+        def basis(ss, lg):
+            eye = np.eye(r)
+            return np.concatenate(
                 [
-                    np.einsum("l,ia->lia", sc, np.eye(nr)),
-                    np.einsum("l,ia->lia", sc * sc, np.eye(nr)),
-                    np.einsum("ir,lr->lir", D, lagc),
+                    np.einsum("l,ia->lia", ss, eye),
+                    np.einsum("l,ia->lia", ss * ss, eye),
+                    np.einsum("ir,lr->lir", Lf, lg),
                 ],
                 axis=2,
-            ).reshape(-1, 2 * nr + L)
-        for j in range(m):
-            w = W[:, :, j].reshape(-1)
-            A = _ri(w[:, None] * base.reshape(-1, 2 * nr + L))
-            b = _ri(w * dQ[:, :, j].reshape(-1))
+            ).reshape(-1, 2 * r + L)
+
+        base = basis(s, lag)
+        cbase = basis(sc, lagc_) if ex.size else None
+        for j in range(c):
+            w = W_[:, :, j].reshape(-1)
+            A = _ri(w[:, None] * base)
+            b = _ri(w * dQ_[:, :, j].reshape(-1))
             C = d = None
             if cbase is not None:
                 C = _ri(cbase)
-                d = _ri(dQc[:, :, j].reshape(-1))
+                d = _ri(dQc_[:, :, j].reshape(-1))
             u = _lstsq_eq(A, b, C, d)
-            A1[:, j], A2[:, j], E[:, j] = u[:nr], u[nr : 2 * nr], u[2 * nr :]
-        return A1, A2, E
+            A1[:, j], A2[:, j], Rf[:, j] = u[:r], u[r : 2 * r], u[2 * r :]
+        return A1, A2, Rf
+
+    def e_step(D):
+        return right_factor(D, lagf, lagc, dQ, dQc, W)
 
     def d_step(E):
-        A1 = np.zeros((nr, m))
-        A2 = np.zeros((nr, m))
-        D = np.zeros((nr, L))
-        base = np.concatenate(
-            [
-                np.einsum("l,ja->lja", s, np.eye(m)),
-                np.einsum("l,ja->lja", s * s, np.eye(m)),
-                np.einsum("lr,rj->ljr", lagf, E),
-            ],
-            axis=2,
-        )  # (nk, m, 2m + L)
-        cbase = None
-        if ex.size:
-            cbase = np.concatenate(
-                [
-                    np.einsum("l,ja->lja", sc, np.eye(m)),
-                    np.einsum("l,ja->lja", sc * sc, np.eye(m)),
-                    np.einsum("lr,rj->ljr", lagc, E),
-                ],
-                axis=2,
-            ).reshape(-1, 2 * m + L)
-        for i in range(nr):
-            w = W[:, i, :].reshape(-1)
-            A = _ri(w[:, None] * base.reshape(-1, 2 * m + L))
-            b = _ri(w * dQ[:, i, :].reshape(-1))
-            C = d = None
-            if cbase is not None:
-                C = _ri(cbase)
-                d = _ri(dQc[:, i, :].reshape(-1))
-            u = _lstsq_eq(A, b, C, d)
-            A1[i], A2[i], D[i] = u[:m], u[m : 2 * m], u[2 * m :]
-        return A1, A2, D
+        T = (0, 2, 1)
+        A1t, A2t, Dt = right_factor(
+            E.T, lagf, lagc, dQ.transpose(T), None if dQc is None else dQc.transpose(T), W.transpose(T)
+        )
+        return A1t.T, A2t.T, Dt.T
 
     def current(A1, A2, D, E):
         return RFA("minimum-state", lags, A0, A1, A2, D, E, -lags.copy(), n, exact_k=ex)
