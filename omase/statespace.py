@@ -126,6 +126,10 @@ class Pencil:
         F, E = self.closed(q, G)
         return np.linalg.solve(E, F)
 
+    def with_arrays(self, **arrays: np.ndarray) -> Pencil:
+        """The same layout with some of ``E0, E1, F0, F1, B, Cv, Ca`` replaced."""
+        return replace(self, **{k: np.asarray(v) for k, v in arrays.items()})
+
     def actuator_rows(self, i: int) -> slice:
         """State indices ``(delta, delta_dot, delta_ddot)`` of actuator i."""
         s = self.xac.start + 3 * i
@@ -160,11 +164,21 @@ def assemble(model: ASEModel) -> Pencil:
     Ac0, Ac1, Ac2 = (A[:, n:] for A in (rfa.A0, rfa.A1, rfa.A2))
     Es, Ec = rfa.E[:, :n], rfa.E[:, n:]
 
-    E0 = np.eye(N)
+    # Complex inputs (complex-step checks of the assembly) give a complex pencil.
+    dtype = np.result_type(
+        model.Ms,
+        model.Ks,
+        model.Bs,
+        model.Mc,
+        float,
+        *[np.asarray(v) for a in model.actuators for v in (a.a, a.omega, a.zeta)],
+        *[s.modal for s in model.sensors],
+    )
+    E0 = np.eye(N, dtype=dtype)
     E0[xd, xd] = model.Ms
     E1 = np.zeros((N, N))
     E1[xd, xd] = bv * bv * As2
-    F0 = np.zeros((N, N))
+    F0 = np.zeros((N, N), dtype=dtype)
     F1 = np.zeros((N, N))
     F0[xi, xd] = np.eye(n)
     F0[xd, xi] = -model.Ks
@@ -174,7 +188,7 @@ def assemble(model: ASEModel) -> Pencil:
     F1[xd, xa] = -rfa.D
     F0[xa, xd] = Es
     F0[xa, xa] = np.diag(rfa.R) / bv
-    B = np.zeros((N, na))
+    B = np.zeros((N, na), dtype=dtype)
     for i, act in enumerate(model.actuators):
         j = model.surface_of[i]
         d0 = xac.start + 3 * i
@@ -189,8 +203,8 @@ def assemble(model: ASEModel) -> Pencil:
         row, g = actuator_coefficients(act.a, act.omega, act.zeta)
         F0[d2, d0 : d0 + 3] = row
         B[d2, i] = g
-    Cv = np.zeros((ns, N))
-    Ca = np.zeros((ns, N))
+    Cv = np.zeros((ns, N), dtype=dtype)
+    Ca = np.zeros((ns, N), dtype=dtype)
     for j, s in enumerate(model.sensors):
         (Cv if s.kind == "rate" else Ca)[j, xd] = s.modal
     return Pencil(E0, E1, F0, F1, B, Cv, Ca, xi, xd, xa, xac, model)
@@ -257,3 +271,121 @@ def eigen_derivatives(
     for j, s in enumerate(m.sensors):
         dS[j] = yBG[j] * x_xd * (1.0 if s.kind == "rate" else lam) / den
     return EigenDerivatives(dq, dG, dMs, dKs, dBs, dMc, da, dw, dz, dS)
+
+
+PENCIL_ARRAYS = ("E0", "F0", "B", "Cv", "Ca")  # the design-dependent arrays (E1, F1 hold the RFA only)
+MODEL_INPUTS = ("Ms", "Ks", "Bs", "Mc", "actuator_a", "actuator_omega", "actuator_zeta", "sensor_c")
+
+
+def pencil_partials(model: ASEModel) -> dict[tuple[str, str], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Sparse Jacobian of the pencil arrays with respect to the model inputs (Eq. 24, 29, 30 blocks).
+
+    Returns ``{(array, input): (rows, cols, values)}`` with rows indexing the flattened array
+    (``E0, F0`` (N, N), ``B`` (N, na), ``Cv, Ca`` (ns, N)) and cols the flattened input
+    (``Ms, Ks, Bs`` (n, n), ``Mc`` (n, nc), ``actuator_a|omega|zeta`` (na,), ``sensor_c`` (ns, n)).
+    Ms, Ks, Bs, Mc and sensor rows enter linearly (constant values); actuator parameters
+    through the actuator rows (values at the model's parameters).
+    """
+    P = model.pencil()
+    N, n, na = P.N, model.n, model.n_act
+    nc = model.Mc.shape[1]
+    k, l = np.divmod(np.arange(n * n), n)
+    xd0, xi0 = P.xd.start, P.xi.start
+    out: dict = {
+        ("E0", "Ms"): ((xd0 + k) * N + xd0 + l, np.arange(n * n), np.ones(n * n)),
+        ("F0", "Ks"): ((xd0 + k) * N + xi0 + l, np.arange(n * n), -np.ones(n * n)),
+        ("F0", "Bs"): ((xd0 + k) * N + xd0 + l, np.arange(n * n), -np.ones(n * n)),
+    }
+    rows, cols = [], []
+    for i in range(na):
+        d2 = P.actuator_rows(i).start + 2
+        j = model.surface_of[i]
+        rows.append((xd0 + np.arange(n)) * N + d2)
+        cols.append(np.arange(n) * nc + j)
+    out[("F0", "Mc")] = (
+        np.concatenate(rows) if rows else np.zeros(0, int),
+        np.concatenate(cols) if cols else np.zeros(0, int),
+        -np.ones(n * na),
+    )
+    for p in ("a", "omega", "zeta"):
+        fr, fc, fv, br, bc, bv = [], [], [], [], [], []
+        for i, act in enumerate(model.actuators):
+            rws = P.actuator_rows(i)
+            d2 = rws.start + 2
+            drow, dg = actuator_coefficient_derivatives(act.a, act.omega, act.zeta)[p]
+            fr += [d2 * N + rws.start + m for m in range(3)]
+            fc += [i] * 3
+            fv += list(drow)
+            br.append(d2 * na + i)
+            bc.append(i)
+            bv.append(dg)
+        out[("F0", f"actuator_{p}")] = (np.array(fr, int), np.array(fc, int), np.array(fv, float))
+        out[("B", f"actuator_{p}")] = (np.array(br, int), np.array(bc, int), np.array(bv, float))
+    for arr, kind in (("Cv", "rate"), ("Ca", "acceleration")):
+        js = [j for j, s in enumerate(model.sensors) if s.kind == kind]
+        r = [j * N + xd0 + kk for j in js for kk in range(n)]
+        c = [j * n + kk for j in js for kk in range(n)]
+        out[(arr, "sensor_c")] = (np.array(r, int), np.array(c, int), np.ones(len(r)))
+    return out
+
+
+def pencil_eigen_derivatives(
+    pencil: Pencil, q: float, G: np.ndarray, lam: complex, x: np.ndarray, y: np.ndarray
+) -> dict[str, np.ndarray | complex]:
+    """``dlambda`` with respect to every entry of the pencil arrays, of G and of q (Eq. 15-16).
+
+    For ``Fc = F0 + q F1 + B G Cv`` and ``Ec = E0 + q E1 - B G Ca``: ``dlambda/dF0 = conj(y) x^T / den``,
+    ``dlambda/dE0 = -lambda conj(y) x^T / den``, and so on. Chained with :func:`pencil_partials`
+    this gives exactly :func:`eigen_derivatives` (the paper's Eq. 15 with Eq. 24-30).
+    """
+    F, E = pencil.closed(q, G)
+    yc = np.conj(y)
+    den = yc @ E @ x
+    outer = np.outer(yc, x) / den
+    z = pencil.Cv @ x + lam * (pencil.Ca @ x)
+    yB = yc @ pencil.B
+    yBG = yB @ G if G.size else np.zeros(pencil.Cv.shape[0], complex)
+    return {
+        "E0": -lam * outer,
+        "F0": outer,
+        "B": np.outer(yc, G @ z if G.size else np.zeros(pencil.B.shape[1])) / den,
+        "Cv": np.outer(yBG, x) / den,
+        "Ca": lam * np.outer(yBG, x) / den,
+        "G": np.outer(yB, z) / den,
+        "q": (yc @ (pencil.F1 @ x) - lam * (yc @ (pencil.E1 @ x))) / den,
+    }
+
+
+def model_inputs(model: ASEModel) -> dict[str, np.ndarray]:
+    """The model's values of :data:`MODEL_INPUTS` (what a pencil is assembled from)."""
+    return {
+        "Ms": model.Ms,
+        "Ks": model.Ks,
+        "Bs": model.Bs,
+        "Mc": model.Mc,
+        "actuator_a": np.array([a.a for a in model.actuators], float),
+        "actuator_omega": np.array([a.omega for a in model.actuators], float),
+        "actuator_zeta": np.array([a.zeta for a in model.actuators], float),
+        "sensor_c": np.array([s.modal for s in model.sensors], float).reshape(model.n_sens, model.n),
+    }
+
+
+def model_with_inputs(model: ASEModel, values: dict[str, np.ndarray]) -> ASEModel:
+    """A copy of ``model`` with some of :data:`MODEL_INPUTS` replaced."""
+    changes: dict = {k: np.asarray(values[k]) for k in ("Ms", "Ks", "Bs", "Mc") if k in values}
+    if any(f"actuator_{p}" in values for p in ("a", "omega", "zeta")):
+        acts = []
+        for i, a in enumerate(model.actuators):
+            acts.append(
+                Actuator(
+                    a.surface,
+                    values.get("actuator_a", [x.a for x in model.actuators])[i],
+                    values.get("actuator_omega", [x.omega for x in model.actuators])[i],
+                    values.get("actuator_zeta", [x.zeta for x in model.actuators])[i],
+                )
+            )
+        changes["actuators"] = acts
+    if "sensor_c" in values:
+        c = np.asarray(values["sensor_c"]).reshape(model.n_sens, model.n)
+        changes["sensors"] = [Sensor(s.name, s.kind, c[j].copy()) for j, s in enumerate(model.sensors)]
+    return model.with_(**changes)

@@ -80,3 +80,46 @@ def test_state_count_matches_the_paper_layout(ase_model):
     # Only the xi_ddot rows depend on q (Eq. 20-23).
     rows = np.flatnonzero(np.any(P.F1 != 0, axis=1) | np.any(P.E1 != 0, axis=1))
     assert set(rows) <= set(range(P.xd.start, P.xd.stop))
+
+
+def test_pencil_partials_chained_with_pencil_eigen_derivatives_equal_eigen_derivatives(ase_model):
+    """The OpenMDAO route (d pencil / d input, then d lambda / d pencil) is Eq. 15 with Eq. 24-30."""
+    from omase.stability.flutter import flutter
+    from omase.statespace import PENCIL_ARRAYS, eigen_derivatives, pencil_eigen_derivatives, pencil_partials
+
+    m = ase_model.with_(
+        sensors=ase_model.sensors + [Sensor("plunge_acc", "acceleration", np.array([1.0, 0.3]))],
+        G=np.array([[0.03, 0.0002]]),
+    )
+    res = flutter(m, 3e5)
+    c = res.critical
+    direct = eigen_derivatives(res.pencil, res.q_f, res.G, c.lam, c.x, c.y)
+    dp = pencil_eigen_derivatives(res.pencil, res.q_f, res.G, c.lam, c.x, c.y)
+    parts = pencil_partials(m)
+    sizes = {
+        "Ms": 4,
+        "Ks": 4,
+        "Bs": 4,
+        "Mc": 2,
+        "actuator_a": 1,
+        "actuator_omega": 1,
+        "actuator_zeta": 1,
+        "sensor_c": 4,
+    }
+    chained = {k: np.zeros(v, complex) for k, v in sizes.items()}
+    for (arr, inp), (rows, cols, vals) in parts.items():
+        assert arr in PENCIL_ARRAYS
+        np.add.at(chained[inp], cols, dp[arr].ravel()[rows] * vals)
+    want = {
+        "Ms": direct.Ms,
+        "Ks": direct.Ks,
+        "Bs": direct.Bs,
+        "Mc": direct.Mc,
+        "actuator_a": direct.a,
+        "actuator_omega": direct.omega,
+        "actuator_zeta": direct.zeta,
+        "sensor_c": direct.sensor,
+    }
+    for k, v in want.items():
+        assert np.allclose(chained[k], v.ravel(), rtol=1e-10, atol=1e-14 * np.abs(v).max()), k
+    assert np.allclose(dp["G"], direct.G) and np.isclose(dp["q"], direct.q)

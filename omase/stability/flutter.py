@@ -84,10 +84,11 @@ class FlutterResult:
 
 def _dominant_mode(pencil: Pencil, x: np.ndarray) -> int:
     """In-vacuo structural mode with the largest share of the root's kinetic energy."""
-    m = pencil.model
-    lam_s, phi = _vacuo_modes(m.Ms, m.Ks)
+    Ms = pencil.E0[pencil.xd, pencil.xd]
+    Ks = -pencil.F0[pencil.xd, pencil.xi]
+    lam_s, phi = _vacuo_modes(Ms, Ks)
     eta = np.linalg.solve(phi, x[pencil.xi])
-    gm = np.real(np.einsum("ij,ik,kj->j", phi, m.Ms, phi))
+    gm = np.real(np.einsum("ij,ik,kj->j", phi, Ms, phi))
     return int(np.argmax(np.abs(eta) ** 2 * np.abs(gm)))
 
 
