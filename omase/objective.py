@@ -5,21 +5,21 @@ from __future__ import annotations
 import numpy as np
 
 
-def smallest(values: np.ndarray, ks_rho: float | None = None) -> tuple[float, np.ndarray]:
+def smallest(values: np.ndarray, ks_rho: float | None = None) -> tuple:
     """``min(values)`` with its derivative (the active entry), or a KS lower bound when ``ks_rho``
     is given: ``-1/rho log sum exp(-rho v)`` (smooth, never above the minimum)."""
-    v = np.asarray(values, float)
+    v = np.asarray(values)  # complex inputs pass through (complex-step checks)
     if ks_rho is None:
-        i = int(np.argmin(v))
-        d = np.zeros_like(v)
+        i = int(np.argmin(v.real))
+        d = np.zeros(v.shape)
         d[i] = 1.0
-        return float(v[i]), d
-    m = v.min()
+        return v[i], d
+    m = v.real.min()
     w = np.exp(-ks_rho * (v - m))
-    return float(m - np.log(w.sum()) / ks_rho), w / w.sum()
+    return m - np.log(w.sum()) / ks_rho, w / w.sum()
 
 
-def objective(FM: float, gm: np.ndarray, ks_rho: float | None = None) -> tuple[float, float, np.ndarray]:
+def objective(FM: float, gm: np.ndarray, ks_rho: float | None = None) -> tuple:
     """``J = 0.1/FM + 1/GM_m`` (Eq. 42) and ``(dJ/dFM, dJ/dgm)`` (Eq. 43 before the chain rule)."""
     gm_m, dgm = smallest(gm, ks_rho)
     J = 0.1 / FM + 1.0 / gm_m

@@ -40,7 +40,7 @@ def control_effectiveness(Ks: np.ndarray, A0: np.ndarray, q: float, r: np.ndarra
     n = Ks.shape[0]
     As0, Ac0 = A0[:, :n], A0[:, n:]
     e = np.array([i for i in range(n) if i not in set(rigid)], int)
-    r = np.asarray(r, float)
+    r = np.asarray(r)
     Kbar = Ks[np.ix_(e, e)] + q * As0[np.ix_(e, e)]
     rhs = -q * Ac0[e]  # (ne, nc)
     xi_e = np.linalg.solve(Kbar, rhs)  # elastic deflections per unit delta
@@ -49,7 +49,7 @@ def control_effectiveness(Ks: np.ndarray, A0: np.ndarray, q: float, r: np.ndarra
     elastic = -q * (a @ xi_e + r @ Ac0)
     # d elastic / d Kbar_kl = q (Kbar^-T a)_k xi_l  (from d xi = -Kbar^-1 dKbar xi)
     lam = np.linalg.solve(Kbar.T, a)
-    dKs = np.zeros((Ac0.shape[1], n, n))
+    dKs = np.zeros((Ac0.shape[1], n, n), dtype=np.result_type(Kbar, float))
     for j in range(Ac0.shape[1]):
         dKs[j][np.ix_(e, e)] = q * np.outer(lam, xi_e[:, j])
     # d/dq: explicit q, and through Kbar (dKbar/dq = As0_ee) and rhs (d rhs/dq = -Ac0_e)
@@ -64,10 +64,10 @@ def dependent_gain(G: np.ndarray, L: np.ndarray, L_req: float, dep: int, sensor:
     Returns ``(G_dep, dG_dep/dG (na,), dG_dep/dL (na,))``; the derivatives with respect to the other
     gains are ``-L_i / L_dep``, which makes total derivatives the constrained ones of Eq. 41.
     """
-    g = np.asarray(G, float)[:, sensor]
-    L = np.asarray(L, float)
+    g = np.asarray(G)[:, sensor]  # complex inputs pass through (complex-step checks)
+    L = np.asarray(L)
     others = np.arange(g.size) != dep
     g_dep = (L_req - g[others] @ L[others]) / L[dep]
     dG = np.where(others, -L / L[dep], 0.0)
     dL = np.where(others, -g / L[dep], -g_dep / L[dep])
-    return float(g_dep), dG, dL
+    return g_dep, dG, dL

@@ -11,6 +11,8 @@ Each case is written with its stored RFA fit (``<name>.rfa.npz``), so analyses n
 
 (c) ``ase``: the same section with the flap driven by a third-order actuator instead of a spring,
     a pitch-rate sensor and one gain; q_design below the closed-loop flutter point.
+(d) ``ase2``: (c) with the flap split into two halves on separate actuators, for design studies
+    (a dependent gain meets a lift requirement while the other is designed).
 """
 
 from __future__ import annotations
@@ -135,9 +137,26 @@ def ase(gain: float = ASE_GAIN, q_design: float = ASE_Q_DESIGN) -> Case:
     )
 
 
+def ase2(g_in: float = 2 * ASE_GAIN, g_out: float = 0.0, q_design: float = ASE_Q_DESIGN) -> Case:
+    """The ASE section with its flap split into two halves on separate actuators (for design studies).
+
+    Each half carries half of the flap's aerodynamic and inertial coupling; the inner half keeps
+    the ASE actuator, the outer half has a slower one. With ``g_in = 0.06`` and ``g_out = 0`` the
+    closed loop is the ``ase`` case's.
+    """
+    c = ase(q_design=q_design)
+    c.name = "ASE typical section, flap split in two halves on separate actuators"
+    c.surfaces = ["flap_in", "flap_out"]
+    c.Mc = np.hstack([c.Mc, c.Mc]) / 2
+    c.Qc = np.concatenate([c.Qc, c.Qc], axis=2) / 2
+    c.actuators = [Actuator("flap_in", **ASE_ACTUATOR), Actuator("flap_out", a=200.0, omega=300.0, zeta=0.6)]
+    c.G = np.array([[g_in], [g_out]])
+    return c
+
+
 def main(argv: list[str]) -> int:
     out = Path(argv[0]) if argv else HERE
-    for name, make in (("hp1", hp1), ("karpel3", karpel3), ("ase", ase)):
+    for name, make in (("hp1", hp1), ("karpel3", karpel3), ("ase", ase), ("ase2", ase2)):
         path = save_case(make(), out / f"{name}.yaml")
         case = load_case(path)
         fit = save_fit(case, fit_case(case))

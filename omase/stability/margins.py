@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..statespace import ASEModel, Pencil, eigen_derivatives
+from ..statespace import ASEModel, Pencil, eigen_derivatives, pencil_eigen_derivatives
 from .eigen import Crossing, find_crossings, sweep
 from .sensitivity import Derivatives, map_derivatives
 
@@ -125,14 +125,20 @@ def nominal_stable(pencil: Pencil, q: float, G: np.ndarray) -> bool:
 
 
 def margins(
-    model: ASEModel, q_design: float, G: np.ndarray | None = None, pencil: Pencil | None = None
+    model: ASEModel,
+    q_design: float,
+    G: np.ndarray | None = None,
+    pencil: Pencil | None = None,
+    loops: list[tuple[int, int]] | None = None,
 ) -> MarginsResult:
-    """Positive and negative gain and phase margins of every nonzero gain at ``q_design``."""
+    """Positive and negative gain and phase margins at ``q_design`` of every nonzero gain (or of the
+    nonzero gains among ``loops``)."""
     pencil = model.pencil() if pencil is None else pencil
     G = np.array(model.G if G is None else G, float)
     stable = nominal_stable(pencil, q_design, G)
+    pairs = list(zip(*np.nonzero(G))) if loops is None else [(i, j) for i, j in loops if G[i, j] != 0]
     loops = []
-    for i, j in zip(*np.nonzero(G)):
+    for i, j in pairs:
         lp = LoopMargins(int(i), int(j), model.actuators[i].surface, model.sensors[j].name, float(G[i, j]))
         loops.append(lp)
         if not stable:
@@ -152,6 +158,25 @@ def margins(
     return MarginsResult(float(q_design), loops, stable, pencil)
 
 
+def _margin_map(loop: LoopMargins, key: str):
+    """Linear map from dlambda*/dp to dMargin/dp at the margin's critical root, and the rule for
+    the loop's own gain: Eq. 31 (GM) or the rotated Eq. 38 (PM)."""
+    m: Margin = getattr(loop, key)
+    c = m.crossing
+    scale = DB if key.startswith("gm") else -DEG
+    re_dt = c.dlam.real  # Re(dlambda*/dt) at the crossing (t = ln kappa or theta)
+
+    def f(v):
+        return scale * (-np.real(v) / re_dt)
+
+    def own(d_own: complex) -> float:
+        if key.startswith("gm"):
+            return -DB / loop.gain  # Eq. 31: G* does not depend on G_ij,n
+        return float(f(np.exp(1j * m.t) * d_own))  # d/dG_n at fixed theta (Eq. 38)
+
+    return m, f, own
+
+
 def margin_derivatives(res: MarginsResult, loop: LoopMargins, key: str) -> Derivatives | None:
     """Derivatives of one margin (dB or deg) with respect to every design variable and q_design.
 
@@ -160,19 +185,26 @@ def margin_derivatives(res: MarginsResult, loop: LoopMargins, key: str) -> Deriv
     Eq. 36-39 with ``dlambda*/dtheta = i G_n e^{i theta*} dlambda*/dG_ij`` (Eq. 38). The
     eigen-triplet is the critical root at ``(q_d, G*)``.
     """
-    m: Margin = getattr(loop, key)
-    if m.crossing is None:
+    if getattr(loop, key).crossing is None:
         return None
+    m, f, own = _margin_map(loop, key)
     c = m.crossing
     d = eigen_derivatives(res.pencil, res.q_design, m.G_star, c.lam, c.x, c.y)
-    dt_dlam = c.dlam.real  # Re(dlambda*/dt) at the crossing
-    i, j = loop.i, loop.j
-    scale = DB if key.startswith("gm") else -DEG
-    out = map_derivatives(d, lambda v: scale * (-np.real(v) / dt_dlam))
-    if key.startswith("gm"):
-        out.G[i, j] = -DB / loop.gain  # Eq. 31: G* does not depend on G_ij,n
-    else:
-        rot = np.exp(1j * m.t)
-        out.G[i, j] = scale * (-np.real(rot * d.G[i, j]) / dt_dlam)
-    out.q_design = float(scale * (-np.real(d.q) / dt_dlam))
+    out = map_derivatives(d, f)
+    out.G[loop.i, loop.j] = own(d.G[loop.i, loop.j])
+    out.q_design = float(f(d.q))
+    return out
+
+
+def margin_pencil_derivatives(res: MarginsResult, loop: LoopMargins, key: str) -> dict[str, np.ndarray] | None:
+    """Derivatives of one margin with respect to the pencil arrays ``E0, F0, B, Cv, Ca``, the gains
+    ``G`` and ``q_design`` (the same maps as :func:`margin_derivatives`, for the OpenMDAO chain)."""
+    if getattr(loop, key).crossing is None:
+        return None
+    m, f, own = _margin_map(loop, key)
+    c = m.crossing
+    dp = pencil_eigen_derivatives(res.pencil, res.q_design, m.G_star, c.lam, c.x, c.y)
+    out = {k: np.asarray(f(v), float) for k, v in dp.items()}
+    out["G"][loop.i, loop.j] = own(dp["G"][loop.i, loop.j])
+    out["q_design"] = out.pop("q")
     return out

@@ -77,7 +77,7 @@ class ModalBasis:
 
 def modified_matrices(basis: ModalBasis, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``Ms, Ks, Mc`` at design variables ``p`` (Eq. 25 integrated: linear in p by Eq. 26)."""
-    p = np.asarray(p, float)
+    p = np.asarray(p)  # complex inputs pass through (complex-step checks)
     Ms = basis.Ms0 + np.einsum("i,ikl->kl", p, basis.dMs)
     Ks = basis.Ks0 + np.einsum("i,ikl->kl", p, basis.dKs)
     Mc = basis.Mc0 + np.einsum("i,ikl->kl", p, basis.dMc)

@@ -1,0 +1,26 @@
+format: omase-case/1
+name: ASE typical section, flap split in two halves on separate actuators
+units: SI
+reference: {semichord: 1.0, velocity: 300.0}
+structure:
+  npz: ase2.npz
+  modes: [plunge, pitch]
+aerodynamics:
+  npz: ase2.npz
+  rfa:
+    method: minimum-state
+    n_lags: 4
+    exact_k: [0.25]
+control:
+  surfaces: [flap_in, flap_out]
+  actuators:
+  - {surface: flap_in, a: 300.0, omega: 400.0, zeta: 0.7}
+  - {surface: flap_out, a: 200.0, omega: 300.0, zeta: 0.6}
+  sensors:
+  - name: pitch_rate
+    kind: rate
+    modal: [0.0, 1.0]
+  gains:
+  - [0.06]
+  - [0.0]
+analysis: {q_design: 40000.0, q_max: 150000.0}

@@ -1,0 +1,30 @@
+"""OpenMDAO layer of omase: components, the ASE design group, the paper's driver, report plugin.
+
+The components hold no numerics of their own: they map core functions and core derivatives
+(``omase.statespace``, ``omase.stability``, ``omase.structure``, ``omase.static_aeroelastic``,
+``omase.objective``) onto OpenMDAO inputs, outputs and partials.
+"""
+
+from .control import ControlEffectivenessComp, DependentGainComp, RollMomentComp
+from .driver import SteepestDescentDriver
+from .flutter import FlutterComp
+from .group import ASEDesignGroup, problem_from_case
+from .margins import MarginsComp
+from .objective import ObjectiveComp
+from .statespace import StateSpaceComp
+from .structure import GeneralizedStructureComp, StructuralModificationComp
+
+__all__ = [
+    "ASEDesignGroup",
+    "ControlEffectivenessComp",
+    "DependentGainComp",
+    "FlutterComp",
+    "GeneralizedStructureComp",
+    "MarginsComp",
+    "ObjectiveComp",
+    "RollMomentComp",
+    "StateSpaceComp",
+    "StructuralModificationComp",
+    "SteepestDescentDriver",
+    "problem_from_case",
+]

@@ -1,0 +1,21 @@
+"""``openmdao omase ...``: the omase command line as an OpenMDAO command plugin."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _setup_parser(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("omase_args", nargs=argparse.REMAINDER, help="omase command and its arguments")
+
+
+def _exec(options, user_args) -> None:
+    from ..cli import main
+
+    sys.exit(main(list(options.omase_args) + list(user_args or [])))
+
+
+def omase_command():
+    """Entry point of group ``openmdao_command``: (parser setup, executor, help)."""
+    return _setup_parser, _exec, "Run the omase command line (flutter, margins, sensitivities, fit, rootlocus)."

@@ -1,0 +1,119 @@
+"""SteepestDescentDriver: the paper's design procedure (steepest descent, step halved when J rises)."""
+
+from __future__ import annotations
+
+import numpy as np
+from openmdao.core.driver import Driver, RecordingDebugging
+
+
+class SteepestDescentDriver(Driver):
+    """Steepest descent on one objective within the design-variable bounds.
+
+    From the current point, step ``step`` (initially 0.01, in the design variables' driver-scaled
+    units) along the negative normalised gradient, clipped to the bounds. A step that raises the
+    objective is rejected: the design returns to the previous point and the step is halved (the
+    paper's rule, which is also how it recovers from a change of flutter mechanism). Stops when the
+    step falls below ``step_tol``, the projected gradient below ``grad_tol``, or after ``maxiter``
+    iterations. Every evaluated point is recorded through the driver's recorders; ``history``
+    holds (iteration, x, objective, step, accepted).
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.supports["optimization"] = True
+        self.supports["inequality_constraints"] = False
+        self.supports["equality_constraints"] = False
+        self.supports["two_sided_constraints"] = False
+        self.supports["linear_constraints"] = False
+        self.supports["multiple_objectives"] = False
+        self.supports["integer_design_vars"] = False
+        self.supports["distributed_design_vars"] = False
+        self.supports["simultaneous_derivatives"] = False
+        self.supports["active_set"] = False
+        self.supports._read_only = True
+        self.history: list[tuple[int, np.ndarray, float, float, bool]] = []
+
+    def _declare_options(self):
+        self.options.declare("step", types=float, default=0.01, lower=0.0, desc="initial step length")
+        self.options.declare("step_tol", types=float, default=1e-4, lower=0.0, desc="stop when the step is smaller")
+        self.options.declare("grad_tol", types=float, default=1e-10, lower=0.0, desc="stop on a smaller gradient")
+        self.options.declare("maxiter", types=int, default=50, lower=0, desc="maximum iterations")
+        self.options.declare("disp", types=bool, default=True, desc="print one line per iteration")
+
+    def _flat(self):
+        vals = self.get_design_var_values()
+        return np.concatenate([np.atleast_1d(v).ravel() for v in vals.values()])
+
+    def _set(self, x):
+        i = 0
+        for name, meta in self._designvars.items():
+            n = meta["size"]
+            self._set_design_var(name, x[i : i + n])
+            i += n
+
+    def _bounds(self):
+        lo, hi = [], []
+        for meta in self._designvars.values():
+            n = meta["size"]
+            lo.append(np.broadcast_to(-np.inf if meta["lower"] is None else meta["lower"], n))
+            hi.append(np.broadcast_to(np.inf if meta["upper"] is None else meta["upper"], n))
+        return np.concatenate(lo), np.concatenate(hi)
+
+    def _evaluate(self):
+        with RecordingDebugging(self._get_name(), self.iter_count, self):
+            self._run_solve_nonlinear()
+            self.iter_count += 1
+        return float(next(iter(self.get_objective_values().values()))[0])
+
+    def _gradient(self):
+        obj = next(iter(self._objs))
+        dvs = list(self._designvars)
+        tot = self._compute_totals(of=[obj], wrt=dvs, return_format="flat_dict")
+        return np.concatenate([np.atleast_1d(tot[obj, d]).ravel() for d in dvs])
+
+    def run(self):
+        self.result.reset()
+        self.iter_count = 0
+        self.history = []
+        self._check_for_missing_objective()
+        lo, hi = self._bounds()
+        x = np.clip(self._flat(), lo, hi)
+        self._set(x)
+        J = self._evaluate()
+        step = self.options["step"]
+        self.history.append((0, x.copy(), J, step, True))
+        g = self._gradient()
+        fail = True
+        for it in range(1, self.options["maxiter"] + 1):
+            # Projected gradient: components pushing out of an active bound do not count.
+            gp = g.copy()
+            gp[(x <= lo) & (g > 0)] = 0.0
+            gp[(x >= hi) & (g < 0)] = 0.0
+            gnorm = np.linalg.norm(gp)
+            if gnorm <= self.options["grad_tol"]:
+                fail = False
+                break
+            x_new = np.clip(x - step * gp / gnorm, lo, hi)
+            self._set(x_new)
+            J_new = self._evaluate()
+            accepted = J_new <= J
+            self.history.append((it, x_new.copy(), J_new, step, accepted))
+            if self.options["disp"]:
+                print(
+                    f"steepest descent {it:3d}: J = {J_new:.6g} step = {step:.3g} "
+                    f"{'accepted' if accepted else 'rejected, step halved'}"
+                )
+            if accepted:
+                x, J = x_new, J_new
+                g = self._gradient()
+            else:
+                step *= 0.5
+                self._set(x)
+                if step < self.options["step_tol"]:
+                    fail = False
+                    break
+        # Leave the model at the best point.
+        self._set(x)
+        self._evaluate()
+        self.result.success = not fail
+        return fail

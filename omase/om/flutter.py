@@ -1,0 +1,112 @@
+"""FlutterComp: plant pencil and gains -> q_f, omega_f and the flutter margin FM (Eq. 10, 18-19)."""
+
+from __future__ import annotations
+
+import numpy as np
+import openmdao.api as om
+
+from ..stability.flutter import flutter
+from ..statespace import PENCIL_ARRAYS, ASEModel, pencil_eigen_derivatives
+from .statespace import pencil_shapes
+
+
+def pencil_of(model: ASEModel, inputs):
+    """The model's pencil with the component's input arrays."""
+    return model.pencil().with_arrays(**{k: inputs[k] for k in PENCIL_ARRAYS})
+
+
+def declare_eig_checks(comp: om.ExplicitComponent, model: ASEModel, q_scale: float) -> None:
+    """check_partials defaults for eigen-based outputs: central FD (complex step is wrong through
+    eig, PEERS.md), steps relative to each entry, with a floor per array for entries that are zero.
+    Zero entries of the kinematic rows can be extremely sensitive (a root reaches the axis), so E0,
+    F0 and G floors are small; B's zero entries are insensitive and need a floor near its size."""
+    B = np.abs(model.pencil().B)
+    floors = {
+        "E0": 1e-9,
+        "F0": 1e-9,
+        "B": 1e-12 * max(B.max(), 1.0),
+        "Cv": 1e-9,
+        "Ca": 1e-11,
+        "G": 1e-9,
+        "q_design": 1e-8 * q_scale,
+    }
+    for wrt, floor in floors.items():
+        if wrt in comp._var_rel_names["input"]:
+            comp.set_check_partial_options(
+                wrt=wrt, method="fd", form="central", step=1e-7, step_calc="rel_element", minimum_step=floor
+            )
+
+
+class FlutterComp(om.ExplicitComponent):
+    """Lowest flutter crossing of the closed loop in (0, q_max].
+
+    Partials by Eq. 18-19 from one eigen-triplet: ``dq_f/dA = -Re(dlambda/dA)/Re(dlambda/dq)``
+    for every entry A of the pencil arrays and gains. When there is no flutter below ``q_max``,
+    ``q_f`` is reported as ``q_max`` (a lower bound) with zero partials.
+    """
+
+    def initialize(self):
+        self.options.declare("model", types=ASEModel, recordable=False)
+        self.options.declare("q_max", types=float, desc="top of the q range searched")
+        self.options.declare("n_q", types=int, default=61, desc="initial sweep points")
+        self.options.declare("q_units", default=None, allow_none=True)
+        self.options.declare("g_units", default=None, allow_none=True, desc="units of the gains")
+        self.options.declare("with_fm", types=bool, default=True, desc="also FM = (q_f - q_d)/q_d (Eq. 10)")
+
+    def setup(self):
+        m = self.options["model"]
+        qu = self.options["q_units"]
+        for name, shape in pencil_shapes(m).items():
+            self.add_input(name, shape=shape, desc=f"pencil array {name}")
+        self.add_input("G", val=m.G, units=self.options["g_units"], desc="control gains (actuators x sensors)")
+        self.add_output("q_f", val=1.0, units=qu, desc="flutter dynamic pressure")
+        self.add_output("omega_f", val=1.0, units="rad/s", desc="flutter frequency")
+        self.declare_partials(["q_f", "omega_f"], list(PENCIL_ARRAYS) + ["G"])
+        if self.options["with_fm"]:
+            self.add_input("q_design", val=1.0, units=qu, desc="design dynamic pressure")
+            self.add_output("FM", val=0.0, desc="flutter margin (q_f - q_d)/q_d")
+            self.declare_partials("FM", list(PENCIL_ARRAYS) + ["G", "q_design"])
+        declare_eig_checks(self, m, self.options["q_max"])
+        self._cache = None
+
+    def _solve(self, inputs):
+        key = tuple(np.asarray(inputs[k]).tobytes() for k in list(PENCIL_ARRAYS) + ["G"])
+        if self._cache is None or self._cache[0] != key:
+            pencil = pencil_of(self.options["model"], inputs)
+            G = np.asarray(inputs["G"]).real.copy()
+            res = flutter(self.options["model"], self.options["q_max"], G=G, n_q=self.options["n_q"], pencil=pencil)
+            self._cache = (key, res)
+        return self._cache[1]
+
+    def compute(self, inputs, outputs):
+        res = self._solve(inputs)
+        found = res.q_f is not None and res.critical is not None
+        outputs["q_f"] = res.q_f if found else self.options["q_max"]
+        outputs["omega_f"] = res.omega_f if found else 0.0
+        if self.options["with_fm"]:
+            outputs["FM"] = (outputs["q_f"] - inputs["q_design"]) / inputs["q_design"]
+
+    def compute_partials(self, inputs, partials):
+        res = self._solve(inputs)
+        names = list(PENCIL_ARRAYS) + ["G"]
+        with_fm = self.options["with_fm"]
+        if res.q_f is None or res.critical is None:
+            for n in names:
+                partials["q_f", n] = 0.0
+                partials["omega_f", n] = 0.0
+                if with_fm:
+                    partials["FM", n] = 0.0
+            if with_fm:
+                partials["FM", "q_design"] = -self.options["q_max"] / inputs["q_design"] ** 2
+            return
+        c = res.critical
+        dp = pencil_eigen_derivatives(res.pencil, res.q_f, res.G, c.lam, c.x, c.y)
+        dq = dp["q"]
+        for n in names:
+            dqf = -np.real(dp[n]) / dq.real  # Eq. 18
+            partials["q_f", n] = dqf.ravel()
+            partials["omega_f", n] = (dq.imag * dqf + np.imag(dp[n])).ravel()  # Eq. 19
+            if with_fm:
+                partials["FM", n] = dqf.ravel() / inputs["q_design"]
+        if with_fm:
+            partials["FM", "q_design"] = -res.q_f / inputs["q_design"] ** 2

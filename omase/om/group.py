@@ -1,0 +1,232 @@
+"""ASEDesignGroup and problem_from_case: a case file plus a design spec -> a ready OpenMDAO Problem."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import openmdao.api as om
+
+from ..analysis import model_of
+from ..case import Case, load_case
+from ..errors import CaseError
+from ..statespace import ASEModel, model_inputs
+from ..structure.modification import ModalBasis
+from .control import ControlEffectivenessComp, DependentGainComp, RollMomentComp
+from .flutter import FlutterComp
+from .margins import MarginsComp
+from .objective import ObjectiveComp
+from .statespace import StateSpaceComp
+from .structure import GeneralizedStructureComp, StructuralModificationComp
+
+Q_UNITS = {"SI": "Pa", "in-lb-s": "psi"}
+
+
+@dataclass
+class DesignSpec:
+    """What is designed.
+
+    ``gains``: (actuator, sensor) pairs that are design variables (bounded by ``gain_bound``);
+    ``dependent``: actuator whose gain (with ``sensor``) is solved from the roll requirement
+    ``sum_i G_i L_i = L_req`` (None: no dependent gain); ``roll``: how L_i are found, either
+    ``{"r": [...], "rigid": [...]}`` (static aeroelastic solution of the current structure, Eq. 40)
+    or ``{"fixed": [...]}`` (given L_i like the paper's Table 1); ``L_req`` defaults to the value at
+    the case's gains; ``struct``: structural design variables ``{name: {"Ks": [[k, l]], ...}}``
+    scaling entries of the generalized matrices (or ``basis``: a ModalBasis from an FE model), with
+    ``struct_bounds``; ``roll_constraint``: the requirement as an equality constraint instead of a
+    dependent gain (for SLSQP); ``ks_rho``: KS aggregation of the gain margins in J.
+    """
+
+    gains: list[tuple[int, int]] = field(default_factory=list)
+    gain_bound: float = 0.16
+    dependent: int | None = None
+    sensor: int = 0
+    roll: dict | None = None
+    L_req: float | None = None
+    struct: dict = field(default_factory=dict)
+    basis: ModalBasis | None = None
+    struct_bounds: tuple[float, float] = (0.5, 2.0)
+    roll_constraint: bool = False
+    ks_rho: float | None = None
+    q_design: float | None = None
+    q_max: float | None = None
+    n_q: int = 61
+    objective: bool = True
+    loops: list[tuple[int, int]] | None = None
+
+
+def _g_units(model: ASEModel) -> str | None:
+    kinds = {s.kind for s in model.sensors}
+    return {frozenset({"rate"}): "s", frozenset({"acceleration"}): "s**2"}.get(frozenset(kinds))
+
+
+class ASEDesignGroup(om.Group):
+    """Structure -> state space -> flutter, margins, roll moment -> objective (ARCHITECTURE.md).
+
+    Promoted inputs: ``G``, ``actuator_a``, ``actuator_omega``, ``actuator_zeta``, ``p_struct``
+    (with structural variables), ``q_design``, ``Bs``, ``sensor_c``; outputs ``q_f``, ``omega_f``,
+    ``FM``, ``gm_pos_db``, ``gm_neg_db``, ``pm_pos_deg``, ``pm_neg_deg`` (one entry per loop),
+    ``roll_moment``, ``J``.
+    """
+
+    def initialize(self):
+        self.options.declare("model", types=ASEModel, recordable=False)
+        self.options.declare("spec", types=DesignSpec, recordable=False)
+        self.options.declare("q_max", types=float)
+        self.options.declare("q_units", default=None, allow_none=True)
+
+    def setup(self):
+        m, spec = self.options["model"], self.options["spec"]
+        qu = self.options["q_units"]
+        gu = _g_units(m)
+        na, ns = m.G.shape
+        basis = spec.basis
+        if basis is None and spec.struct:
+            basis = ModalBasis.scaling_generalized(m.Ms, m.Ks, m.Mc, spec.struct)
+        if basis is not None:
+            self.add_subsystem("structure", StructuralModificationComp(basis=basis), promotes=["*"])
+        else:
+            self.add_subsystem("structure", GeneralizedStructureComp(n=m.n, nc=m.Mc.shape[1]), promotes=["*"])
+        self.add_subsystem("statespace", StateSpaceComp(model=m), promotes=["*"])
+        has_roll = spec.roll is not None
+        if has_roll:
+            surf = list(m.surface_of)
+            fixed = spec.roll.get("fixed")
+            self.add_subsystem(
+                "effectiveness",
+                ControlEffectivenessComp(
+                    A0=m.rfa.A0,
+                    r=np.asarray(spec.roll.get("r", np.zeros(m.n)), float),
+                    rigid=list(spec.roll.get("rigid", [])),
+                    surface_of=surf,
+                    fixed=None if fixed is None else np.asarray(fixed, float),
+                    q_units=qu,
+                ),
+                promotes=["*"],
+            )
+        dep = spec.dependent if (has_roll and not spec.roll_constraint) else None
+        self.add_subsystem(
+            "gains",
+            DependentGainComp(
+                shape=(na, ns), dependent=dep, sensor=spec.sensor, L_req=float(spec.L_req or 0.0), g_units=gu
+            ),
+            promotes=["*"],
+        )
+        closed = [("G", "G_closed")]
+        self.add_subsystem(
+            "flutter",
+            FlutterComp(model=m, q_max=self.options["q_max"], n_q=spec.n_q, q_units=qu, g_units=gu),
+            promotes_inputs=["E0", "F0", "B", "Cv", "Ca", "q_design"] + closed,
+            promotes_outputs=["*"],
+        )
+        loops = spec.loops if spec.loops is not None else [tuple(map(int, ij)) for ij in zip(*np.nonzero(m.G))]
+        self.loops = loops
+        if loops:
+            self.add_subsystem(
+                "margins",
+                MarginsComp(model=m, loops=[list(ij) for ij in loops], q_units=qu, g_units=gu),
+                promotes_inputs=["E0", "F0", "B", "Cv", "Ca", "q_design"] + closed,
+                promotes_outputs=["*"],
+            )
+            if spec.objective:
+                self.add_subsystem("objective", ObjectiveComp(n_loops=len(loops), ks_rho=spec.ks_rho), promotes=["*"])
+        if has_roll:
+            self.add_subsystem(
+                "roll",
+                RollMomentComp(shape=(na, ns), sensor=spec.sensor, g_units=gu),
+                promotes_inputs=closed + ["L_delta"],
+                promotes_outputs=["*"],
+            )
+        self.set_input_defaults("G", val=m.G, units=gu)
+        self.set_input_defaults("q_design", val=1.0, units=qu)
+
+
+def _find(items: list[str], name, what: str, file: str) -> int:
+    if isinstance(name, (int, np.integer)):
+        return int(name)
+    if name not in items:
+        raise CaseError(file, what, f"unknown {what} {name!r} (known: {', '.join(items)})")
+    return items.index(name)
+
+
+def problem_from_case(
+    path: str | os.PathLike | Case, driver=None, recorder: str | None = None, reports=None, **spec
+) -> om.Problem:
+    """An ``om.Problem`` for a case, set up and ready; with no spec, the analysis of the case as it is.
+
+    ``spec`` holds the fields of :class:`DesignSpec`; gains and the dependent actuator may be given
+    by index or by name (``("flap", "pitch_rate")``). ``driver`` is attached with design variables
+    (gains within ``+-gain_bound``, ``p_struct`` within ``struct_bounds``), objective ``J`` and, with
+    ``roll_constraint``, ``roll_moment == L_req``. ``recorder`` names a SqliteRecorder file that
+    records every driver iteration. ``reports`` is passed to ``om.Problem`` (None: no reports;
+    True: OpenMDAO's reports plus the omase root-locus and margins report of each run).
+    """
+    case = path if isinstance(path, Case) else load_case(path)
+    model = model_of(case)
+    s = DesignSpec(**spec)
+    file = case.file
+    acts = [a.surface for a in model.actuators]
+    sens = [x.name for x in model.sensors]
+    s.gains = [(_find(acts, i, "actuator", file), _find(sens, j, "sensor", file)) for i, j in s.gains]
+    if s.dependent is not None:
+        s.dependent = _find(acts, s.dependent, "actuator", file)
+    q_d = s.q_design if s.q_design is not None else case.q_design
+    q_max = s.q_max if s.q_max is not None else case.q_max
+    if q_max is None:
+        raise CaseError(file, "analysis.q_max", "missing (give it in the case or as q_max=)")
+    qu = Q_UNITS[case.units]
+    if s.roll is not None and s.L_req is None:
+        s.L_req = _roll_at(model, s, q_d)
+    prob = om.Problem(reports=reports)
+    prob.model.add_subsystem("ase", ASEDesignGroup(model=model, spec=s, q_max=float(q_max), q_units=qu), promotes=["*"])
+    if driver is not None:
+        prob.driver = driver
+        if s.gains:
+            flat = [
+                i * model.G.shape[1] + j
+                for i, j in s.gains
+                if not (s.dependent == i and s.sensor == j and not s.roll_constraint)
+            ]
+            prob.model.add_design_var("G", indices=flat, lower=-s.gain_bound, upper=s.gain_bound)
+        if s.struct or s.basis is not None:
+            prob.model.add_design_var("p_struct", lower=s.struct_bounds[0], upper=s.struct_bounds[1])
+        prob.model.add_objective("J")
+        if s.roll_constraint and s.roll is not None:
+            prob.model.add_constraint("roll_moment", equals=s.L_req)
+        if recorder is not None:
+            rec = om.SqliteRecorder(recorder)
+            prob.driver.add_recorder(rec)
+            prob.driver.recording_options["includes"] = ["*"]
+            prob.driver.recording_options["record_desvars"] = True
+            prob.driver.recording_options["record_objectives"] = True
+            prob.driver.recording_options["record_constraints"] = True
+    prob.setup(force_alloc_complex=True)
+    vals = model_inputs(model)
+    for k, v in vals.items():
+        prob.set_val(k, v)
+    if not (s.struct or s.basis is not None):
+        prob.set_val("Ms_gen", model.Ms)
+        prob.set_val("Ks_gen", model.Ks)
+        prob.set_val("Mc_gen", model.Mc)
+    prob.set_val("G", model.G)
+    if q_d is not None:
+        prob.set_val("q_design", q_d)
+    prob.model_path = Path(case.path) if case.path is not None else None
+    return prob
+
+
+def _roll_at(model: ASEModel, s: DesignSpec, q_d: float | None) -> float:
+    """The roll moment of the case's own gains (the default requirement keeps the start feasible)."""
+    from ..static_aeroelastic import control_effectiveness
+
+    fixed = s.roll.get("fixed")
+    if fixed is not None:
+        L = np.asarray(fixed, float)
+    else:
+        e = control_effectiveness(
+            model.Ks, model.rfa.A0, float(q_d), np.asarray(s.roll["r"], float), list(s.roll.get("rigid", []))
+        )
+        L = e.elastic[list(model.surface_of)]
+    return float(model.G[:, s.sensor] @ L)

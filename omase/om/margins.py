@@ -1,0 +1,92 @@
+"""MarginsComp: plant pencil, gains and q_d -> gain and phase margins of chosen loops (Eq. 11-12, 31-39)."""
+
+from __future__ import annotations
+
+import numpy as np
+import openmdao.api as om
+
+from ..stability.margins import DB, GAIN_RANGE, margin_pencil_derivatives, margins
+from ..statespace import PENCIL_ARRAYS, ASEModel
+from .flutter import declare_eig_checks, pencil_of
+from .statespace import pencil_shapes
+
+# OpenMDAO has no decibel unit: gain margins carry units=None and say "dB" in their description.
+KEYS = (
+    ("gm_pos", "gm_pos_db", None),
+    ("gm_neg", "gm_neg_db", None),
+    ("pm_pos", "pm_pos_deg", "deg"),
+    ("pm_neg", "pm_neg_deg", "deg"),
+)
+# A margin with no crossing in the searched range is reported as the range's end (a bound).
+CAPS = {"gm_pos": DB * np.log(GAIN_RANGE), "gm_neg": -DB * np.log(GAIN_RANGE), "pm_pos": 180.0, "pm_neg": -180.0}
+
+
+class MarginsComp(om.ExplicitComponent):
+    """Positive and negative gain and phase margins of each loop ``(i, j)`` in ``loops`` at q_design.
+
+    The loop is broken at ``G_ij`` only. A margin without a crossing in the searched range (gain
+    0.01x..100x, phase +-180 deg) is reported as that bound with zero partials; when the nominal
+    loop is already unstable at q_design every margin is 0 (no margin left).
+    """
+
+    def initialize(self):
+        self.options.declare("model", types=ASEModel, recordable=False)
+        self.options.declare("loops", types=list, desc="(actuator, sensor) index pairs of the gains examined")
+        self.options.declare("q_units", default=None, allow_none=True)
+        self.options.declare("g_units", default=None, allow_none=True, desc="units of the gains")
+
+    def setup(self):
+        m = self.options["model"]
+        nl = len(self.options["loops"])
+        for name, shape in pencil_shapes(m).items():
+            self.add_input(name, shape=shape)
+        self.add_input("G", val=m.G, units=self.options["g_units"], desc="control gains (actuators x sensors)")
+        self.add_input("q_design", val=1.0, units=self.options["q_units"], desc="design dynamic pressure")
+        for _, out, unit in KEYS:
+            self.add_output(out, shape=nl, units=unit, desc=f"{out.replace('_', ' ')} per loop [{unit or 'dB'}]")
+            self.declare_partials(out, list(PENCIL_ARRAYS) + ["G", "q_design"])
+        declare_eig_checks(self, m, 1e5)
+        self._cache = None
+
+    def _solve(self, inputs):
+        key = tuple(np.asarray(inputs[k]).tobytes() for k in list(PENCIL_ARRAYS) + ["G", "q_design"])
+        if self._cache is None or self._cache[0] != key:
+            m = self.options["model"]
+            G = np.asarray(inputs["G"]).real.copy()
+            loops = [tuple(ij) for ij in self.options["loops"]]
+            res = margins(m, float(inputs["q_design"][0]), G=G, pencil=pencil_of(m, inputs), loops=loops)
+            by_loop = {(lp.i, lp.j): lp for lp in res.loops}
+            self._cache = (key, res, by_loop)
+        return self._cache[1], self._cache[2]
+
+    def compute(self, inputs, outputs):
+        res, by_loop = self._solve(inputs)
+        for key, out, _ in KEYS:
+            vals = []
+            for ij in self.options["loops"]:
+                lp = by_loop.get(tuple(ij))
+                if not res.stable:
+                    vals.append(0.0)
+                elif lp is None or getattr(lp, key).value is None:
+                    vals.append(CAPS[key])
+                else:
+                    vals.append(getattr(lp, key).value)
+            outputs[out] = vals
+
+    def compute_partials(self, inputs, partials):
+        res, by_loop = self._solve(inputs)
+        m = self.options["model"]
+        shapes = {**pencil_shapes(m), "G": m.G.shape, "q_design": (1,)}
+        for key, out, _ in KEYS:
+            jac = {n: np.zeros((len(self.options["loops"]), int(np.prod(s)))) for n, s in shapes.items()}
+            for r, ij in enumerate(self.options["loops"]):
+                lp = by_loop.get(tuple(ij))
+                if not res.stable or lp is None:
+                    continue
+                d = margin_pencil_derivatives(res, lp, key)
+                if d is None:
+                    continue
+                for n in shapes:
+                    jac[n][r] = np.ravel(d[n])
+            for n, v in jac.items():
+                partials[out, n] = v

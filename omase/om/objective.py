@@ -1,0 +1,30 @@
+"""ObjectiveComp: J = 0.1/FM + 1/GM_m (Eq. 42-43)."""
+
+from __future__ import annotations
+
+import openmdao.api as om
+
+from ..objective import objective
+
+
+class ObjectiveComp(om.ExplicitComponent):
+    """The paper's objective; GM_m is the smallest positive gain margin (active-branch derivative),
+    or its KS lower bound with option ``ks_rho``."""
+
+    def initialize(self):
+        self.options.declare("n_loops", types=int)
+        self.options.declare("ks_rho", default=None, allow_none=True, desc="KS aggregation parameter (1/dB)")
+
+    def setup(self):
+        self.add_input("FM", val=1.0, desc="flutter margin")
+        self.add_input("gm_pos_db", shape=self.options["n_loops"], desc="positive gain margins [dB]")
+        self.add_output("J", val=0.0, desc="0.1/FM + 1/GM_m")
+        self.declare_partials("J", ["FM", "gm_pos_db"])
+
+    def compute(self, inputs, outputs):
+        outputs["J"] = objective(inputs["FM"][0], inputs["gm_pos_db"], self.options["ks_rho"])[0]
+
+    def compute_partials(self, inputs, partials):
+        _, dfm, dgm = objective(inputs["FM"][0], inputs["gm_pos_db"], self.options["ks_rho"])
+        partials["J", "FM"] = dfm
+        partials["J", "gm_pos_db"] = dgm

@@ -1,0 +1,54 @@
+"""Structural components: modification in a fixed modal basis (Eq. 25-26), or given generalized matrices."""
+
+from __future__ import annotations
+
+import numpy as np
+import openmdao.api as om
+
+from ..structure.modification import ModalBasis, modified_matrices
+
+
+class StructuralModificationComp(om.ExplicitComponent):
+    """Design variables ``p_struct`` (gauges, stiffness scales, lumped masses) -> ``Ms, Ks, Mc``.
+
+    Linear in ``p_struct`` by Eq. 26, so the partials are the constant reduced matrices of Eq. 25,
+    declared once with their sparsity.
+    """
+
+    def initialize(self):
+        self.options.declare("basis", types=ModalBasis, recordable=False, desc="reduced design-variable matrices")
+
+    def setup(self):
+        b = self.options["basis"]
+        n, nc, nv = b.Ms0.shape[0], b.Mc0.shape[1], b.n_vars
+        self.add_input("p_struct", val=np.ones(nv), desc=f"structural design variables: {', '.join(b.names)}")
+        self.add_output("Ms", shape=(n, n), desc="generalized mass matrix")
+        self.add_output("Ks", shape=(n, n), desc="generalized stiffness matrix")
+        self.add_output("Mc", shape=(n, nc), desc="structure/control-mode coupling mass")
+        for name, d in (("Ms", b.dMs), ("Ks", b.dKs), ("Mc", b.dMc)):
+            flat = d.reshape(nv, -1).T  # (n_entries, nv)
+            rows, cols = np.nonzero(flat)
+            self.declare_partials(name, "p_struct", rows=rows, cols=cols, val=flat[rows, cols])
+
+    def compute(self, inputs, outputs):
+        outputs["Ms"], outputs["Ks"], outputs["Mc"] = modified_matrices(self.options["basis"], inputs["p_struct"])
+
+
+class GeneralizedStructureComp(om.ExplicitComponent):
+    """Pass-through for cases given as generalized matrices: ``Ms_gen, Ks_gen, Mc_gen`` -> ``Ms, Ks, Mc``."""
+
+    def initialize(self):
+        self.options.declare("n", types=int)
+        self.options.declare("nc", types=int)
+
+    def setup(self):
+        n, nc = self.options["n"], self.options["nc"]
+        for name, shape in (("Ms", (n, n)), ("Ks", (n, n)), ("Mc", (n, nc))):
+            self.add_input(f"{name}_gen", shape=shape, desc=f"given {name}")
+            self.add_output(name, shape=shape, desc=f"generalized {name}")
+            size = int(np.prod(shape))
+            self.declare_partials(name, f"{name}_gen", rows=np.arange(size), cols=np.arange(size), val=1.0)
+
+    def compute(self, inputs, outputs):
+        for name in ("Ms", "Ks", "Mc"):
+            outputs[name] = inputs[f"{name}_gen"]

@@ -1,0 +1,80 @@
+"""check_totals through the whole ASEDesignGroup at three design points of the ASE section.
+
+The case is ``ase2`` (the flap split into two halves on separate actuators): the inner gain is
+dependent (lift-per-pitch-rate requirement, Eq. 40-41), the outer gain, the actuator parameters and
+two structural variables (pitch stiffness scale, flap coupling-mass scale) are inputs. Totals by
+OpenMDAO's chain rule of the analytic partials agree with central FD of the whole group.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from omase_test_support import CASES
+
+from omase.om import problem_from_case
+
+SPEC = dict(
+    gains=[("flap_in", "pitch_rate"), ("flap_out", "pitch_rate")],
+    dependent="flap_in",
+    roll={"r": [-1.0, 0.0]},
+    struct={"k_pitch": {"Ks": [[1, 1]]}, "flap_mass": {"Mc": [[0, 0], [1, 0], [0, 1], [1, 1]]}},
+    loops=[(0, 0), (1, 0)],
+)
+OF = ["q_f", "omega_f", "FM", "gm_pos_db", "pm_pos_deg", "pm_neg_deg", "roll_moment", "J"]
+WRT = ["G", "actuator_a", "actuator_omega", "actuator_zeta", "p_struct", "q_design"]
+
+
+@pytest.fixture(scope="module")
+def prob():
+    return problem_from_case(CASES / "ase2.yaml", **SPEC)
+
+
+@pytest.mark.parametrize("g_out,p_struct", [(0.015, [1.05, 0.9]), (-0.01, [0.95, 1.1]), (0.03, [1.0, 1.0])])
+def test_totals_agree_with_central_differences(prob, g_out, p_struct):
+    prob.set_val("G", np.array([[0.06], [g_out]]))
+    prob.set_val("p_struct", p_struct)
+    prob.run_model()
+    # The roll requirement holds through the dependent gain at every point (Eq. 40).
+    assert prob.get_val("roll_moment")[0] == pytest.approx(prob.model.ase.gains.options["L_req"], rel=1e-12)
+    # Step 1e-4 relative to each variable: q_f is solved to ~1e-14, so smaller steps are noise-limited.
+    data = prob.check_totals(
+        of=OF, wrt=WRT, method="fd", form="central", step=1e-4, step_calc="rel_element", out_stream=None
+    )
+    worst = []
+    for (of, wrt), d in data.items():
+        J, fd = np.asarray(d["J_fwd"]), np.asarray(d["J_fd"])
+        if of == "roll_moment":  # held by the dependent gain: every total vanishes (Eq. 41)
+            assert np.abs(J).max() < 1e-6 and np.abs(fd).max() < 1e-6, (wrt, J, fd)
+            continue
+        scale = np.abs(fd).max()
+        if scale == 0:  # e.g. roll_moment, held by the dependent gain: zero to round-off
+            assert np.abs(J).max() < 1e-8, (of, wrt)
+            continue
+        worst.append((np.abs(J - fd).max() / scale, of, wrt))
+    worst.sort()
+    assert worst[-1][0] < 1e-5, worst[-4:]
+    # Structure and control both matter: nonzero totals of q_f with respect to each group.
+    for wrt in WRT[:-1]:
+        assert np.abs(np.asarray(data["q_f", wrt]["J_fwd"])).max() > 0, wrt
+
+
+def test_problem_without_spec_is_the_case_analysis():
+    from omase.analysis import model_of
+    from omase.case import load_case
+    from omase.stability.flutter import flutter
+    from omase.stability.margins import margins
+
+    p = problem_from_case(CASES / "ase.yaml")
+    p.run_model()
+    case = load_case(CASES / "ase.yaml")
+    m = model_of(case)
+    fr = flutter(m, case.q_max)
+    mr = margins(m, case.q_design)
+    assert p.get_val("q_f")[0] == pytest.approx(fr.q_f, rel=1e-12)
+    assert p.get_val("omega_f")[0] == pytest.approx(fr.omega_f, rel=1e-12)
+    assert p.get_val("FM")[0] == pytest.approx((fr.q_f - case.q_design) / case.q_design, rel=1e-12)
+    assert p.get_val("gm_pos_db")[0] == pytest.approx(mr.loops[0].gm_pos.value, rel=1e-12)
+    assert p.get_val("pm_neg_deg")[0] == pytest.approx(mr.loops[0].pm_neg.value, rel=1e-12)
+    assert p.get_val("J")[0] == pytest.approx(0.1 / p.get_val("FM")[0] + 1 / mr.loops[0].gm_pos.value, rel=1e-12)
+    assert p.get_val("q_f", units="kPa")[0] == pytest.approx(fr.q_f / 1000)  # units on the outputs
