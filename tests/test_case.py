@@ -7,10 +7,10 @@ import shutil
 import numpy as np
 import pytest
 import yaml
-from omase_test_support import CASES
 
 from omase.case import load_case, save_case
 from omase.cli import main
+from omase_test_support import CASES
 
 
 def _copy_case(tmp_path, name="ase"):

@@ -8,9 +8,9 @@ import subprocess
 import sys
 
 import pytest
-from omase_test_support import CASES
 
 from omase.cli import main
+from omase_test_support import CASES
 
 
 @pytest.fixture

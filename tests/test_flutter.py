@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from omase_test_support import HP1_FREQ_RATIO, HP1_SPEED_RATIO, KARPEL_U_F, KARPEL_W_F, model_of_case
 
 from omase.aero.theodorsen import section_gaf
 from omase.stability.eigen import EIG_COUNT, eig_lr
 from omase.stability.flutter import flutter, matched_flutter
 from omase.stability.frequency_domain import FDSystem, flutter_boundary
+from omase_test_support import HP1_FREQ_RATIO, HP1_SPEED_RATIO, KARPEL_U_F, KARPEL_W_F, model_of_case
 
 RHO = 1.225
 
@@ -142,3 +142,10 @@ def test_eigen_solutions_counted(ase_model):
     n0 = EIG_COUNT.n
     flutter(ase_model, 3e5)
     assert EIG_COUNT.n > n0
+
+
+def test_split_flap_case_reproduces_the_single_flap_case(generator):
+    """ase2 (two half-flaps, inner gain doubled, outer zero) is the same closed loop as ase."""
+    a = flutter(model_of_case(generator.ase()), 1.5e5)
+    b = flutter(model_of_case(generator.ase2()), 1.5e5)
+    assert b.q_f == pytest.approx(a.q_f, rel=1e-9) and b.omega_f == pytest.approx(a.omega_f, rel=1e-9)

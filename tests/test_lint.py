@@ -6,6 +6,7 @@ import shutil
 import subprocess
 
 import pytest
+
 from omase_test_support import ROOT
 
 

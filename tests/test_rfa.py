@@ -6,7 +6,6 @@ import shutil
 
 import numpy as np
 import pytest
-from omase_test_support import CASES
 
 from omase.case import load_case
 from omase.errors import CaseError
@@ -20,6 +19,7 @@ from omase.rfa import (
     save_fit,
     weighted_error,
 )
+from omase_test_support import CASES
 
 K = np.array([0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.7, 0.9, 1.2, 1.6, 2.0])
 

@@ -31,8 +31,7 @@ class StateSpaceComp(om.ExplicitComponent):
             self.add_input(name, val=v, units=units.get(name), desc=name.replace("_", " "))
         for name, shape in pencil_shapes(m).items():
             self.add_output(name, shape=shape, desc=f"pencil array {name}")
-        self._parts = pencil_partials(m)
-        for (arr, inp), (rows, cols, vals_) in self._parts.items():
+        for (arr, inp), (rows, cols, _) in pencil_partials(m).items():
             if rows.size:
                 self.declare_partials(arr, inp, rows=rows, cols=cols)
 
@@ -45,6 +44,6 @@ class StateSpaceComp(om.ExplicitComponent):
             outputs[name] = getattr(P, name)
 
     def compute_partials(self, inputs, partials):
-        for (arr, inp), (rows, cols, vals) in pencil_partials(self._model(inputs)).items():
+        for (arr, inp), (rows, _, vals) in pencil_partials(self._model(inputs)).items():
             if rows.size:
                 partials[arr, inp] = vals

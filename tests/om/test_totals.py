@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from omase_test_support import CASES
 
 from omase.om import problem_from_case
+from omase_test_support import CASES
 
 SPEC = dict(
     gains=[("flap_in", "pitch_rate"), ("flap_out", "pitch_rate")],

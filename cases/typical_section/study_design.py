@@ -1,0 +1,188 @@
+"""Design study on the ASE typical section with both drivers, writing reports/typical_section/design.md.
+
+    python cases/typical_section/study_design.py
+
+Case ``ase2``: the flap split in two halves on separate actuators, pitch-rate feedback. Design
+variables: the outer half's gain and the pitch-stiffness scale ``k_pitch`` (0.9..1.1); the inner
+gain is dependent, solved from the lift-per-pitch-rate requirement of the start design (the
+section's counterpart of the paper's roll requirement, Eq. 40-41). Objective: the paper's
+``J = 0.1/FM + 1/GM_m`` (Eq. 42). Drivers: the paper's steepest descent (initial step 0.01, halved
+when J rises) and SLSQP with the requirement as an equality constraint instead of a dependent gain.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import openmdao.api as om  # noqa: E402
+
+from omase.case import write_atomic_text  # noqa: E402
+from omase.om import SteepestDescentDriver, problem_from_case  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+CASE = HERE / "ase2.yaml"
+SPEC = dict(
+    gains=[("flap_in", "pitch_rate"), ("flap_out", "pitch_rate")],
+    dependent="flap_in",
+    roll={"r": [-1.0, 0.0]},  # lift (h is positive down) per unit flap deflection
+    struct={"k_pitch": {"Ks": [[1, 1]]}},
+    struct_bounds=(0.9, 1.1),
+    loops=[(0, 0), (1, 0)],
+)
+OUTPUTS = ("q_f", "omega_f", "FM", "gm_pos_db", "pm_pos_deg", "pm_neg_deg", "roll_moment", "J")
+
+
+def snapshot(p) -> dict:
+    out = {k: np.array(p.get_val(k)).ravel().copy() for k in OUTPUTS}
+    out["G"] = np.array(p.get_val("G_closed")).ravel().copy()
+    out["p_struct"] = np.array(p.get_val("p_struct")).ravel().copy()
+    return out
+
+
+def run(driver, spec, work: Path, label: str):
+    os.environ.setdefault("OPENMDAO_REPORTS", "0")
+    rec = work / f"{label}.sql"
+    p = problem_from_case(CASE, driver=driver, recorder=str(rec), **spec)
+    p.run_model()
+    start = snapshot(p)
+    t0 = time.perf_counter()
+    result = p.run_driver()
+    seconds = time.perf_counter() - t0
+    end = snapshot(p)
+    cases = om.CaseReader(str(rec)).get_cases("driver", recurse=False)
+    path = np.array([[c.get_val("G")[1, 0], c.get_val("p_struct")[0], c.get_val("J")[0]] for c in cases])
+    print(
+        f"{label}: J {start['J'][0]:.4f} -> {end['J'][0]:.4f} in {seconds:.1f} s ({len(cases)} recorded points)",
+        file=sys.stderr,
+    )
+    return p, start, end, path, result, seconds
+
+
+def contour(work: Path, n: int = 11):
+    """J over (outer gain, k_pitch) with the dependent inner gain, for the design-path picture."""
+    p = problem_from_case(CASE, **SPEC)
+    g = np.linspace(-0.02, 0.07, n)
+    k = np.linspace(0.9, 1.1, n)
+    J = np.zeros((n, n))
+    for a, gg in enumerate(g):
+        for c, kk in enumerate(k):
+            p.set_val("G", np.array([[0.06], [gg]]))
+            p.set_val("p_struct", [kk])
+            p.run_model()
+            J[c, a] = p.get_val("J")[0]
+    return g, k, J
+
+
+def main() -> int:
+    out = ROOT / "reports" / "typical_section"
+    work = out / "_work"
+    work.mkdir(parents=True, exist_ok=True)
+    sd = SteepestDescentDriver(maxiter=40, disp=False)
+    _, s0, s1, sd_path, sd_res, sd_t = run(sd, SPEC, work, "steepest_descent")
+    slsqp = om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=50, tol=1e-7, disp=False)
+    _, q0, q1, sq_path, sq_res, sq_t = run(slsqp, dict(SPEC, roll_constraint=True), work, "slsqp")
+    print("contour of J ...", file=sys.stderr)
+    g, k, J = contour(work)
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 5))
+    cs = a1.contourf(g, k, J, levels=20, cmap="viridis_r")
+    fig.colorbar(cs, ax=a1, label="J = 0.1/FM + 1/GM_m")
+    a1.plot(sd_path[:, 0], sd_path[:, 1], "o-", color="crimson", ms=3, lw=1, label="steepest descent (all points)")
+    a1.plot(
+        sq_path[:, 0],
+        sq_path[:, 1],
+        "s--",
+        color="k",
+        mfc="white",
+        ms=5,
+        lw=1,
+        label="SLSQP (line-search points beyond the frame omitted)",
+    )
+    a1.plot(sd_path[0, 0], sd_path[0, 1], "k*", ms=12, label="start")
+    a1.set_xlim(g[0], g[-1])
+    a1.set_ylim(k[0], k[-1])
+    a1.set_xlabel("outer flap gain G_out [rad/(rad/s)]")
+    a1.set_ylabel("pitch stiffness scale k_pitch")
+    a1.set_title("design path (inner gain dependent: lift requirement held)")
+    a1.legend(fontsize=8, loc="upper right")
+    a2.plot(np.arange(len(sd_path)), sd_path[:, 2], "o-", color="crimson", ms=3, label="steepest descent")
+    a2.plot(np.arange(len(sq_path)), sq_path[:, 2], "s--", color="k", ms=4, label="SLSQP")
+    a2.set_xlabel("recorded evaluation")
+    a2.set_ylabel("J")
+    a2.set_title("objective per evaluation")
+    a2.grid(alpha=0.3)
+    a2.legend()
+    fig.tight_layout()
+    fig.savefig(out / "design-path.png", dpi=130)
+    plt.close(fig)
+
+    caps = {"gm_pos_db": 40.0, "pm_pos_deg": 180.0, "pm_neg_deg": -180.0}  # MarginsComp's no-crossing bounds
+
+    def row(name, key, fmt, i=None):
+        cells = []
+        for v in (s0, s1, q1):
+            x = v[key][i if i is not None else 0]
+            if key in caps and i is not None and v["G"][i] == 0.0:
+                cells.append("no loop (G = 0)")
+                continue
+            cells.append("none in range" if key in caps and abs(x - caps[key]) < 1e-9 else format(x, fmt))
+        return f"| {name} | " + " | ".join(cells) + " |"
+
+    hist = sd.history
+    lines = [
+        "# Design study: ASE typical section, both drivers",
+        "",
+        "Written by `python cases/typical_section/study_design.py`. Case `cases/typical_section/ase2.yaml` (the",
+        "ASE section with its flap split in two halves on separate actuators, pitch-rate feedback, q_d = 40 kPa).",
+        "Design variables: the outer gain G_out (|G| <= 0.16) and the pitch-stiffness scale k_pitch (0.9..1.1);",
+        "the inner gain is dependent and holds the start design's lift per unit pitch rate (Eq. 40-41).",
+        "Objective J = 0.1/FM + 1/GM_m (Eq. 42), GM_m the smaller positive gain margin of the two loops.",
+        "",
+        "| quantity | start | steepest descent | SLSQP (lift as equality constraint) |",
+        "|---|---|---|---|",
+        row("G_in (dependent) [s]", "G", ".5f", 0),
+        row("G_out [s]", "G", ".5f", 1),
+        row("k_pitch", "p_struct", ".4f"),
+        row("q_f [Pa]", "q_f", ".1f"),
+        row("omega_f [rad/s]", "omega_f", ".3f"),
+        row("FM", "FM", ".4f"),
+        row("GM+ inner loop [dB]", "gm_pos_db", ".3f", 0),
+        row("GM+ outer loop [dB]", "gm_pos_db", ".3f", 1),
+        row("PM+ inner loop [deg]", "pm_pos_deg", ".2f", 0),
+        row("PM- inner loop [deg]", "pm_neg_deg", ".2f", 0),
+        row("lift per pitch rate [N s/rad]", "roll_moment", ".2f"),
+        row("J", "J", ".4f"),
+        "",
+        f"Steepest descent: {len(hist) - 1} iterations ({sum(1 for h in hist if not h[4])} rejected steps, each "
+        f"halving the step), final step {hist[-1][3]:.4g}, {sd_t:.1f} s. SLSQP: "
+        f"{sq_res.iter_count if hasattr(sq_res, 'iter_count') else '?'} driver iterations, {sq_t:.1f} s; model "
+        f"evaluations {sq_res.model_evals}, gradient evaluations {sq_res.deriv_evals}.",
+        "",
+        "![design path](design-path.png)",
+        "",
+        "Both drivers lower J by raising the flutter margin and the smaller gain margin together. Splitting the",
+        "required loop gain between the two half-flaps halves each loop's own gain, so each loop's positive gain",
+        "margin rises from the start's 5.4 dB (inner loop, critical root at 277 rad/s) to about 9.2-9.6 dB;",
+        "more pitch stiffness raises q_f. SLSQP puts k_pitch on its upper bound; steepest descent zig-zags in the",
+        "valley with its step halved after each rise of J and stops at its iteration limit or when the step falls",
+        "below tolerance. 'none in range': no crossing within 0.01x..100x gain or +-180 deg phase (MarginsComp",
+        "reports the bound). Every evaluated point is in the recorder files (`reports/typical_section/_work/*.sql`,",
+        "not committed).",
+        "",
+    ]
+    write_atomic_text(out / "design.md", "\n".join(lines))
+    print(f"wrote {out / 'design.md'} and {out / 'design-path.png'}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
