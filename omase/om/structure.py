@@ -28,7 +28,8 @@ class StructuralModificationComp(om.ExplicitComponent):
         for name, d in (("Ms", b.dMs), ("Ks", b.dKs), ("Mc", b.dMc)):
             flat = d.reshape(nv, -1).T  # (n_entries, nv)
             rows, cols = np.nonzero(flat)
-            self.declare_partials(name, "p_struct", rows=rows, cols=cols, val=flat[rows, cols])
+            if rows.size:  # a matrix no variable touches has no partials to declare
+                self.declare_partials(name, "p_struct", rows=rows, cols=cols, val=flat[rows, cols])
 
     def compute(self, inputs, outputs):
         outputs["Ms"], outputs["Ks"], outputs["Mc"] = modified_matrices(self.options["basis"], inputs["p_struct"])
