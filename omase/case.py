@@ -28,7 +28,7 @@ SENSOR_KINDS = ("rate", "acceleration")
 _KEYS: dict[str, tuple[str, ...]] = {
     "": ("format", "name", "units", "reference", "structure", "aerodynamics", "control", "analysis"),
     "reference": ("semichord", "velocity"),
-    "structure": ("npz", "modes"),
+    "structure": ("npz", "modes", "design"),
     "aerodynamics": ("npz", "rfa"),
     "aerodynamics.rfa": ("method", "lags", "n_lags", "weights", "exact_k", "max_iter", "tol", "fit"),
     "control": ("surfaces", "actuators", "sensors", "gains"),
@@ -98,6 +98,8 @@ class Case:
     density: float | None = None
     path: Path | None = None
     has_Bs: bool = False
+    design: dict[str, np.ndarray] | None = None  # structural design variables (Eq. 25-26), see load_case
+    design_file: str | None = None
 
     @property
     def n(self) -> int:
@@ -235,6 +237,11 @@ def load_case(path: str | os.PathLike) -> Case:
     Ks = _array(sfile, "Ks", sdata["Ks"], (n, n))
     has_Bs = "Bs" in sdata
     Bs = _array(sfile, "Bs", sdata["Bs"], (n, n)) if has_Bs else np.zeros((n, n))
+    design, design_file = None, None
+    if "design" in st:
+        design_file = st["design"]
+        dfile, ddata = _load_npz(file, ydir, design_file, "structure.design")
+        design = _design_arrays(dfile, ddata, n, None)
     modes = st.get("modes")
     if modes is not None:
         if not isinstance(modes, list) or not all(isinstance(m, str) for m in modes):
@@ -293,6 +300,16 @@ def load_case(path: str | os.PathLike) -> Case:
         weights = _array(afile, "W", adata["W"], (nk, n, n + nc))
         if np.any(weights < 0):
             raise CaseError(afile, "W", "RFA weights must be non-negative")
+    if design is not None:
+        for key, mat in (("Ms", Ms), ("Ks", Ks), ("Mc", Mc)):
+            at_one = design[f"{key}0"] + design[f"d{key}"].sum(axis=0)
+            scale = max(float(np.abs(mat).max()), 1.0) if mat.size else 1.0
+            if at_one.shape != mat.shape or not np.allclose(at_one, mat, rtol=1e-9, atol=1e-12 * scale):
+                raise CaseError(
+                    str(ydir / design_file),
+                    f"{key}0, d{key}",
+                    f"at p = 1 the design matrices must give the case's {key}",
+                )
     if rfa.get("weights") == "user" and weights is None:
         raise CaseError(afile, "W", "missing (aerodynamics.rfa.weights is 'user')")
 
@@ -373,7 +390,38 @@ def load_case(path: str | os.PathLike) -> Case:
         density=density,
         path=path,
         has_Bs=has_Bs,
+        design=design,
+        design_file=design_file,
     )
+
+
+DESIGN_ARRAYS = ("names", "Ms0", "Ks0", "Mc0", "dMs", "dKs", "dMc")
+
+
+def _design_arrays(file: str, data: dict, n: int, nc: int | None) -> dict[str, np.ndarray]:
+    """Structural design variables in a fixed modal basis: ``Ks = Ks0 + sum_i p_i dKs[i]`` etc.
+    (Eq. 25-26); ``names`` (nv,), ``Ms0, Ks0`` (n, n), ``Mc0`` (n, nc), ``dMs, dKs`` (nv, n, n),
+    ``dMc`` (nv, n, nc); at ``p = 1`` the matrices are the case's own."""
+    for key in DESIGN_ARRAYS:
+        if key not in data:
+            raise CaseError(file, key, "missing")
+    unknown = [k for k in data if k not in DESIGN_ARRAYS]
+    if unknown:
+        raise CaseError(file, unknown[0], f"unknown array (allowed: {', '.join(DESIGN_ARRAYS)})")
+    names = [str(x) for x in np.atleast_1d(data["names"])]
+    nv = len(names)
+    out: dict[str, Any] = {"names": np.array(names)}
+    ncol = data["Mc0"].shape[1] if np.ndim(data["Mc0"]) == 2 else None
+    for key, shape in (
+        ("Ms0", (n, n)),
+        ("Ks0", (n, n)),
+        ("Mc0", (n, ncol)),
+        ("dMs", (nv, n, n)),
+        ("dKs", (nv, n, n)),
+        ("dMc", (nv, n, ncol)),
+    ):
+        out[key] = _array(file, key, data[key], shape)
+    return out
 
 
 def _real_list(file: str, where: str, values: Any) -> None:
@@ -489,7 +537,13 @@ def save_case(case: Case, path: str | os.PathLike) -> Path:
     if case.weights is not None:
         arrays["W"] = case.weights
     save_npz_atomic(path.parent / npz_name, **arrays)
-    text = yaml.safe_dump(case_to_dict(case, npz_name), sort_keys=False, default_flow_style=None)
+    data = case_to_dict(case, npz_name)
+    if case.design is not None:
+        design_name = f"{path.stem}.design.npz"
+        save_npz_atomic(path.parent / design_name, **case.design)
+        data["structure"]["design"] = design_name
+        case.design_file = design_name
+    text = yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
     write_atomic_text(path, text)
     case.path = path
     return path

@@ -128,3 +128,26 @@ def rfa_fit(
     )
     fig.tight_layout()
     return _save(fig, path)
+
+
+def beam_mode_shapes(beam, modes, path: str | os.PathLike, title: str = "", n_show: int = 4) -> Path:
+    """Bending deflection and twist of the first modes along the span."""
+    from .structure.beam import interpolate
+
+    ys = np.linspace(beam.y[0], beam.y[-1], 200)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
+    n = min(n_show, modes.phi.shape[1])
+    for j in range(n):
+        vals = [interpolate(beam, modes.phi[:, [j]], y) for y in ys]
+        a1.plot(ys, [v["z"][0] for v in vals], label=f"mode {j + 1}: {modes.omega[j]:.4g} rad/s")
+        a2.plot(ys, [v["twist"][0] for v in vals])
+    a1.set_xlabel("span y")
+    a1.set_ylabel("bending deflection w (mass-normalised)")
+    a2.set_xlabel("span y")
+    a2.set_ylabel("twist phi [rad] (mass-normalised)")
+    a1.legend(fontsize=8)
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+    fig.suptitle(title or "Mode shapes")
+    fig.tight_layout()
+    return _save(fig, path)

@@ -47,6 +47,7 @@ class ASEModel:
     surface_of: list[int] = field(default_factory=list)
     surfaces: list[str] = field(default_factory=list)
     modes: list[str] | None = None
+    design: dict | None = None  # structural design variables of the case (Eq. 25-26)
 
     @classmethod
     def from_case(cls, case: Case, rfa: RFA) -> ASEModel:
@@ -65,6 +66,7 @@ class ASEModel:
             surface_of=[case.surfaces.index(a.surface) for a in case.actuators],
             surfaces=list(case.surfaces),
             modes=case.modes,
+            design=case.design,
         )
 
     @property

@@ -167,6 +167,12 @@ def problem_from_case(
     model = model_of(case)
     s = DesignSpec(**spec)
     file = case.file
+    if s.struct == "case":  # the case's own structural design variables (structure.design)
+        if case.design is None:
+            raise CaseError(file, "structure.design", "missing: the case declares no structural design variables")
+        d = case.design
+        s.basis = ModalBasis([str(x) for x in d["names"]], d["Ks0"], d["Ms0"], d["Mc0"], d["dKs"], d["dMs"], d["dMc"])
+        s.struct = {}
     acts = [a.surface for a in model.actuators]
     sens = [x.name for x in model.sensors]
     s.gains = [(_find(acts, i, "actuator", file), _find(sens, j, "sensor", file)) for i, j in s.gains]

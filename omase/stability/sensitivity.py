@@ -55,9 +55,9 @@ def flutter_omega_derivatives(d: EigenDerivatives) -> Derivatives:
 def named(d: Derivatives, model: ASEModel, structural: bool = True) -> dict[str, float]:
     """Flatten to the CLI names of CONVENTIONS.md.
 
-    ``G[i,j]``, ``actuator[<surface>].a|omega|zeta``, ``struct[Ms[k,l]]`` (and Ks, Bs, Mc; only
-    entries that are nonzero in the model, i.e. the structural pattern), ``sensor[<name>].c[k]``
-    and ``q_design``.
+    ``G[i,j]``, ``actuator[<surface>].a|omega|zeta``, ``struct[<name>]`` for a case's declared
+    structural design variables, else ``struct[Ms[k,l]]`` (and Ks, Bs, Mc; entries that are
+    nonzero in the model, i.e. the structural pattern), ``sensor[<name>].c[k]`` and ``q_design``.
     """
     out: dict[str, float] = {}
     for i in range(d.G.shape[0]):
@@ -66,7 +66,17 @@ def named(d: Derivatives, model: ASEModel, structural: bool = True) -> dict[str,
     for i, act in enumerate(model.actuators):
         for p in ("a", "omega", "zeta"):
             out[f"actuator[{act.surface}].{p}"] = float(getattr(d, p)[i])
-    if structural:
+    if structural and model.design is not None:
+        # Declared design variables (Eq. 25-26): dp_i = sum(dMs_i * d/dMs) + sum(dKs_i * d/dKs) + ...
+        des = model.design
+        vals = (
+            np.einsum("ikl,kl->i", des["dMs"], d.Ms)
+            + np.einsum("ikl,kl->i", des["dKs"], d.Ks)
+            + np.einsum("ikl,kl->i", des["dMc"], d.Mc)
+        )
+        for name, v in zip(des["names"], vals):
+            out[f"struct[{name}]"] = float(v)
+    elif structural:
         for name in ("Ms", "Ks", "Bs", "Mc"):
             mat = getattr(model, name)
             for k, l in zip(*np.nonzero(mat)):

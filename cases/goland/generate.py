@@ -1,0 +1,98 @@
+"""Generate the Goland wing case (omase-case/1): beam finite elements and strip-theory aerodynamics.
+
+    python cases/goland/generate.py
+
+Clean Goland wing (BENCHMARKS.md section 3): half-span 6.096 m, chord 1.8288 m, elastic axis at 33 %
+chord, centre of gravity at 43 %, EI = 9.77e6 N m^2, GJ = 0.99e6 N m^2, 35.71 kg/m, I_alpha = 8.64 kg m;
+cantilever, 40 elements, 6 modes (mass-normalised: Ms = I, Ks = diag(omega^2)). Strip theory
+(Theodorsen per strip). Structural design variables: the EI and GJ scale of every element
+(``structure.design``, Eq. 25-26 in the fixed modal basis).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from omase.aero.strip import strip_gaf
+from omase.case import Case, load_case, save_case
+from omase.rfa import fit_case, save_fit
+from omase.structure.beam import Beam, assemble, modal_analysis
+
+HERE = Path(__file__).resolve().parent
+SPAN, CHORD, EA, CG = 6.096, 1.8288, 0.33, 0.43
+EI, GJ, MASS, I_ALPHA = 9.77e6, 0.99e6, 35.71, 8.64
+N_EL, N_MODES = 40, 6
+B = CHORD / 2
+A = (EA - 0.5) * 2  # elastic axis in semichords from mid-chord
+K_TABLE = np.array(
+    [0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.7, 0.8, 1.0, 1.2, 1.5, 2.0]
+)
+
+
+def beam() -> Beam:
+    return Beam.uniform(SPAN, N_EL, EI, GJ, MASS, (CG - EA) * CHORD, I_ALPHA)
+
+
+def goland() -> Case:
+    bm = beam()
+    K, M, parts = assemble(bm)
+    md = modal_analysis(bm, N_MODES, K, M)
+    phi = md.phi
+    red = [phi.T @ P @ phi for P in parts["EI"] + parts["GJ"]]
+    names = [f"EI_{e}" for e in range(N_EL)] + [f"GJ_{e}" for e in range(N_EL)]
+    Ks = phi.T @ K @ phi
+    Ms = phi.T @ M @ phi
+    design = {
+        "names": np.array(names),
+        "Ms0": Ms,
+        "Ks0": Ks - np.sum(red, axis=0),
+        "Mc0": np.zeros((N_MODES, 0)),
+        "dMs": np.zeros((len(names), N_MODES, N_MODES)),
+        "dKs": np.array(red),
+        "dMc": np.zeros((len(names), N_MODES, 0)),
+    }
+    Q = strip_gaf(bm, phi, K_TABLE, B, A)
+    return Case(
+        name="Goland wing (beam FE, strip theory)",
+        units="SI",
+        b=B,
+        V=140.0,
+        Ms=Ms,
+        Ks=Ks,
+        Bs=np.zeros((N_MODES, N_MODES)),
+        Mc=np.zeros((N_MODES, 0)),
+        k=K_TABLE.copy(),
+        Qs=Q,
+        Qc=np.zeros((K_TABLE.size, N_MODES, 0), complex),
+        modes=[f"mode {i + 1}" for i in range(N_MODES)],
+        rfa={"method": "minimum-state", "n_lags": 4, "exact_k": [0.45]},
+        q_max=30000.0,
+        density=1.225,
+        design=design,
+    )
+
+
+def main(argv: list[str]) -> int:
+    out = Path(argv[0]) if argv else HERE
+    path = save_case(goland(), out / "goland.yaml")
+    case = load_case(path)
+    fit = save_fit(case, fit_case(case))
+    print(f"wrote {path}, its design variables and its RFA fit {fit.name}")
+    from omase.plots import beam_mode_shapes
+
+    bm = beam()
+    png = beam_mode_shapes(
+        bm,
+        modal_analysis(bm, N_MODES),
+        HERE.parents[1] / "reports" / "goland" / "goland-modes.png",
+        title="Goland wing: cantilever modes (40 beam elements)",
+    )
+    print(f"wrote {png}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))

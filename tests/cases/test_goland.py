@@ -1,0 +1,85 @@
+"""Goland wing: beam FE frequencies, strip-theory flutter (BENCHMARKS.md section 3), EI/GJ derivatives."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+
+from omase.analysis import model_of, sensitivities
+from omase.case import load_case, save_case
+from omase.stability.flutter import flutter, matched_flutter
+from omase.structure.beam import Beam, interpolate, modal_analysis
+from omase_test_support import ROOT
+
+sys.path.insert(0, str(ROOT / "cases" / "goland"))
+import generate as goland_gen  # noqa: E402
+
+CASE = ROOT / "cases" / "goland" / "goland.yaml"
+
+
+def test_goland_fe_frequencies_within_half_percent():
+    md = modal_analysis(goland_gen.beam(), 3)
+    assert md.omega == pytest.approx([48.15, 95.71, 243.8], rel=5e-3)
+
+
+@pytest.mark.parametrize("rho,V_ref,w_ref", [(1.225, 136.96, 70.02), (1.02, 146.7, 69.7)])
+def test_goland_strip_theory_matched_flutter_within_one_percent(rho, V_ref, w_ref):
+    case = load_case(CASE)
+    res = matched_flutter(model_of(case), rho, case.q_max)
+    assert res.V_f == pytest.approx(V_ref, rel=1e-2)
+    assert res.omega_f == pytest.approx(w_ref, rel=1e-2)
+
+
+def test_element_stiffness_derivatives_match_central_differences():
+    """struct[EI_e], struct[GJ_e]: Eq. 25-26 chained with Eq. 18, against FD of the full solver."""
+    case = load_case(CASE)
+    model = model_of(case)
+    analytic = sensitivities(model, case.q_max, None)["d"]["q_f"]
+    names = list(case.design["names"])
+    for name in ("EI_0", "GJ_0", "GJ_20", "EI_10"):
+        i = names.index(name)
+        h = 1e-5
+        qp = flutter(model.with_(Ks=model.Ks + h * case.design["dKs"][i]), case.q_max).q_f
+        qm = flutter(model.with_(Ks=model.Ks - h * case.design["dKs"][i]), case.q_max).q_f
+        fd = (qp - qm) / (2 * h)
+        assert analytic[f"struct[{name}]"] == pytest.approx(fd, rel=1e-5), name
+
+
+def test_design_variables_round_trip(tmp_path):
+    case = load_case(CASE)
+    again = load_case(save_case(case, tmp_path / "goland.yaml"))
+    for k, v in case.design.items():
+        assert np.array_equal(again.design[k], v), k
+
+
+def test_interpolation_position_derivatives():
+    bm = goland_gen.beam()
+    phi = modal_analysis(bm, 4).phi
+    y, x, h = 2.31, 0.2, 1e-6
+    at = interpolate(bm, phi, y, x)
+    for key, dkey, arg in (
+        ("z", "dz_dy", "y"),
+        ("slope", "dslope_dy", "y"),
+        ("twist", "dtwist_dy", "y"),
+        ("z", "dz_dx", "x"),
+    ):
+        p = interpolate(bm, phi, y + h, x) if arg == "y" else interpolate(bm, phi, y, x + h)
+        m = interpolate(bm, phi, y - h, x) if arg == "y" else interpolate(bm, phi, y, x - h)
+        assert np.allclose(at[dkey], (p[key] - m[key]) / (2 * h), rtol=1e-6, atol=1e-8 * np.abs(at[key]).max())
+    # At a node the interpolation returns the nodal dofs.
+    node = 10
+    at = interpolate(bm, phi, bm.y[node])
+    assert np.allclose(at["z"], phi[3 * node]) and np.allclose(at["twist"], phi[3 * node + 2])
+
+
+def test_free_roll_half_wing_has_a_rigid_roll_mode():
+    bm = Beam.uniform(6.096, 20, 9.77e6, 0.99e6, 35.71, 0.18, 8.64, bc="free-roll")
+    md = modal_analysis(bm, 3)
+    assert md.omega[0] == 0.0 and md.omega[1] > 50
+    roll = md.phi[:, 0]
+    w, slope = roll[0::3], roll[1::3]
+    # Eigenvector of a zero eigenvalue: exact in theory, round-off ~1e-10 relative in practice.
+    assert np.allclose(w, slope[0] * bm.y, atol=1e-8 * abs(w).max())  # w = y * roll angle
+    assert np.allclose(roll[2::3], 0.0, atol=1e-8 * abs(w).max())  # no twist
