@@ -30,7 +30,7 @@ _KEYS: dict[str, tuple[str, ...]] = {
     "reference": ("semichord", "velocity"),
     "structure": ("npz", "modes", "design"),
     "aerodynamics": ("npz", "rfa"),
-    "aerodynamics.rfa": ("method", "lags", "n_lags", "weights", "exact_k", "max_iter", "tol", "fit"),
+    "aerodynamics.rfa": ("method", "lags", "n_lags", "weights", "exact_k", "max_iter", "tol", "fit", "k_max"),
     "control": ("surfaces", "actuators", "sensors", "gains"),
     "control.actuators[]": ("surface", "a", "omega", "zeta"),
     "control.sensors[]": ("name", "kind", "modal"),
@@ -459,6 +459,8 @@ def _validate_rfa(file: str, rfa: dict) -> None:
             raise CaseError(file, "aerodynamics.rfa.exact_k", "must be positive (k = 0 is always fitted exactly)")
     if "tol" in rfa:
         _real(file, "aerodynamics.rfa.tol", rfa["tol"], positive=True)
+    if "k_max" in rfa:
+        _real(file, "aerodynamics.rfa.k_max", rfa["k_max"], positive=True)
     if "fit" in rfa and (not isinstance(rfa["fit"], str) or not rfa["fit"]):
         raise CaseError(file, "aerodynamics.rfa.fit", f"expected a file name, got {rfa['fit']!r}")
 

@@ -100,8 +100,15 @@ def cmd_flutter(args) -> int:
     ]
     if args.density is not None:
         rows.insert(0, ("V_f", f"{_fmt(res.V_f)} {u['V']}"))
-    if res.unstable_at_start:
-        rows.append(("note", "unstable already at the smallest q analysed (q -> 0)"))
+    for lam0, rigid in res.unstable_roots_at_start:
+        what = "rigid-body (flight-mechanics) root" if rigid else "root"
+        rows.append(
+            (
+                "note",
+                f"{what} {lam0.real:.4g}{lam0.imag:+.4g}i 1/s unstable already at the smallest q "
+                "analysed: no crossing, so not flutter",
+            )
+        )
     print(_table(rows))
     if res.crossings:
         print("  crossings:")
@@ -255,6 +262,36 @@ def cmd_rootlocus(args) -> int:
     return 0
 
 
+def cmd_import_nastran(args) -> int:
+    """Import a SOL 145 run: QHH (OP4), generalized mass/stiffness (f06), Machs and k (deck)."""
+    from .case import load_case, save_case
+    from .nastran import import_nastran
+    from .rfa import fit_case, save_fit
+
+    case = import_nastran(args.deck, args.op4, args.f06, args.mach, units=args.units)
+    case.rfa = {"method": "minimum-state", "n_lags": args.n_lags, "k_max": args.k_max}
+    if args.exact_k:
+        case.rfa["exact_k"] = list(args.exact_k)
+    out = save_case(case, args.output)
+    case = load_case(out)  # validate what was written
+    rfa = fit_case(case)
+    fit = save_fit(case, rfa)
+    n_rigid = int(sum(1 for v in case.Ks.diagonal() if v == 0.0))
+    print(f"{case.name}")
+    print(
+        _table(
+            [
+                ("case", str(out)),
+                ("modes", f"{case.n} ({n_rigid} rigid-body)"),
+                ("reduced frequencies", f"{case.k.size} ({case.k[0]:g} ... {case.k[-1]:g}), b = {case.b:g}"),
+                ("structural damping", "TABDMP1 (SDAMP)" if case.has_Bs else "none (no SDAMP in the case control)"),
+                ("RFA", f"{rfa.method}, {rfa.lags.size} lags, fitted for k <= {args.k_max:g}, stored in {fit.name}"),
+            ]
+        )
+    )
+    return 0
+
+
 REQUIREMENTS = {"FM": 0.44, "GM": 6.0, "PM": 60.0}  # paper / BENCHMARKS.md section 6
 
 
@@ -380,6 +417,18 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--report", help="folder for a markdown summary, root loci and damping/frequency pictures")
     an.add_argument("--max-omega", type=float, help="upper limit of the root-locus frequency axis [rad/s]")
     an.set_defaults(func=cmd_analyse)
+
+    nx = sub.add_parser("import-nastran", help="import a NASTRAN SOL 145 run (deck, QHH in OP4, f06) as a case")
+    nx.add_argument("deck")
+    nx.add_argument("--op4", required=True, help="QHH matrices (ASCII or binary OP4)")
+    nx.add_argument("--f06", required=True, help="f06 with the real eigenvalue table")
+    nx.add_argument("--mach", type=float, required=True)
+    nx.add_argument("-o", "--output", required=True, help="case YAML to write")
+    nx.add_argument("--units", default="SI", choices=["SI", "in-lb-s"])
+    nx.add_argument("--n-lags", type=int, default=6, help="minimum-state lag roots (default 6)")
+    nx.add_argument("--k-max", type=float, default=2.0, help="fit the tables up to this reduced frequency")
+    nx.add_argument("--exact-k", type=float, nargs="*", help="tabulated k where the fit is exact (besides 0)")
+    nx.set_defaults(func=cmd_import_nastran)
 
     f = sub.add_parser("flutter", help="flutter dynamic pressure, frequency and every crossing")
     f.add_argument("case")

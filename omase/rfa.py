@@ -337,8 +337,11 @@ def fit_settings(case) -> dict:
     spec = case.rfa
     lags = spec.get("lags")
     if lags is None:
-        lags = default_lags(int(spec.get("n_lags", DEFAULT_N_LAGS)), min(1.0, float(case.k[-1]))).tolist()
+        k_top = min(float(spec.get("k_max", case.k[-1])), float(case.k[-1]))
+        lags = default_lags(int(spec.get("n_lags", DEFAULT_N_LAGS)), min(1.0, k_top)).tolist()
+    k_max = float(spec.get("k_max", case.k[-1]))
     return {
+        "k_max": k_max,
         "method": spec.get("method", "minimum-state"),
         "lags": [float(g) for g in lags],
         "weights": spec.get("weights", "normalised"),
@@ -361,8 +364,13 @@ def fit_case(case) -> RFA:
     from .errors import CaseError
 
     st = fit_settings(case)
+    use = case.k <= st["k_max"] * (1 + 1e-12)  # the fit range (aerodynamics.rfa.k_max)
+    k = case.k[use]
     Q = np.concatenate([case.Qs, case.Qc], axis=2)
     W = _case_weights(case, st, Q)
+    Qfit = Q[use]
+    # Normalised weights are relative to each term's size over the fitted range.
+    Wfit = normalised_weights(Qfit) if st["weights"] == "normalised" else W[use]
     ex = np.array(st["exact_k"], float)
     idx = []
     for kk in ex:
@@ -373,11 +381,12 @@ def fit_case(case) -> RFA:
     Q_exact = Q[idx] if idx else None
     lags = np.array(st["lags"], float)
     if st["method"] == "roger":
-        rfa = fit_roger(case.k, Q, case.n, lags, W, ex if ex.size else None, Q_exact)
+        rfa = fit_roger(k, Qfit, case.n, lags, Wfit, ex if ex.size else None, Q_exact)
     else:
         rfa = fit_minimum_state(
-            case.k, Q, case.n, lags, W, ex if ex.size else None, Q_exact, max_iter=st["max_iter"], tol=st["tol"]
+            k, Qfit, case.n, lags, Wfit, ex if ex.size else None, Q_exact, max_iter=st["max_iter"], tol=st["tol"]
         )
+    rfa.error = term_errors(Qfit, rfa.evaluate(k))
     rfa.source_hash = source_hash(case.k, Q, case.n, st, W)
     return rfa
 

@@ -13,16 +13,12 @@ os.environ.setdefault("OPENMDAO_REPORTS", "0")
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))  # omase_test_support
-sys.path.insert(0, str(HERE.parent / "cases" / "typical_section"))  # the generator (cases/ are scripts)
-
-from omase_test_support import model_of_case  # noqa: E402
+from omase_test_support import CASES, load_script, model_of_case  # noqa: E402
 
 
 @pytest.fixture(scope="session")
 def generator():
-    import generate
-
-    return generate
+    return load_script(CASES / "generate.py", "typical_section_generate")
 
 
 @pytest.fixture(scope="session")

@@ -19,3 +19,17 @@ def model_of_case(case):
     from omase.statespace import ASEModel
 
     return ASEModel.from_case(case, fit_case(case))
+
+
+def load_script(path: Path, name: str):
+    """Import a case script (cases/ are scripts, not packages) under a unique module name."""
+    import importlib.util
+    import sys
+
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod

@@ -149,3 +149,26 @@ def test_split_flap_case_reproduces_the_single_flap_case(generator):
     a = flutter(model_of_case(generator.ase()), 1.5e5)
     b = flutter(model_of_case(generator.ase2()), 1.5e5)
     assert b.q_f == pytest.approx(a.q_f, rel=1e-9) and b.omega_f == pytest.approx(a.omega_f, rel=1e-9)
+
+
+def test_loop_unstable_without_airflow_is_reported_not_flutter(ase_model):
+    """G = -0.1 destabilises the pitch root already at the smallest q: no crossing, so no q_f from
+    the core (the root is reported); the OpenMDAO component reports no margin (q_f = 0)."""
+    import openmdao.api as om
+
+    from omase.om import FlutterComp
+
+    G = np.array([[-0.1]])
+    res = flutter(ase_model, 3e5, G=G)
+    assert res.unstable_at_start and any(not rigid and lam.real > 0 for lam, rigid in res.unstable_roots_at_start)
+    assert all(c.direction == "stable" for c in res.crossings[:1])
+    p = om.Problem(reports=None)
+    p.model.add_subsystem("f", FlutterComp(model=ase_model, q_max=3e5), promotes=["*"])
+    p.setup()
+    P = ase_model.pencil()
+    for k in ("E0", "F0", "B", "Cv", "Ca"):
+        p.set_val(k, getattr(P, k))
+    p.set_val("G", G)
+    p.set_val("q_design", 4e4)
+    p.run_model()
+    assert p.get_val("q_f")[0] == 0.0 and p.get_val("FM")[0] == -1.0

@@ -42,7 +42,8 @@ class FlutterComp(om.ExplicitComponent):
 
     Partials by Eq. 18-19 from one eigen-triplet: ``dq_f/dA = -Re(dlambda/dA)/Re(dlambda/dq)``
     for every entry A of the pencil arrays and gains. When there is no flutter below ``q_max``,
-    ``q_f`` is reported as ``q_max`` (a lower bound) with zero partials.
+    ``q_f`` is reported as ``q_max`` (a lower bound) with zero partials; when an elastic root is
+    unstable already at the smallest q (a loop unstable without airflow), ``q_f`` is 0 (no margin).
     """
 
     def initialize(self):
@@ -81,8 +82,12 @@ class FlutterComp(om.ExplicitComponent):
     def compute(self, inputs, outputs):
         res = self._solve(inputs)
         found = res.q_f is not None and res.critical is not None
-        outputs["q_f"] = res.q_f if found else self.options["q_max"]
-        outputs["omega_f"] = res.omega_f if found else 0.0
+        if res.unstable_at_start:  # an elastic root unstable as q -> 0: no flutter margin at all
+            outputs["q_f"] = 0.0
+            outputs["omega_f"] = abs(next(lam for lam, rigid in res.unstable_roots_at_start if not rigid).imag)
+        else:
+            outputs["q_f"] = res.q_f if found else self.options["q_max"]
+            outputs["omega_f"] = res.omega_f if found else 0.0
         if self.options["with_fm"]:
             outputs["FM"] = (outputs["q_f"] - inputs["q_design"]) / inputs["q_design"]
 
@@ -90,14 +95,15 @@ class FlutterComp(om.ExplicitComponent):
         res = self._solve(inputs)
         names = list(PENCIL_ARRAYS) + ["G"]
         with_fm = self.options["with_fm"]
-        if res.q_f is None or res.critical is None:
+        if res.q_f is None or res.critical is None or res.unstable_at_start:
             for n in names:
                 partials["q_f", n] = 0.0
                 partials["omega_f", n] = 0.0
                 if with_fm:
                     partials["FM", n] = 0.0
             if with_fm:
-                partials["FM", "q_design"] = -self.options["q_max"] / inputs["q_design"] ** 2
+                q_f = 0.0 if res.unstable_at_start else self.options["q_max"]
+                partials["FM", "q_design"] = -q_f / inputs["q_design"] ** 2
             return
         c = res.critical
         dp = pencil_eigen_derivatives(res.pencil, res.q_f, res.G, c.lam, c.x, c.y)

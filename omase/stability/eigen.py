@@ -185,8 +185,7 @@ def sweep(
             i += 1
         lam = np.array([p.lam for p in pts])
         dlam = np.array([p.dlam for p in pts])
-        scale = max(np.max(np.abs(lam)), 1e-300)
-        neutral = np.max(np.abs(lam), axis=0) < 1e-8 * scale
+        neutral = _neutral(lam)
         # Refinement where a root may touch the axis between points.
         new = []
         g = lam.real
@@ -210,8 +209,26 @@ def sweep(
             break
         ts = sorted(set(ts) | set(new), reverse=bool(sgn < 0))
     result = Sweep(np.array(ts), lam, dlam, pts, neutral)
-    result.unstable_at_start = [int(r) for r in np.flatnonzero(~neutral & (lam[0].real > 0))]
+    result.unstable_at_start = [int(r) for r in np.flatnonzero(~neutral & (_sign(lam[0]) > 0))]
     return result
+
+
+# Relative damping below this is round-off: a root that never leaves the axis by more (a mode the
+# aerodynamics do not reach, an undamped structural root) cannot cross it.
+NOISE = 1e-9
+
+
+def _sign(lam: np.ndarray) -> np.ndarray:
+    """Sign of Re(lambda) with round-off (|Re| < NOISE |lambda|) counted as zero."""
+    return np.where(np.abs(lam.real) <= NOISE * np.abs(lam), 0.0, np.sign(lam.real))
+
+
+def _neutral(lam: np.ndarray) -> np.ndarray:
+    """Branches at the origin for every t, or on the imaginary axis (to round-off) for every t."""
+    scale = max(np.max(np.abs(lam)), 1e-300)
+    at_origin = np.max(np.abs(lam), axis=0) < 1e-8 * scale
+    on_axis = np.all(_sign(lam) == 0, axis=0)
+    return at_origin | on_axis
 
 
 def find_crossings(family: Family, sw: Sweep, first_unstable_only: bool = False) -> list[Crossing]:
@@ -225,9 +242,10 @@ def find_crossings(family: Family, sw: Sweep, first_unstable_only: bool = False)
     tol_im = 1e-7 * scale
     for j in range(len(sw.t) - 1):
         found_here = []
+        sg = _sign(lam[j : j + 2])
         for r in np.flatnonzero(~sw.neutral):
             a, b = lam[j, r], lam[j + 1, r]
-            if np.sign(a.real) == np.sign(b.real) or a.real == 0.0:
+            if sg[0, r] * sg[1, r] >= 0:  # a crossing goes from significantly stable to unstable
                 continue
             # Conjugate mirror of an upper-half-plane crossing: skip (real families only).
             if family.real and a.imag < -tol_im and b.imag < -tol_im:

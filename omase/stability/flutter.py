@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ConvergenceError
 from ..statespace import ASEModel, Pencil
 from .eigen import EIG_COUNT, Crossing, Sweep, find_crossings, sweep
 
@@ -60,7 +59,9 @@ class FlutterResult:
     eig_refine: int = 0
     V_f: float | None = None
     density: float | None = None
-    unstable_at_start: bool = False
+    unstable_at_start: bool = False  # an elastic root is unstable already at the smallest q analysed
+    unstable_roots_at_start: list = field(default_factory=list)  # (root, is rigid-body)
+    rigid_branches: list = field(default_factory=list)
     history: list = field(default_factory=list)
 
     @property
@@ -139,24 +140,67 @@ def flutter(
         G=G,
     )
     res.eig_refine = EIG_COUNT.n - n0
-    if sw.unstable_at_start:
-        # Unstable already at the smallest q analysed: the closed loop flutters as q -> 0.
-        r = sw.unstable_at_start[0]
-        lam0 = sw.lam[0, r]
-        res.unstable_at_start = True
-        res.q_f = 0.0
-        res.omega_f = float(abs(lam0.imag))
-        res.crossings = [
-            Crossing(0.0, complex(lam0), sw.points[0].X[:, r], sw.points[0].Y[:, r], sw.dlam[0, r], "unstable", r)
-        ] + crossings
-        return res
+    _classify(res, sw, pencil, flut, div, lambda c: c.t)
+    return res
+
+
+def _rigid_branches(sw: Sweep, pencil: Pencil) -> set[int]:
+    """Branches that start at the origin when the structure has rigid-body modes (zero in-vacuo
+    frequency): flight-mechanics roots, whose crossings are listed but are not flutter."""
+    Ms = pencil.E0[pencil.xd, pencil.xd]
+    Ks = -pencil.F0[pencil.xd, pencil.xi]
+    w2 = np.abs(np.linalg.eigvals(np.linalg.solve(Ms, Ks)))
+    if not np.any(w2 < 1e-10 * max(w2.max(), 1e-300)):
+        return set()
+    w_el = np.sqrt(w2[w2 >= 1e-10 * w2.max()].min())
+    return {int(r) for r in np.flatnonzero(np.abs(sw.lam[0]) < 0.05 * w_el)}
+
+
+def _classify(res: FlutterResult, sw: Sweep, pencil: Pencil, flut, div, q_of) -> None:
+    """Fill q_f (lowest destabilising crossing of an elastic root), divergence and the roots
+    unstable from the start. Roots already unstable at the smallest q analysed do not cross: they
+    are reported, not flutter (rigid-body flight mechanics, or a loop unstable without airflow)."""
+    rigid = _rigid_branches(sw, pencil)
+    res.rigid_branches = sorted(rigid)
+    # Upper half-plane (or real) roots only: one of each conjugate pair; (root, rigid-body?).
+    start = [(complex(sw.lam[0, r]), r in rigid) for r in sw.unstable_at_start if sw.lam[0, r].imag >= 0]
+    res.unstable_roots_at_start = start
+    res.unstable_at_start = any(not is_rigid for _, is_rigid in start)
+    flut = [c for c in flut if c.branch not in rigid]
+    div = [c for c in div if c.branch not in rigid]
     if flut:
-        c = min(flut, key=lambda c: c.t)
-        res.q_f, res.omega_f, res.critical = float(c.t), float(abs(c.lam.imag)), c
+        c = min(flut, key=q_of)
+        res.q_f, res.omega_f, res.critical = float(q_of(c)), float(abs(c.lam.imag)), c
         res.mode = _dominant_mode(pencil, c.x)
     if div:
-        res.divergence_q = float(min(c.t for c in div))
-    return res
+        res.divergence_q = float(min(q_of(c) for c in div))
+
+
+class MatchedFamily:
+    """The closed loop along airspeed V at fixed density (q = rho V^2 / 2): a matched-point sweep,
+    as a p-k user reads a V-g plot. The Q(ik) fit depends on k only, so one fit serves every V."""
+
+    real = True
+
+    def __init__(self, model: ASEModel, density: float, G: np.ndarray | None = None):
+        self.model, self.rho = model, density
+        self.G = model.G if G is None else G
+        self._cache: dict[float, tuple] = {}
+
+    def matrices(self, V: float):
+        if V not in self._cache:
+            P = self.model.with_(V=V).pencil()
+            self._cache[V] = P.closed(0.5 * self.rho * V * V, self.G)
+            if len(self._cache) > 64:
+                self._cache.pop(next(iter(self._cache)))
+        return self._cache[V]
+
+    def dmatrices(self, V: float):
+        # The pencil is a low-order rational function of V: central differences are exact to ~1e-10.
+        h = 1e-5 * V
+        Fp, Ep = self.matrices(V + h)
+        Fm, Em = self.matrices(V - h)
+        return (Fp - Fm) / (2 * h), (Ep - Em) / (2 * h)
 
 
 def matched_flutter(
@@ -164,49 +208,50 @@ def matched_flutter(
     density: float,
     q_max: float,
     G: np.ndarray | None = None,
-    rtol: float = 1e-10,
-    max_iter: int = 40,
-    n_q: int = DEFAULT_N_Q,
+    n_v: int = DEFAULT_N_Q,
+    progress: Callable[[int, int], None] | None = None,
 ) -> FlutterResult:
-    """Matched-point flutter at a given density: the airspeed ``V_f`` with ``q_f(V_f) = rho V_f^2/2``.
+    """Matched-point flutter at a density: the airspeed ``V_f`` at which an elastic root crosses
+    the imaginary axis, with ``q_f = rho V_f^2 / 2``.
 
-    The Q(ik) tables depend on k only, so the same fit serves every V. Secant iteration on
-    ``h(V) = q_f(V) - rho V^2 / 2`` starting from the case's V; ``q_max`` bounds each search.
+    Sweeps V from 2 % to ``sqrt(2 q_max / rho)`` with mode tracking and refines each crossing by
+    Newton in V. Crossings are reported with their dynamic pressure ``q``.
     """
-
-    def solve(V: float) -> FlutterResult:
-        return flutter(model.with_(V=V), q_max, G=G, n_q=n_q)
-
-    V0 = model.V
-    r0 = solve(V0)
-    if r0.q_f is None:
-        res = r0
-        res.density = density
-        return res
-    V1 = float(np.sqrt(2.0 * r0.q_f / density))
-    history = [(V0, r0.q_f)]
-    r1 = solve(V1)
-    if r1.q_f is None:
-        raise ConvergenceError(f"matched point: no flutter below q_max at V = {V1:.6g}")
-    history.append((V1, r1.q_f))
-    h0 = r0.q_f - 0.5 * density * V0 * V0
-    h1 = r1.q_f - 0.5 * density * V1 * V1
-    for _ in range(max_iter):
-        if abs(V1 - V0) <= rtol * abs(V1) or h1 == 0.0:
-            break
-        V2 = V1 - h1 * (V1 - V0) / (h1 - h0)
-        if not np.isfinite(V2) or V2 <= 0:
-            V2 = float(np.sqrt(2.0 * r1.q_f / density))
-        r2 = solve(V2)
-        if r2.q_f is None:
-            raise ConvergenceError(f"matched point: no flutter below q_max at V = {V2:.6g}")
-        V0, h0 = V1, h1
-        V1, r1 = V2, r2
-        h1 = r1.q_f - 0.5 * density * V1 * V1
-        history.append((V1, r1.q_f))
-    else:
-        raise ConvergenceError(f"matched point at density {density:g} did not converge in {max_iter} iterations")
-    r1.V_f = V1
-    r1.density = density
-    r1.history = history
-    return r1
+    if not (density > 0 and np.isfinite(density)):
+        raise ValueError(f"density must be positive and finite, got {density}")
+    fam = MatchedFamily(model, density, G)
+    V_max = float(np.sqrt(2.0 * q_max / density))
+    sw = sweep(fam, np.linspace(0.02 * V_max, V_max, n_v), progress=progress)
+    crossings = find_crossings(fam, sw)
+    q_of_V = 0.5 * density
+    listed = [Crossing(q_of_V * c.t**2, c.lam, c.x, c.y, c.dlam, c.direction, c.branch, c.n_eig) for c in crossings]
+    unstable = [c for c in crossings if c.direction == "unstable"]
+    pencil = model.pencil()
+    res = FlutterResult(
+        q_max=q_max,
+        V=model.V,
+        b=model.b,
+        q_f=None,
+        omega_f=None,
+        mode=None,
+        divergence_q=None,
+        crossings=listed,
+        critical=None,
+        sweep=sw,
+        pencil=pencil,
+        G=fam.G,
+        density=density,
+    )
+    _classify(
+        res,
+        sw,
+        pencil,
+        [c for c in unstable if c.lam.imag != 0.0],
+        [c for c in unstable if c.lam.imag == 0.0],
+        lambda c: q_of_V * c.t**2,
+    )
+    if res.critical is not None:
+        res.V_f = float(res.critical.t)
+        res.V = res.V_f  # k_f = omega_f b / V_f
+        res.pencil = model.with_(V=res.V_f).pencil()
+    return res

@@ -177,3 +177,57 @@ def margins_exact(
             if theta > 0 and (pm_neg is None or pm > pm_neg[0]):
                 pm_neg = (pm, w)
     return {"gm_pos": gm_pos, "gm_neg": gm_neg, "pm_pos": pm_pos, "pm_neg": pm_neg}
+
+
+def matched_flutter_exact(
+    Ms: np.ndarray,
+    Ks: np.ndarray,
+    Q: QFunction,
+    b: float,
+    density: float,
+    k_lo: float,
+    k_hi: float,
+    Bs: np.ndarray | None = None,
+    n_k: int = 1500,
+) -> list[tuple[float, float, float]]:
+    """Open-loop matched-point flutter from Q(ik) without rational approximation: (V, omega, k),
+    sorted by V, where ``det(-omega^2 Ms + Ks + rho V^2/2 Q(k)) = 0`` with ``omega = k V / b``.
+
+    For each k the pencil ``Ks x = V^2 ((k/b)^2 Ms - rho/2 Q(k)) x`` gives V^2; a flutter point is
+    where one of them turns real and positive (the k method's g = 0 points; exact on the axis).
+    Roots that are real for every k (modes the aerodynamics do not reach) are not crossings.
+    Undamped structure only (viscous damping would make the problem nonlinear in V).
+    """
+    if Bs is not None and np.any(Bs):
+        raise ValueError("matched_flutter_exact handles an undamped structure only")
+
+    def lam(k):
+        return sla.eigvals(Ks.astype(complex), (k * k / (b * b)) * Ms - 0.5 * density * Q(k))
+
+    ks = np.linspace(k_lo, k_hi, n_k)
+    prev = lam(ks[0])
+    out = []
+    for k0, k1 in zip(ks[:-1], ks[1:]):
+        cur = lam(k1)
+        for a in prev:
+            if not np.isfinite(a) or a.real <= 0:
+                continue
+            bq = cur[np.argmin(np.abs(cur - a))]
+            significant = min(abs(a.imag) / abs(a), abs(bq.imag) / max(abs(bq), 1e-300)) > 1e-9
+            if bq.real > 0 and significant and np.sign(a.imag) != np.sign(bq.imag):
+
+                def f(kk, a=a):
+                    r = lam(kk)
+                    return r[np.argmin(np.abs(r - a))].imag
+
+                try:
+                    kf = brentq(f, k0, k1, xtol=1e-13)
+                except ValueError:
+                    continue
+                r = lam(kf)
+                V2 = r[np.argmin(np.abs(r - a))]
+                if abs(V2.imag) < 1e-6 * abs(V2):
+                    V = float(np.sqrt(V2.real))
+                    out.append((V, kf * V / b, float(kf)))
+        prev = cur
+    return sorted(out)

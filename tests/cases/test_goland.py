@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import sys
-
 import numpy as np
 import pytest
 
@@ -11,10 +9,9 @@ from omase.analysis import model_of, sensitivities
 from omase.case import load_case, save_case
 from omase.stability.flutter import flutter, matched_flutter
 from omase.structure.beam import Beam, interpolate, modal_analysis
-from omase_test_support import ROOT
+from omase_test_support import ROOT, load_script
 
-sys.path.insert(0, str(ROOT / "cases" / "goland"))
-import generate as goland_gen  # noqa: E402
+goland_gen = load_script(ROOT / "cases" / "goland" / "generate.py", "goland_generate")
 
 CASE = ROOT / "cases" / "goland" / "goland.yaml"
 

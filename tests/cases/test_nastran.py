@@ -1,0 +1,87 @@
+"""NASTRAN import of the BAH wing SOL 145 run (BENCHMARKS.md section 4); skipped without the data."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from omase.case import load_case
+from omase.cli import main
+from omase.stability.flutter import matched_flutter
+from omase.stability.frequency_domain import matched_flutter_exact, tabulated_gaf
+from omase_test_support import SHARED
+
+BAH = SHARED / "data" / "nastran" / "bah_plane"
+pytestmark = pytest.mark.skipif(not (BAH / "bah_plane_qhh.op4").is_file(), reason="../shared/data is absent")
+pytest.importorskip("pyNastran")
+
+
+@pytest.fixture(scope="module")
+def bah(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bah") / "bah.yaml"
+    code = main(
+        [
+            "import-nastran",
+            str(BAH / "bah_plane_qhh.bdf"),
+            "--op4",
+            str(BAH / "bah_plane_qhh.op4"),
+            "--f06",
+            str(BAH / "bah_plane_qhh.f06"),
+            "--mach",
+            "0.2",
+            "--exact-k",
+            "0.1",
+            "-o",
+            str(out),
+        ]
+    )
+    assert code == 0
+    return load_case(out)
+
+
+def test_import_reads_the_run_as_nastran_wrote_it(bah):
+    from omase.nastran import read_op4_matrices
+
+    assert bah.n == 10 and bah.b == 2.0  # AERO refc = 4
+    assert np.count_nonzero(np.diag(bah.Ks) == 0.0) == 2  # the two rigid-body modes are present
+    assert np.diag(bah.Ks)[2] == pytest.approx(2.377467e2) and np.allclose(np.diag(bah.Ms), 1.0)
+    assert not bah.has_Bs  # TABDMP1 exists but no SDAMP selects it
+    # MKAERO1 order: M = 0.2 is matrices 9-16 (k = 0.001 ... 1.5) and 24-30 (k = 2 ... 10), counting from 1.
+    mats = read_op4_matrices(BAH / "bah_plane_qhh.op4")
+    assert np.array_equal(bah.k, [0.0, 0.001, 0.05, 0.1, 0.2, 0.5, 1.0, 1.2, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 10.0])
+    assert np.array_equal(bah.Qs[1], -mats[8]) and np.array_equal(bah.Qs[9], -mats[23])  # Qs = -QHH
+    assert np.array_equal(bah.Qs[0], -mats[8].real)  # Q(0) from the lowest k
+
+
+def test_matched_flutter_within_one_percent_of_nastran(bah):
+    """NASTRAN PK: V_F ~ 394 m/s, f_F ~ 3.18 Hz; the exact g = 0 point of these QHH is 394.15 m/s, 3.178 Hz."""
+    from omase.analysis import model_of
+
+    res = matched_flutter(model_of(bah), 1.225, bah.q_max)
+    assert res.V_f == pytest.approx(394.0, rel=1e-2)
+    assert res.omega_f / (2 * np.pi) == pytest.approx(3.18, rel=1e-2)
+    exact = matched_flutter_exact(bah.Ms, bah.Ks, tabulated_gaf(bah.k[1:], bah.Qs[1:]), bah.b, 1.225, 0.02, 1.5)
+    V, w, _ = exact[0]
+    assert V == pytest.approx(394.15, rel=1e-3) and w / (2 * np.pi) == pytest.approx(3.178, rel=1e-3)
+    assert res.V_f == pytest.approx(V, rel=3e-3)
+    # The rigid-body roots are there (and unstable at the lowest speeds), reported but not taken as flutter.
+    assert res.rigid_branches and all(rigid for _, rigid in res.unstable_roots_at_start)
+
+
+def test_bad_import_inputs_exit_2(tmp_path, capsys):
+    code = main(
+        [
+            "import-nastran",
+            str(BAH / "bah_plane_qhh.bdf"),
+            "--op4",
+            str(BAH / "bah_plane_qhh.op4"),
+            "--f06",
+            str(BAH / "bah_plane_qhh.f06"),
+            "--mach",
+            "0.8",
+            "-o",
+            str(tmp_path / "x.yaml"),
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and "Mach 0.8 not tabulated" in err and len(err.strip().splitlines()) == 1
