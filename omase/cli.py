@@ -239,7 +239,12 @@ def cmd_rootlocus(args) -> int:
     model = model_of(case, _eprint)
     prog = _Progress("root-locus sweep")
     try:
-        res = flutter(model, q_max, n_q=args.n_q, progress=prog)
+        if args.density is not None:
+            from .stability.flutter import matched_flutter
+
+            res = matched_flutter(model, args.density, q_max, n_v=args.n_q, progress=prog)
+        else:
+            res = flutter(model, q_max, n_q=args.n_q, progress=prog)
     finally:
         prog.close()
     u = UNITS[case.units]
@@ -253,7 +258,7 @@ def cmd_rootlocus(args) -> int:
     )
     print(f"root loci: {out}")
     if args.vg:
-        damping_frequency(res, args.vg, title=f"{case.name}: damping and frequency versus q", q_unit=u["q"])
+        damping_frequency(res, args.vg, title=f"{case.name}: damping and frequency", q_unit=u["q"], v_unit=u["V"])
         print(f"damping/frequency: {args.vg}")
     if res.q_f is not None:
         print(f"flutter: q_f = {res.q_f:.6g} {u['q']}, omega_f = {res.omega_f:.6g} rad/s")
@@ -463,6 +468,7 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--vg", help="also write damping and frequency versus q to this PNG")
     rl.add_argument("--n-q", type=int, default=121, help="sweep points (refined adaptively)")
     rl.add_argument("--max-omega", type=float, help="upper limit of the frequency axis [rad/s]")
+    rl.add_argument("--density", type=float, help="matched-point sweep over V at this density (V-g plot over V)")
     rl.set_defaults(func=cmd_rootlocus)
     return p
 

@@ -22,9 +22,12 @@ def _save(fig, path: str | os.PathLike) -> Path:
 
 
 def _oscillatory_branches(lam: np.ndarray) -> np.ndarray:
-    """Branches in the upper half-plane for most of the sweep (one of each conjugate pair)."""
+    """Structural roots: in the upper half-plane for most of the sweep (one of each conjugate pair)
+    and lightly damped where the sweep starts (aerodynamic lag and flight-mechanics roots are not)."""
     scale = max(np.max(np.abs(lam)), 1e-300)
-    return np.flatnonzero(np.mean(lam.imag > 1e-6 * scale, axis=0) > 0.5)
+    upper = np.mean(lam.imag > 1e-6 * scale, axis=0) > 0.5
+    zeta0 = -lam[0].real / np.maximum(np.abs(lam[0]), 1e-300)
+    return np.flatnonzero(upper & (zeta0 < 0.3))
 
 
 def root_locus(
@@ -72,26 +75,31 @@ def root_locus(
     return _save(fig, path)
 
 
-def damping_frequency(result, path: str | os.PathLike, title: str = "", q_unit: str = "Pa") -> Path:
-    """Damping ratio and frequency of every oscillatory root versus q (the V-g / V-f plot)."""
+def damping_frequency(
+    result, path: str | os.PathLike, title: str = "", q_unit: str = "Pa", v_unit: str = "m/s"
+) -> Path:
+    """Damping ratio and frequency of every oscillatory root versus q, or versus V for a matched-point
+    sweep at a density (the V-g / V-f plot)."""
     sw = result.sweep
     lam = sw.lam
     branches = _oscillatory_branches(lam)
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.5, 7), sharex=True)
+    matched = result.density is not None  # a matched-point sweep runs over V, not q
+    x_flutter = result.V_f if matched else result.q_f
     for r in branches:
         l = lam[:, r]
         zeta = -l.real / np.abs(l)
-        a1.plot(sw.t, zeta, lw=1.2, label=f"root {r}")
+        a1.plot(sw.t, zeta, lw=1.2, label=f"{abs(l[0].imag):.4g} rad/s at start")
         a2.plot(sw.t, np.abs(l.imag), lw=1.2)
     a1.axhline(0.0, color="k", lw=0.8)
-    if result.q_f is not None:
+    if x_flutter is not None:
         for a in (a1, a2):
-            a.axvline(result.q_f, color="crimson", ls="--", lw=1)
+            a.axvline(x_flutter, color="crimson", ls="--", lw=1)
     a1.set_ylabel("damping ratio -Re/|lambda|")
     lo = np.nanpercentile(-lam[:, branches].real / np.abs(lam[:, branches]), 1) if branches.size else -0.1
     a1.set_ylim(max(lo, -0.5), None)
     a2.set_ylabel("frequency [rad/s]")
-    a2.set_xlabel(f"q [{q_unit}]")
+    a2.set_xlabel(f"V [{v_unit}] at density {result.density:g}" if matched else f"q [{q_unit}]")
     a1.legend(fontsize=7, ncol=3)
     a1.set_title(title or "Damping and frequency versus q")
     for a in (a1, a2):

@@ -93,6 +93,17 @@ def _dominant_mode(pencil: Pencil, x: np.ndarray) -> int:
     return int(np.argmax(np.abs(eta) ** 2 * np.abs(gm)))
 
 
+def _mode_of_branch(pencil: Pencil, lam0: complex, x: np.ndarray) -> int:
+    """The in-vacuo mode a root's branch starts from (as p-k outputs number their points): the mode
+    within 5 % of the branch's frequency at the sweep start, else the mode with the largest share of
+    the flutter root's kinetic energy (a branch that starts at an actuator or lag root)."""
+    w2, _ = _vacuo_modes(pencil.E0[pencil.xd, pencil.xd], -pencil.F0[pencil.xd, pencil.xi])
+    w = np.sqrt(np.maximum(w2, 0.0))
+    rel = np.abs(w - abs(lam0.imag)) / np.maximum(w, 1e-300)
+    i = int(np.argmin(rel))
+    return i if rel[i] < 0.05 else _dominant_mode(pencil, x)
+
+
 def _vacuo_modes(Ms: np.ndarray, Ks: np.ndarray):
     w2, phi = np.linalg.eig(np.linalg.solve(Ms, Ks))
     order = np.argsort(w2.real)
@@ -171,7 +182,7 @@ def _classify(res: FlutterResult, sw: Sweep, pencil: Pencil, flut, div, q_of) ->
     if flut:
         c = min(flut, key=q_of)
         res.q_f, res.omega_f, res.critical = float(q_of(c)), float(abs(c.lam.imag)), c
-        res.mode = _dominant_mode(pencil, c.x)
+        res.mode = _mode_of_branch(pencil, sw.lam[0, c.branch], c.x)
     if div:
         res.divergence_q = float(min(q_of(c) for c in div))
 
