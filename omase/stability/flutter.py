@@ -47,15 +47,15 @@ class FlutterResult:
     q_max: float
     V: float
     b: float
-    q_f: float | None
-    omega_f: float | None
-    mode: int | None
-    divergence_q: float | None
     crossings: list[Crossing]
-    critical: Crossing | None
     sweep: Sweep
     pencil: Pencil
     G: np.ndarray
+    q_f: float | None = None
+    omega_f: float | None = None
+    mode: int | None = None
+    divergence_q: float | None = None
+    critical: Crossing | None = None
     eig_refine: int = 0
     V_f: float | None = None
     density: float | None = None
@@ -140,12 +140,7 @@ def flutter(
         q_max=q_max,
         V=model.V,
         b=model.b,
-        q_f=None,
-        omega_f=None,
-        mode=None,
-        divergence_q=None,
         crossings=crossings,
-        critical=None,
         sweep=sw,
         pencil=pencil,
         G=G,
@@ -242,12 +237,7 @@ def matched_flutter(
         q_max=q_max,
         V=model.V,
         b=model.b,
-        q_f=None,
-        omega_f=None,
-        mode=None,
-        divergence_q=None,
         crossings=listed,
-        critical=None,
         sweep=sw,
         pencil=pencil,
         G=fam.G,

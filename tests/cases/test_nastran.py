@@ -16,25 +16,15 @@ pytestmark = pytest.mark.skipif(not (BAH / "bah_plane_qhh.op4").is_file(), reaso
 pytest.importorskip("pyNastran")
 
 
+def _import(mach: str, out, *extra: str) -> int:
+    files = ["--op4", str(BAH / "bah_plane_qhh.op4"), "--f06", str(BAH / "bah_plane_qhh.f06")]
+    return main(["import-nastran", str(BAH / "bah_plane_qhh.bdf"), *files, "--mach", mach, *extra, "-o", str(out)])
+
+
 @pytest.fixture(scope="module")
 def bah(tmp_path_factory):
     out = tmp_path_factory.mktemp("bah") / "bah.yaml"
-    code = main(
-        [
-            "import-nastran",
-            str(BAH / "bah_plane_qhh.bdf"),
-            "--op4",
-            str(BAH / "bah_plane_qhh.op4"),
-            "--f06",
-            str(BAH / "bah_plane_qhh.f06"),
-            "--mach",
-            "0.2",
-            "--exact-k",
-            "0.1",
-            "-o",
-            str(out),
-        ]
-    )
+    code = _import("0.2", out, "--exact-k", "0.1")
     assert code == 0
     return load_case(out)
 
@@ -69,19 +59,6 @@ def test_matched_flutter_within_one_percent_of_nastran(bah):
 
 
 def test_bad_import_inputs_exit_2(tmp_path, capsys):
-    code = main(
-        [
-            "import-nastran",
-            str(BAH / "bah_plane_qhh.bdf"),
-            "--op4",
-            str(BAH / "bah_plane_qhh.op4"),
-            "--f06",
-            str(BAH / "bah_plane_qhh.f06"),
-            "--mach",
-            "0.8",
-            "-o",
-            str(tmp_path / "x.yaml"),
-        ]
-    )
+    code = _import("0.8", tmp_path / "x.yaml")
     err = capsys.readouterr().err
     assert code == 2 and "Mach 0.8 not tabulated" in err and len(err.strip().splitlines()) == 1
