@@ -6,7 +6,8 @@ Clean Goland wing (BENCHMARKS.md section 3): half-span 6.096 m, chord 1.8288 m, 
 chord, centre of gravity at 43 %, EI = 9.77e6 N m^2, GJ = 0.99e6 N m^2, 35.71 kg/m, I_alpha = 8.64 kg m;
 cantilever, 40 elements, 6 modes (mass-normalised: Ms = I, Ks = diag(omega^2)). Strip theory
 (Theodorsen per strip). Structural design variables: the EI and GJ scale of every element
-(``structure.design``, Eq. 25-26 in the fixed modal basis).
+(``structure.design``, Eq. 25-26 in the fixed modal basis). With PanelAero (extra ``dlm``) also
+``goland_dlm.yaml``: the same structure with doublet-lattice aerodynamics (8 x 24 panels, Mach 0).
 """
 
 from __future__ import annotations
@@ -75,12 +76,55 @@ def goland() -> Case:
     )
 
 
+DLM_MESH = (8, 24)  # chordwise x spanwise panels on the half wing
+
+
+def dlm_modes(bm: Beam, phi: np.ndarray):
+    """Deflection up and chordwise slope of the beam modes at aerodynamic points (beam spline:
+    z = w(y) - (x - x_EA) phi(y), dz/dx = -phi(y))."""
+    from omase.structure.beam import interpolate
+
+    x_ea = EA * CHORD
+
+    def modes(P):
+        z = np.zeros((len(P), phi.shape[1]))
+        dz = np.zeros_like(z)
+        for i, (x, y, _) in enumerate(P):
+            it = interpolate(bm, phi, min(max(y, 0.0), SPAN), x - x_ea)
+            z[i], dz[i] = it["z"], it["dz_dx"]
+        return z, dz
+
+    return modes
+
+
+def goland_dlm(mesh: tuple[int, int] = DLM_MESH, cache_dir: Path | None = HERE / ".dlm-cache") -> Case:
+    """The Goland wing with doublet-lattice aerodynamics (PanelAero, Mach 0, wall-mounted: symmetric)."""
+    from omase.aero.dlm import dlm_gaf, trapezoid_grid
+
+    case = goland()
+    bm = beam()
+    phi = modal_analysis(bm, N_MODES).phi
+    grid = trapezoid_grid(SPAN, CHORD, CHORD, 0.0, mesh[0], mesh[1])
+    case.Qs = dlm_gaf(grid, dlm_modes(bm, phi), K_TABLE, B, 0.0, symmetric=True, cache_dir=cache_dir)
+    case.name = f"Goland wing (beam FE, doublet lattice {mesh[0]} x {mesh[1]} panels, Mach 0)"
+    case.rfa = {"method": "minimum-state", "n_lags": 4, "exact_k": [0.4]}
+    case.V, case.density = 170.0, 1.02
+    return case
+
+
 def main(argv: list[str]) -> int:
     out = Path(argv[0]) if argv else HERE
     path = save_case(goland(), out / "goland.yaml")
     case = load_case(path)
     fit = save_fit(case, fit_case(case))
     print(f"wrote {path}, its design variables and its RFA fit {fit.name}")
+    try:
+        dpath = save_case(goland_dlm(), out / "goland_dlm.yaml")
+    except Exception as exc:  # PanelAero is the optional extra `dlm`
+        print(f"doublet-lattice case not written: {exc}")
+    else:
+        dcase = load_case(dpath)
+        print(f"wrote {dpath} and its RFA fit {save_fit(dcase, fit_case(dcase)).name}")
     from omase.plots import beam_mode_shapes
 
     bm = beam()
