@@ -534,8 +534,9 @@ def save_case(case: Case, path: str | os.PathLike) -> Path:
     path = Path(path)
     npz_name = f"{path.stem}.npz"
     arrays = {"Ms": case.Ms, "Ks": case.Ks, "k": case.k, "Qs": case.Qs}
-    if case.has_Bs:
+    if case.has_Bs or np.any(case.Bs):  # never drop a damping matrix the caller set
         arrays["Bs"] = case.Bs
+        case.has_Bs = True
     if case.nc:
         arrays["Mc"] = case.Mc
         arrays["Qc"] = case.Qc

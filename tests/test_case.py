@@ -135,3 +135,10 @@ def test_round_trip_is_exact(tmp_path, name):
     # And a second save writes the same YAML text.
     out2 = save_case(again, tmp_path / "copy2" / f"{name}.yaml")
     assert out2.read_text() == out.read_text()
+
+
+def test_damping_set_in_code_is_saved(tmp_path):
+    case = load_case(CASES / "hp1.yaml")
+    case.Bs = np.diag([1.0, 2.0])
+    again = load_case(save_case(case, tmp_path / "damped.yaml"))
+    assert np.array_equal(again.Bs, case.Bs) and again.has_Bs

@@ -310,6 +310,35 @@ def refine_crossing(
             return Crossing(t_new, complex(lam_star), x, y, complex(dl), direction, r, EIG_COUNT.n - n0)
         t_ref, lam_ref, x_ref, dl_ref = t, li, x, dl
         t = t_new
+    return _bisect_crossing(family, pa, pb, r, direction, rtol, n0)
+
+
+def _bisect_crossing(
+    family: Family, pa: EigenPoint, pb: EigenPoint, r: int, direction: str, rtol: float, n0: int, max_iter: int = 80
+) -> Crossing:
+    """Fallback when Newton does not settle (close or coalescing roots make it jump): bisection on the
+    bracket, the branch's root at each midpoint being the one nearest the interpolation of the ends."""
+    ta, tb = pa.t, pb.t
+    la, lb = pa.lam[r], pb.lam[r]
+    xa = pa.X[:, r] / np.linalg.norm(pa.X[:, r])
+    ga = la.real
+    for _ in range(max_iter):
+        t = 0.5 * (ta + tb)
+        F, E = family.matrices(t)
+        lam, X, Y = eig_lr(F, E)
+        pred = la + (lb - la) * (t - ta) / (tb - ta)
+        Xn = X / np.linalg.norm(X, axis=0)
+        cost = np.abs(lam - pred) / max(abs(pred), abs(la), abs(lb), 1e-300) + (1.0 - np.abs(xa.conj() @ Xn))
+        i = int(np.argmin(cost))
+        if np.sign(lam[i].real) == np.sign(ga):
+            ta, la, xa = t, lam[i], Xn[:, i]
+        else:
+            tb, lb = t, lam[i]
+        if abs(tb - ta) <= rtol * max(abs(t), 1.0):
+            x, y, li = X[:, i], Y[:, i], lam[i]
+            dF, dE = family.dmatrices(t)
+            dl = (y.conj() @ (dF @ x) - li * (y.conj() @ (dE @ x))) / (y.conj() @ (E @ x))
+            return Crossing(t, complex(li), x, y, complex(dl), direction, r, EIG_COUNT.n - n0)
     raise ConvergenceError(
-        f"crossing refinement did not converge in {max_iter} iterations between t = {pa.t:.6g} and {pb.t:.6g}"
+        f"crossing refinement (Newton, then bisection) did not converge between t = {pa.t:.6g} and {pb.t:.6g}"
     )

@@ -1,0 +1,181 @@
+"""Generate the AFW-like wing case (omase-case/1, in-lb-s, q in psi): NOT the Active Flexible Wing data.
+
+    python cases/afw_like/generate.py          # writes afw_like.yaml (+ npz, design, fit) and Table 1
+
+A wind-tunnel-scale half wing with the layout of the paper's AFW model: free to roll about the root
+axis (1 rigid roll mode + 5 elastic antisymmetric modes, bending-torsion beam), 4 control surfaces
+(1 leading-edge inboard, 2 trailing-edge inboard, 3 leading-edge outboard, 4 trailing-edge outboard),
+doublet lattice at Mach 0.9 (PanelAero, antisymmetric mirror), minimum-state fit with 4 lags, four
+third-order actuators, one roll-rate sensor at the root: 12 structural + 4 aerodynamic + 12 actuator
+states = 28. Stiffness and mass are chosen so that, like the paper's model, open-loop flutter lies near
+2 psi and a roll law on surface 2 alone that meets the roll requirement flutters below q_d = 1.5 psi.
+The AFW data themselves are not public; the numbers differ, the method does not.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from omase.aero.dlm import dlm_gaf, trapezoid_grid
+from omase.case import Actuator, Case, Sensor, load_case, save_case
+from omase.rfa import fit_case, save_fit
+from omase.structure.beam import Beam, assemble, interpolate, modal_analysis
+
+HERE = Path(__file__).resolve().parent
+SPAN, C_ROOT, C_TIP, X_LE_TIP = 50.0, 28.0, 14.0, 12.0  # in
+B = 0.25 * (C_ROOT + C_TIP)  # reference semichord: half the mean chord [in]
+EA, CG = 0.42, 0.06  # elastic axis (chord fraction), centre of mass aft of it (chord fraction)
+EI_ROOT, GJ_ROOT, M_ROOT = 0.2 * 4.0e6, 0.6 * 3.0e6, 0.006  # lb in^2, lb in^2, lb s^2/in^2
+ZETA = 0.01  # modal structural damping
+N_EL, N_MODES = 20, 6
+MACH, V = 0.9, 11000.0  # in/s
+K_TABLE = np.array([0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0, 1.2, 1.5])
+# (name, span fraction from, to, edge, hinge chord fraction)
+SURFACES = [
+    ("LE_in", 0.25, 0.55, "LE", 0.15),
+    ("TE_in", 0.25, 0.55, "TE", 0.75),
+    ("LE_out", 0.55, 0.90, "LE", 0.15),
+    ("TE_out", 0.55, 0.90, "TE", 0.75),
+]
+ACTUATOR = dict(a=2 * np.pi * 60.0, omega=2 * np.pi * 40.0, zeta=0.6)
+Q_DESIGN, Q_MAX = 1.5, 6.0  # psi
+G2_START = -0.124  # the paper's start gain; the requirement is scaled so that it meets it
+
+
+def le(y):
+    return X_LE_TIP * y / SPAN
+
+
+def chord(y):
+    return C_ROOT + (C_TIP - C_ROOT) * y / SPAN
+
+
+def x_ea(y):
+    return le(y) + EA * chord(y)
+
+
+def beam() -> Beam:
+    y = np.linspace(0.0, SPAN, N_EL + 1)
+    c = chord(0.5 * (y[1:] + y[:-1]))
+    s = (c / C_ROOT) ** 3
+    m = M_ROOT * (c / C_ROOT) ** 2
+    return Beam(y, EI_ROOT * s, GJ_ROOT * s, m, CG * c, 1.2 * m * c * c / 12, bc="free-roll")
+
+
+def mode_function(bm: Beam, phi: np.ndarray):
+    """Deflection up and chordwise slope at aerodynamic points: structural modes by the beam spline,
+    then the four control modes (rotation about the hinge line, trailing or leading edge down)."""
+    n = phi.shape[1]
+
+    def modes(P):
+        z = np.zeros((len(P), n + len(SURFACES)))
+        dz = np.zeros_like(z)
+        for i, (x, y, _) in enumerate(P):
+            y = min(max(y, 0.0), SPAN)
+            it = interpolate(bm, phi, y, x - x_ea(y))
+            z[i, :n], dz[i, :n] = it["z"], it["dz_dx"]
+            f, eta = (x - le(y)) / chord(y), y / SPAN
+            for j, (_, e0, e1, edge, h) in enumerate(SURFACES):
+                if e0 <= eta <= e1:
+                    xh = le(y) + h * chord(y)
+                    if edge == "TE" and f > h:
+                        z[i, n + j], dz[i, n + j] = -(x - xh), -1.0
+                    elif edge == "LE" and f < h:
+                        z[i, n + j], dz[i, n + j] = x - xh, 1.0
+        return z, dz
+
+    return modes
+
+
+def afw_like(cache_dir: Path | None = HERE / ".dlm-cache") -> Case:
+    bm = beam()
+    K, M, parts = assemble(bm)
+    md = modal_analysis(bm, N_MODES, K, M)
+    phi = md.phi
+    grid = trapezoid_grid(SPAN, C_ROOT, C_TIP, X_LE_TIP, 8, 20, hinges=[0.15, 0.75])
+    Q = dlm_gaf(grid, mode_function(bm, phi), K_TABLE, B, MACH, symmetric=False, cache_dir=cache_dir)
+    n = N_MODES
+    red = [phi.T @ P @ phi for P in parts["EI"] + parts["GJ"]]
+    names = [f"EI_{e}" for e in range(N_EL)] + [f"GJ_{e}" for e in range(N_EL)]
+    Ks = phi.T @ K @ phi
+    Ks[np.abs(Ks) < 1e-9 * np.abs(Ks).max()] = 0.0  # the rigid roll mode
+    design = {
+        "names": np.array(names),
+        "Ms0": phi.T @ M @ phi,
+        "Ks0": Ks - np.sum(red, axis=0),
+        "Mc0": np.zeros((n, 4)),
+        "dMs": np.zeros((len(names), n, n)),
+        "dKs": np.array(red),
+        "dMc": np.zeros((len(names), n, 4)),
+    }
+    roll_slope = interpolate(bm, phi, 0.0)["slope"]  # the roll-rate gyro at the root reads the root slope
+    return Case(
+        name="AFW-like wing (beam FE, DLM Mach 0.9; not the AFW data)",
+        units="in-lb-s",
+        b=B,
+        V=V,
+        Ms=phi.T @ M @ phi,
+        Ks=Ks,
+        Bs=np.diag(2 * ZETA * md.omega),
+        Mc=np.zeros((n, 4)),
+        k=K_TABLE.copy(),
+        Qs=Q[:, :n, :n],
+        Qc=Q[:, :n, n:],
+        modes=["roll"] + [f"elastic {i}" for i in range(1, n)],
+        rfa={"method": "minimum-state", "n_lags": 4},
+        surfaces=[s[0] for s in SURFACES],
+        actuators=[Actuator(s[0], **ACTUATOR) for s in SURFACES],
+        sensors=[Sensor("roll_rate", "rate", roll_slope)],
+        G=np.array([[0.0], [G2_START], [0.0], [0.0]]),
+        q_design=Q_DESIGN,
+        q_max=Q_MAX,
+        design=design,
+    )
+
+
+def roll_spec(case: Case) -> dict:
+    """The rolling moment: generalized force on the roll mode divided by its root slope (lb in per rad)."""
+    r = np.zeros(case.n)
+    r[0] = 1.0 / case.sensors[0].modal[0]
+    return {"r": r.tolist(), "rigid": [0]}
+
+
+def table1(case: Case, rfa) -> list[tuple[str, float, float, float]]:
+    """The paper's Table 1 for this wing: rigid L_delta/q, effectiveness and elastic L_delta at q_d."""
+    from omase.static_aeroelastic import control_effectiveness
+
+    spec = roll_spec(case)
+    e = control_effectiveness(case.Ks, rfa.A0, case.q_design, np.array(spec["r"]), spec["rigid"])
+    return [
+        (name, float(e.rigid[i]), float(e.effectiveness[i]), float(e.elastic[i]))
+        for i, name in enumerate(case.surfaces)
+    ]
+
+
+def main(argv: list[str]) -> int:
+    out = Path(argv[0]) if argv else HERE
+    path = save_case(afw_like(), out / "afw_like.yaml")
+    case = load_case(path)
+    rfa = fit_case(case)
+    fit = save_fit(case, rfa)
+    print(f"wrote {path} and its RFA fit {fit.name}")
+    rows = table1(case, rfa)
+    L2 = rows[1][3]
+    print("Table 1 (this wing; the paper's AFW values in brackets)")
+    paper = [(189, 20.05, 5681), (25233, 0.64, 24261), (670, 5.87, 5901), (22274, 0.27, 8921)]
+    for (name, rq, eff, el), (prq, peff, pel) in zip(rows, paper):
+        print(
+            f"  {name:7s} rigid L/q {rq:10.1f} [{prq}]  effectiveness {eff:7.3f} [{peff}]  elastic L {el:10.1f} [{pel}]"
+        )
+    print(
+        f"roll requirement scaled like the paper's -3000 lb in per rad/s: L_req = {G2_START * L2:.2f} lb in s/rad "
+        f"(surface 2 alone meets it with G2 = {G2_START})"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
