@@ -33,7 +33,7 @@ _KEYS: dict[str, tuple[str, ...]] = {
     "aerodynamics.rfa": ("method", "lags", "n_lags", "weights", "exact_k", "max_iter", "tol", "fit", "k_max"),
     "control": ("surfaces", "actuators", "sensors", "gains"),
     "control.actuators[]": ("surface", "a", "omega", "zeta"),
-    "control.sensors[]": ("name", "kind", "modal"),
+    "control.sensors[]": ("name", "kind", "modal", "location", "modal_d"),
     "analysis": ("q_design", "q_max", "density"),
 }
 _REQUIRED: dict[str, tuple[str, ...]] = {
@@ -64,6 +64,8 @@ class Sensor:
     name: str
     kind: str
     modal: np.ndarray
+    location: dict[str, float] | None = None  # e.g. {"y": 0.0, "x": 0.0}
+    modal_d: dict[str, np.ndarray] | None = None  # d(modal)/d(coordinate), for Eq. 30
 
 
 @dataclass
@@ -350,7 +352,19 @@ def load_case(path: str | os.PathLike) -> Case:
             if s["kind"] not in SENSOR_KINDS:
                 raise CaseError(file, f"{w}.kind", f"expected one of {', '.join(SENSOR_KINDS)}, got {s['kind']!r}")
             _real_list(file, f"{w}.modal", s["modal"])
-            sensors.append(Sensor(name=s["name"], kind=s["kind"], modal=_array(file, f"{w}.modal", s["modal"], (n,))))
+            loc, dmod = s.get("location"), s.get("modal_d")
+            if loc is not None:
+                if not isinstance(loc, dict) or not loc:
+                    raise CaseError(file, f"{w}.location", "expected a mapping of coordinates, e.g. {y: 0.0}")
+                loc = {str(k): _real(file, f"{w}.location.{k}", v) for k, v in loc.items()}
+            if dmod is not None:
+                if loc is None or not isinstance(dmod, dict) or set(dmod) - set(loc):
+                    raise CaseError(file, f"{w}.modal_d", "needs location and one derivative row per coordinate in it")
+                for key, row in dmod.items():
+                    _real_list(file, f"{w}.modal_d.{key}", row)
+                dmod = {str(k): _array(file, f"{w}.modal_d.{k}", v, (n,)) for k, v in dmod.items()}
+            modal = _array(file, f"{w}.modal", s["modal"], (n,))
+            sensors.append(Sensor(name=s["name"], kind=s["kind"], modal=modal, location=loc, modal_d=dmod))
         if len({s.name for s in sensors}) != len(sensors):
             raise CaseError(file, "control.sensors", "sensor names must be unique")
         gains = ctl["gains"]
@@ -513,7 +527,7 @@ def case_to_dict(case: Case, npz_name: str) -> dict[str, Any]:
                 {"surface": a.surface, "a": float(a.a), "omega": float(a.omega), "zeta": float(a.zeta)}
                 for a in case.actuators
             ],
-            "sensors": [{"name": s.name, "kind": s.kind, "modal": [float(v) for v in s.modal]} for s in case.sensors],
+            "sensors": [_sensor_dict(s) for s in case.sensors],
             "gains": [[float(v) for v in row] for row in case.G],
         }
     an = {}
@@ -523,6 +537,15 @@ def case_to_dict(case: Case, npz_name: str) -> dict[str, Any]:
             an[key] = float(val)
     if an:
         out["analysis"] = an
+    return out
+
+
+def _sensor_dict(s: Sensor) -> dict[str, Any]:
+    out: dict[str, Any] = {"name": s.name, "kind": s.kind, "modal": [float(v) for v in s.modal]}
+    if s.location is not None:
+        out["location"] = {k: float(v) for k, v in s.location.items()}
+    if s.modal_d is not None:
+        out["modal_d"] = {k: [float(x) for x in v] for k, v in s.modal_d.items()}
     return out
 
 

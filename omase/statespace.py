@@ -389,5 +389,7 @@ def model_with_inputs(model: ASEModel, values: dict[str, np.ndarray]) -> ASEMode
         changes["actuators"] = acts
     if "sensor_c" in values:
         c = np.asarray(values["sensor_c"]).reshape(model.n_sens, model.n)
-        changes["sensors"] = [Sensor(s.name, s.kind, c[j].copy()) for j, s in enumerate(model.sensors)]
+        changes["sensors"] = [
+            Sensor(s.name, s.kind, c[j].copy(), s.location, s.modal_d) for j, s in enumerate(model.sensors)
+        ]
     return model.with_(**changes)

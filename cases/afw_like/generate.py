@@ -42,6 +42,7 @@ SURFACES = [
 ]
 ACTUATOR = dict(a=2 * np.pi * 60.0, omega=2 * np.pi * 40.0, zeta=0.6)
 Q_DESIGN, Q_MAX = 1.5, 6.0  # psi
+SENSOR_Y = 0.0  # roll-rate gyro at the root [in]; its location is a design variable (Eq. 30)
 G2_START = -0.124  # the paper's start gain; the requirement is scaled so that it meets it
 
 
@@ -111,7 +112,8 @@ def afw_like(cache_dir: Path | None = HERE / ".dlm-cache") -> Case:
         "dKs": np.array(red),
         "dMc": np.zeros((len(names), n, 4)),
     }
-    roll_slope = interpolate(bm, phi, 0.0)["slope"]  # the roll-rate gyro at the root reads the root slope
+    gyro = interpolate(bm, phi, SENSOR_Y)  # the roll-rate gyro reads the bending slope where it sits
+    roll_slope, dslope = gyro["slope"], gyro["dslope_dy"]
     return Case(
         name="AFW-like wing (beam FE, DLM Mach 0.9; not the AFW data)",
         units="in-lb-s",
@@ -128,7 +130,7 @@ def afw_like(cache_dir: Path | None = HERE / ".dlm-cache") -> Case:
         rfa={"method": "minimum-state", "n_lags": 4},
         surfaces=[s[0] for s in SURFACES],
         actuators=[Actuator(s[0], **ACTUATOR) for s in SURFACES],
-        sensors=[Sensor("roll_rate", "rate", roll_slope)],
+        sensors=[Sensor("roll_rate", "rate", roll_slope, {"y": SENSOR_Y}, {"y": dslope})],
         G=np.array([[0.0], [G2_START], [0.0], [0.0]]),
         q_design=Q_DESIGN,
         q_max=Q_MAX,

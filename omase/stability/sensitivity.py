@@ -84,6 +84,9 @@ def named(d: Derivatives, model: ASEModel, structural: bool = True) -> dict[str,
     for j, s in enumerate(model.sensors):
         for k in range(model.n):
             out[f"sensor[{s.name}].c[{k}]"] = float(d.sensor[j, k])
+        # Sensor location (Eq. 30): the modal row moves with the sensor, d/dp = sum_k d/dc_k dc_k/dp.
+        for coord, row in (s.modal_d or {}).items():
+            out[f"sensor[{s.name}].{coord}"] = float(d.sensor[j] @ row)
     if d.q_design is not None:
         out["q_design"] = float(d.q_design)
     return out

@@ -44,3 +44,36 @@ def test_table1_and_roll_requirement(case):
     L2 = rows[1][3]
     L_req = gen.G2_START * L2
     assert case.G[1, 0] * L2 == pytest.approx(L_req)  # the start law meets Eq. 40 with surface 2 alone
+
+
+def test_sensor_location_derivative_matches_central_differences(case):
+    """Eq. 30: the roll-rate gyro moved along the span; its modal row (bending slopes) and their
+    derivative come from the beam's shape functions; FD re-interpolates the row and re-solves."""
+    from omase.analysis import sensitivities
+    from omase.case import Sensor
+    from omase.structure.beam import interpolate, modal_analysis
+
+    bm = gen.beam()
+    phi = modal_analysis(bm, gen.N_MODES).phi
+    model = model_of(case)
+
+    def at(y):
+        it = interpolate(bm, phi, y)
+        return model.with_(sensors=[Sensor("roll_rate", "rate", it["slope"], {"y": y}, {"y": it["dslope_dy"]})])
+
+    # Inside an element: the slope is C1 across nodes but its derivative (curvature) jumps there.
+    y0, h = 11.3, 1e-3
+    analytic = sensitivities(at(y0), case.q_max, None)["d"]["q_f"]["sensor[roll_rate].y"]
+    fd = (flutter(at(y0 + h), case.q_max).q_f - flutter(at(y0 - h), case.q_max).q_f) / (2 * h)
+    assert analytic == pytest.approx(fd, rel=1e-5)
+    assert abs(analytic) > 1e-4  # the location matters here
+
+
+def test_case_with_sensor_location_and_design_round_trips(case, tmp_path):
+    from omase.case import save_case
+
+    again = load_case(save_case(case, tmp_path / "afw.yaml"))
+    s0, s1 = case.sensors[0], again.sensors[0]
+    assert s1.location == s0.location and np.array_equal(s1.modal_d["y"], s0.modal_d["y"])
+    assert all(np.array_equal(again.design[k], v) for k, v in case.design.items())
+    assert np.array_equal(again.Bs, case.Bs) and np.array_equal(again.Qc, case.Qc)

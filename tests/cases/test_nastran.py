@@ -62,3 +62,40 @@ def test_bad_import_inputs_exit_2(tmp_path, capsys):
     code = _import("0.8", tmp_path / "x.yaml")
     err = capsys.readouterr().err
     assert code == 2 and "Mach 0.8 not tabulated" in err and len(err.strip().splitlines()) == 1
+
+
+def test_tabdmp1_damping_applies_when_sdamp_selects_it(tmp_path):
+    """BENCHMARKS.md section 4: with the deck's TABDMP1 applied, the g = 0 point moves to 408.7 m/s, 3.153 Hz."""
+    import shutil
+
+    from omase.analysis import model_of
+
+    for f in BAH.iterdir():
+        shutil.copy(f, tmp_path / f.name)
+    deck = tmp_path / "bah_plane_qhh.bdf"
+    deck.chmod(0o644)
+    deck.write_text(deck.read_text().replace("METHOD = 401", "METHOD = 401\nSDAMP = 2001"))
+    out = tmp_path / "damped.yaml"
+    code = main(
+        [
+            "import-nastran",
+            str(deck),
+            "--op4",
+            str(tmp_path / "bah_plane_qhh.op4"),
+            "--f06",
+            str(tmp_path / "bah_plane_qhh.f06"),
+            "--mach",
+            "0.2",
+            "--exact-k",
+            "0.1",
+            "-o",
+            str(out),
+        ]
+    )
+    assert code == 0
+    case = load_case(out)
+    w = np.sqrt(np.diag(case.Ks))
+    g = np.interp(w / (2 * np.pi), [0.0, 100.0], [0.01, 0.005])  # TABDMP1 2001
+    assert np.allclose(np.diag(case.Bs), g * w * np.diag(case.Ms))  # B = g omega m per mode
+    res = matched_flutter(model_of(case), 1.225, case.q_max)
+    assert res.V_f == pytest.approx(408.7, rel=1e-2) and res.omega_f / (2 * np.pi) == pytest.approx(3.153, rel=1e-2)
