@@ -80,3 +80,20 @@ def test_free_roll_half_wing_has_a_rigid_roll_mode():
     # Eigenvector of a zero eigenvalue: exact in theory, round-off ~1e-10 relative in practice.
     assert np.allclose(w, slope[0] * bm.y, atol=1e-8 * abs(w).max())  # w = y * roll angle
     assert np.allclose(roll[2::3], 0.0, atol=1e-8 * abs(w).max())  # no twist
+
+
+def test_lumped_mass_design_variable_is_linear():
+    """M_i/p_i of a lumped mass (Eq. 26): M(p) = M0 + p dM with the offset and inertia of the mass."""
+    from omase.structure.beam import LumpedMass, assemble
+
+    bm = goland_gen.beam()
+    bm.lumped = [LumpedMass(node=40, m=5.0, x=0.3, I=0.2)]
+    K, M, parts = assemble(bm)
+    bare = goland_gen.beam()
+    _, M0, _ = assemble(bare)
+    dM = parts["mass"][0]
+    assert np.allclose(M, M0 + dM)
+    i = 3 * 40
+    assert dM[i, i] == 5.0 and dM[i, i + 2] == pytest.approx(-1.5) and dM[i + 2, i + 2] == pytest.approx(5 * 0.09 + 0.2)
+    # A tip mass lowers the frequencies (Rayleigh).
+    assert np.all(modal_analysis(bm, 3).omega < modal_analysis(bare, 3).omega)

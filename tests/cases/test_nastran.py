@@ -99,3 +99,34 @@ def test_tabdmp1_damping_applies_when_sdamp_selects_it(tmp_path):
     assert np.allclose(np.diag(case.Bs), g * w * np.diag(case.Ms))  # B = g omega m per mode
     res = matched_flutter(model_of(case), 1.225, case.q_max)
     assert res.V_f == pytest.approx(408.7, rel=1e-2) and res.omega_f / (2 * np.pi) == pytest.approx(3.153, rel=1e-2)
+
+
+def test_op4_reader_handles_both_pynastran_apis(monkeypatch, tmp_path):
+    """pyNastran 1.3.x returns (form, array) or (forms, arrays); 1.4.x returns Matrix objects whose
+    .data is an array or a list (repeated names). numpy >= 2 installs 1.3.4, so 1.4.x shapes are
+    exercised here with stand-ins of exactly those shapes."""
+    import pyNastran.op4.op4 as op4mod
+
+    from omase.nastran import read_op4_matrices
+
+    a, b = np.eye(2) * (1 + 1j), np.ones((2, 2)) * 2j
+
+    class Matrix:
+        def __init__(self, data):
+            self.form, self.data = 1, data
+
+    shapes = {
+        "1.3 single": {"QHH": (1, a)},
+        "1.3 repeated": {"QHH": ([1, 1], [a, b])},
+        "1.4 single": {"QHH": Matrix(a)},
+        "1.4 data list": {"QHH": Matrix([a, b])},
+        "1.4 list": {"QHH": [Matrix(a), Matrix(b)]},
+    }
+    f = tmp_path / "x.op4"
+    f.write_text("stand-in")
+    for label, result in shapes.items():
+        monkeypatch.setattr(op4mod.OP4, "read_op4", lambda self, fn, result=result: result)
+        mats = read_op4_matrices(f)
+        assert np.array_equal(mats[0], a), label
+        if "single" not in label:
+            assert len(mats) == 2 and np.array_equal(mats[1], b), label
