@@ -164,6 +164,8 @@ def main(argv: list[str]) -> int:
     rfa = fit_case(case)
     fit = save_fit(case, rfa)
     print(f"wrote {path} and its RFA fit {fit.name}")
+    freqs = modal_analysis(beam(), N_MODES).omega / (2 * np.pi)
+    print("modes [Hz]: roll " + ", ".join(f"{f:.3g}" for f in freqs[1:]))
     rows = table1(case, rfa)
     L2 = rows[1][3]
     print("Table 1 (this wing; the paper's AFW values in brackets)")

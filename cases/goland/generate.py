@@ -128,6 +128,7 @@ def main(argv: list[str]) -> int:
     from omase.plots import beam_mode_shapes
 
     bm = beam()
+    print("FE natural frequencies [rad/s]:", ", ".join(f"{w:.5g}" for w in modal_analysis(bm, N_MODES).omega))
     png = beam_mode_shapes(
         bm,
         modal_analysis(bm, N_MODES),
