@@ -12,7 +12,7 @@ from .case import Case
 from .errors import CaseError
 from .rfa import load_or_fit
 from .stability.flutter import FlutterResult, flutter, matched_flutter
-from .stability.margins import MarginsResult, margin_derivatives, margins
+from .stability.margins import margin_derivatives, margins
 from .stability.sensitivity import flutter_omega_derivatives, flutter_q_derivatives, named
 from .statespace import ASEModel, eigen_derivatives
 
@@ -66,8 +66,3 @@ def sensitivities(model: ASEModel, q_max: float, q_design: float | None) -> dict
                 if dm is not None:
                     out["d"][f"{name}[{lp.i},{lp.j}]"] = named(dm, model)
     return out
-
-
-def margins_of(model: ASEModel, q_design: float) -> MarginsResult:
-    """Gain and phase margins of every nonzero gain at ``q_design``."""
-    return margins(model, q_design)

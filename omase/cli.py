@@ -119,14 +119,15 @@ def cmd_flutter(args) -> int:
 
 
 def cmd_margins(args) -> int:
-    from .analysis import margins_of, model_of, require
+    from .analysis import model_of, require
+    from .stability.margins import margins
 
     case = _load(args.case)
     q_d = require(case, args.q_design, "q_design", "--q-design")
     if not case.actuators:
         raise CaseError(case.file, "control", "missing: an open-loop case has no loops to take margins of")
     model = model_of(case, _eprint)
-    res = margins_of(model, q_d)
+    res = margins(model, q_d)
     if args.json:
         print(json.dumps(res.to_json()))
         return 0
@@ -302,10 +303,11 @@ REQUIREMENTS = {"FM": 0.44, "GM": 6.0, "PM": 60.0}  # paper / BENCHMARKS.md sect
 
 def cmd_analyse(args) -> int:
     """Clearance summary: flutter and flutter margin, gain and phase margins against requirements."""
-    from .analysis import margins_of, model_of, require
+    from .analysis import model_of, require
     from .case import write_atomic_text
     from .plots import damping_frequency, root_locus
     from .stability.flutter import flutter
+    from .stability.margins import margins
 
     case = _load(args.case)
     q_max = require(case, args.q_max, "q_max", "--q-max")
@@ -349,7 +351,7 @@ def cmd_analyse(args) -> int:
     print(_table(rows))
     lines += ["| quantity | value |", "|---|---|"] + [f"| {k} | {v} |" for k, v in rows] + [""]
     if q_d is not None and case.actuators:
-        mr = margins_of(model, q_d)
+        mr = margins(model, q_d)
         req = f"required |GM| >= {REQUIREMENTS['GM']:g} dB, |PM| >= {REQUIREMENTS['PM']:g} deg"
         print(f"  margins at q_d = {q_d:g} {u['q']} ({req}):")
         if not mr.stable:

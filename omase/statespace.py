@@ -276,7 +276,6 @@ def eigen_derivatives(
 
 
 PENCIL_ARRAYS = ("E0", "F0", "B", "Cv", "Ca")  # the design-dependent arrays (E1, F1 hold the RFA only)
-MODEL_INPUTS = ("Ms", "Ks", "Bs", "Mc", "actuator_a", "actuator_omega", "actuator_zeta", "sensor_c")
 
 
 def pencil_partials(model: ASEModel) -> dict[tuple[str, str], tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -359,7 +358,8 @@ def pencil_eigen_derivatives(
 
 
 def model_inputs(model: ASEModel) -> dict[str, np.ndarray]:
-    """The model's values of :data:`MODEL_INPUTS` (what a pencil is assembled from)."""
+    """The model's values of the inputs a pencil is assembled from: ``Ms, Ks, Bs, Mc``, actuator
+    ``a, omega, zeta`` (per actuator) and ``sensor_c`` (the sensor rows)."""
     return {
         "Ms": model.Ms,
         "Ks": model.Ks,
@@ -373,7 +373,7 @@ def model_inputs(model: ASEModel) -> dict[str, np.ndarray]:
 
 
 def model_with_inputs(model: ASEModel, values: dict[str, np.ndarray]) -> ASEModel:
-    """A copy of ``model`` with some of :data:`MODEL_INPUTS` replaced."""
+    """A copy of ``model`` with some of the :func:`model_inputs` replaced."""
     changes: dict = {k: np.asarray(values[k]) for k in ("Ms", "Ks", "Bs", "Mc") if k in values}
     if any(f"actuator_{p}" in values for p in ("a", "omega", "zeta")):
         acts = []

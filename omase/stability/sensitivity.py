@@ -8,7 +8,7 @@ eigen-triplet serves every design variable.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -90,7 +90,3 @@ def named(d: Derivatives, model: ASEModel, structural: bool = True) -> dict[str,
     if d.q_design is not None:
         out["q_design"] = float(d.q_design)
     return out
-
-
-def field_names() -> list[str]:
-    return [f.name for f in fields(Derivatives)]
