@@ -77,3 +77,14 @@ def test_case_with_sensor_location_and_design_round_trips(case, tmp_path):
     assert s1.location == s0.location and np.array_equal(s1.modal_d["y"], s0.modal_d["y"])
     assert all(np.array_equal(again.design[k], v) for k, v in case.design.items())
     assert np.array_equal(again.Bs, case.Bs) and np.array_equal(again.Qc, case.Qc)
+
+
+def test_table2_flutter_derivatives_unconstrained_and_constrained(case):
+    """The paper's Table 2 at the start law: dq_f/dG_i (Eq. 18, 28) and dq_f/dG~_i (Eq. 41) against
+    central differences of the full solver (the constrained ones with G2 re-solved from Eq. 40)."""
+    study = load_script(ROOT / "cases" / "afw_like" / "study_start.py", "afw_like_study_start")
+    t = study.table2(case)
+    assert np.allclose(t["dq"], t["fd"], rtol=1e-5)
+    keep = [0, 2, 3]
+    assert np.allclose(t["dq_c"][keep], t["fd_c"][keep], rtol=1e-5)
+    assert t["q_f"] < case.q_design

@@ -1,0 +1,121 @@
+"""The paper's design start point on the AFW-like wing: its Table 2 (flutter derivatives) and Fig. 2.
+
+    python cases/afw_like/study_start.py        # writes reports/afw_like/start.md and start-rootlocus.png
+
+Start law: surface 2 alone, G2 = -0.124, meeting the (scaled) roll requirement of Eq. 40. Table 2:
+dq_f/dG_i (Eq. 18 with Eq. 28) and the constrained dq_f/dG~_i = dq_f/dG_i - (L_i/L_2) dq_f/dG_2 (Eq. 41), each
+analytic beside central differences of the full flutter solution (the constrained ones with G2 re-solved
+from the requirement).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+
+from omase.analysis import model_of, sensitivities
+from omase.case import load_case, write_atomic_text
+from omase.plots import root_locus
+from omase.rfa import load_or_fit
+from omase.stability.flutter import flutter
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+PAPER = {"dq": [-0.31, 4.14, 1.23, 7.60], "dq_c": [-1.27, None, 0.22, 6.08]}  # the paper's Table 2 (AFW)
+
+
+def _generator():
+    spec = importlib.util.spec_from_file_location("afw_like_generate", HERE / "generate.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def table2(case, h: float = 1e-5) -> dict:
+    """Analytic and finite-difference dq_f/dG_i and constrained dq_f/dG~_i at the case's gains."""
+    gen = _generator()
+    model = model_of(case)
+    L = np.array([row[3] for row in gen.table1(case, load_or_fit(case))])
+    L_req = float(case.G[:, 0] @ L)
+    res = flutter(model, case.q_max)
+    d = sensitivities(model, case.q_max, None)["d"]["q_f"]
+    dq = np.array([d[f"G[{i},0]"] for i in range(4)])
+    dq_c = dq - (L / L[1]) * dq[1]  # Eq. 41
+
+    def q_f(G):
+        return flutter(model.with_(G=G), case.q_max).q_f
+
+    fd, fd_c = np.zeros(4), np.zeros(4)
+    for i in range(4):
+        for sgn in (1.0, -1.0):
+            G = case.G.copy()
+            G[i, 0] += sgn * h
+            fd[i] += sgn * q_f(G) / (2 * h)
+            if i != 1:  # the dependent gain re-solved from the roll requirement (Eq. 40)
+                G[1, 0] = (L_req - sum(G[j, 0] * L[j] for j in range(4) if j != 1)) / L[1]
+                fd_c[i] += sgn * q_f(G) / (2 * h)
+    return {
+        "q_f": res.q_f,
+        "omega_f": res.omega_f,
+        "L": L,
+        "L_req": L_req,
+        "dq": dq,
+        "fd": fd,
+        "dq_c": dq_c,
+        "fd_c": fd_c,
+        "result": res,
+    }
+
+
+def main() -> int:
+    case = load_case(HERE / "afw_like.yaml")
+    t = table2(case)
+    out = ROOT / "reports" / "afw_like"
+    root_locus(
+        t["result"],
+        out / "start-rootlocus.png",
+        title="AFW-like wing, start law (G2 = -0.124): root loci over q",
+        q_unit="psi",
+        max_omega=400,
+    )
+    lines = [
+        "# AFW-like wing: design start point (the paper's Table 2 and Fig. 2)",
+        "",
+        "Written by `python cases/afw_like/study_start.py`. Not the AFW data (see `cases/afw_like/README.md`).",
+        f"Start law: surface 2 alone, G2 = {case.G[1, 0]}, roll requirement L_req = {t['L_req']:.2f} lb in s/rad",
+        f"(Eq. 40, scaled like the paper's -3000). Closed-loop flutter at the case's V: q_f = {t['q_f']:.4f} psi at",
+        f"{t['omega_f']:.2f} rad/s (the paper's start law: 1.382 psi); q_d = {case.q_design} psi.",
+        "",
+        "| surface | G_i [rad s/rad] | dq_f/dG_i analytic | FD | paper "
+        "| dq_f/dG~_i analytic (Eq. 41) | FD (G2 re-solved) | paper |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for i, name in enumerate(case.surfaces):
+        c_an = "-" if i == 1 else f"{t['dq_c'][i]:.4f}"
+        c_fd = "-" if i == 1 else f"{t['fd_c'][i]:.4f}"
+        pc = PAPER["dq_c"][i]
+        lines.append(
+            f"| {i + 1} {name} | {case.G[i, 0]:g} | {t['dq'][i]:.4f} | {t['fd'][i]:.4f} | {PAPER['dq'][i]} | "
+            f"{c_an} | {c_fd} | {'-' if pc is None else pc} |"
+        )
+    rel = np.max(np.abs(t["dq"] - t["fd"]) / np.maximum(np.abs(t["fd"]), 1e-12))
+    big = int(np.argmax(np.where(np.arange(4) == 1, -np.inf, np.abs(t["dq_c"]))))
+    lines += [
+        "",
+        f"Analytic and finite-difference derivatives agree to {rel:.1e} (relative, worst of the four). Units: psi per",
+        f"rad/(rad/s). The largest constrained derivative here is surface {big + 1} ({case.surfaces[big]}); in the",
+        "paper it is surface 4 (TE outboard). This wing's values differ from the AFW's (its leading-edge surfaces are",
+        "far more effective through twist, Table 1), so its design path will too.",
+        "",
+        "![start-point root loci](start-rootlocus.png)",
+        "",
+    ]
+    write_atomic_text(out / "start.md", "\n".join(lines))
+    print("\n".join(lines[6 : 6 + 2 + len(case.surfaces)]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
