@@ -88,3 +88,16 @@ def test_table2_flutter_derivatives_unconstrained_and_constrained(case):
     keep = [0, 2, 3]
     assert np.allclose(t["dq_c"][keep], t["fd_c"][keep], rtol=1e-5)
     assert t["q_f"] < case.q_design
+
+
+def test_flutter_only_design_path_follows_its_first_order_prediction(case):
+    """A shortened flutter-margin-only path (3 steps): each step, sized by the previous point's Eq. 41
+    derivative to raise q_f by 0.1 psi, does so to first order; the roll requirement holds throughout."""
+    study = load_script(ROOT / "cases" / "afw_like" / "study_flutter_path.py", "afw_like_flutter_path")
+    res = study.flutter_path(case, max_steps=3)
+    qs = [p["q_f"] for p in res["path"]]
+    assert len(qs) == 4 and all(b > a for a, b in zip(qs, qs[1:]))
+    for p, (exp_q, _) in zip(res["path"][1:], res["expected"][1:]):
+        assert abs(p["q_f"] - exp_q) < 0.03  # within 30 % of the 0.1 psi step
+        G = p["G"][:, 0]
+        assert G[0] == G[2] == 0.0 and G @ res["L"] == pytest.approx(res["L_req"], rel=1e-12)
