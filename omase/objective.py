@@ -19,8 +19,19 @@ def smallest(values: np.ndarray, ks_rho: float | None = None) -> tuple:
     return m - np.log(w.sum()) / ks_rho, w / w.sum()
 
 
+FLOOR = 1e-3  # J is defined for positive margins only; at or below this floor it is held at its (large) value
+
+
 def objective(FM: float, gm: np.ndarray, ks_rho: float | None = None) -> tuple:
-    """``J = 0.1/FM + 1/GM_m`` (Eq. 42) and ``(dJ/dFM, dJ/dgm)`` (Eq. 43 before the chain rule)."""
+    """``J = 0.1/FM + 1/GM_m`` (Eq. 42) and ``(dJ/dFM, dJ/dgm)`` (Eq. 43 before the chain rule).
+
+    Eq. 42 needs a design stable at q_d (FM > 0, GM_m > 0); a negative FM would otherwise make J negative
+    and reward instability. Margins below ``FLOOR`` are held at it (J = 100 + ... or ... + 1000, zero slope),
+    so a line search that steps into an unstable design sees a large J and backs off.
+    """
     gm_m, dgm = smallest(gm, ks_rho)
-    J = 0.1 / FM + 1.0 / gm_m
-    return J, -0.1 / FM**2, -dgm / gm_m**2
+    fm_ok, gm_ok = np.real(FM) > FLOOR, np.real(gm_m) > FLOOR
+    fm = FM if fm_ok else FLOOR
+    g = gm_m if gm_ok else FLOOR
+    J = 0.1 / fm + 1.0 / g
+    return J, (-0.1 / fm**2 if fm_ok else 0.0), (-dgm / g**2 if gm_ok else 0.0 * dgm)

@@ -172,3 +172,12 @@ def test_loop_unstable_without_airflow_is_reported_not_flutter(ase_model):
     p.set_val("q_design", 4e4)
     p.run_model()
     assert p.get_val("q_f")[0] == 0.0 and p.get_val("FM")[0] == -1.0
+
+
+def test_sweep_is_consistent_when_refinement_rounds_run_out(ase_model):
+    """With no refinement rounds left the sweep still returns one tracked row per t (regression)."""
+    from omase.stability.eigen import sweep
+    from omase.stability.flutter import QFamily
+
+    sw = sweep(QFamily(ase_model.pencil(), np.array([[0.04]])), np.linspace(300.0, 3e5, 4), max_rounds=0)
+    assert sw.lam.shape[0] == sw.t.size == len(sw.points)

@@ -171,7 +171,7 @@ def sweep(
         return cache[t]
 
     ts = list(t_grid)
-    for _ in range(max_rounds):
+    for rnd in range(max_rounds + 1):
         # Tracking pass with step halving where ambiguous.
         pts = [at(ts[0])]
         i = 1
@@ -205,10 +205,10 @@ def sweep(
                 if peak > -0.25 * max(abs(g0), abs(g1)):
                     new.append(0.5 * (ts[j] + ts[j + 1]))
                     break
-        if not new:
+        if not new or rnd == max_rounds:  # points are only added when another tracking pass follows
             break
         ts = sorted(set(ts) | set(new), reverse=bool(sgn < 0))
-    result = Sweep(np.array(ts), lam, dlam, pts, neutral)
+    result = Sweep(np.array([p.t for p in pts]), lam, dlam, pts, neutral)
     result.unstable_at_start = [int(r) for r in np.flatnonzero(~neutral & (_sign(lam[0]) > 0))]
     return result
 

@@ -101,3 +101,20 @@ def test_flutter_only_design_path_follows_its_first_order_prediction(case):
         assert abs(p["q_f"] - exp_q) < 0.03  # within 30 % of the 0.1 psi step
         G = p["G"][:, 0]
         assert G[0] == G[2] == 0.0 and G @ res["L"] == pytest.approx(res["L_req"], rel=1e-12)
+
+
+def test_minimise_J_steepest_descent_short(case):
+    """Two steepest-descent iterations of the paper's J (Eq. 42) with G1 = G3 = 0 from the first
+    flutter-only point stable at q_d: J falls, the roll requirement holds (dependent G2)."""
+    from omase.om import SteepestDescentDriver
+
+    study = load_script(ROOT / "cases" / "afw_like" / "study_min_j.py", "afw_like_min_j")
+    path = load_script(ROOT / "cases" / "afw_like" / "study_flutter_path.py", "afw_like_flutter_path").flutter_path(
+        case, max_steps=study.START_STEP
+    )["path"]
+    G0 = path[study.START_STEP]["G"]
+    drv = SteepestDescentDriver(maxiter=2, step=0.01, disp=False)
+    r = study.run(case, G0, ["TE_out"], drv)
+    J0 = drv.history[0][2]
+    assert r["J"][0] < J0 and r["FM"][0] > 0
+    assert r["roll_moment"][0] == pytest.approx(r["L_req"], rel=1e-10)

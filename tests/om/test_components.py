@@ -127,3 +127,13 @@ def test_margins_comp_partials_central_fd(ase_model_two_sensors):
     p = _prob(MarginsComp(model=m, loops=[[0, 0], [0, 1]], q_units="Pa"), vals)
     assert p.get_val("gm_pos_db").shape == (2,)
     _fd_check(p, "c", 1e-5)
+
+
+def test_objective_never_rewards_an_unstable_design():
+    """Eq. 42 is defined for FM > 0 and GM_m > 0: a negative FM must not give a small or negative J."""
+    from omase.objective import objective
+
+    J_ok = objective(0.3, np.array([3.0]))[0]
+    J_bad, dfm, _ = objective(-0.2, np.array([3.0]))
+    assert J_bad > 10 * J_ok and dfm == 0.0
+    assert objective(0.3, np.array([0.0]))[0] > 100
