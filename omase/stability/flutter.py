@@ -133,9 +133,6 @@ def flutter(
     sw = sweep(fam, grid, progress=progress)
     n0 = EIG_COUNT.n
     crossings = find_crossings(fam, sw)
-    unstable = [c for c in crossings if c.direction == "unstable"]
-    flut = [c for c in unstable if c.lam.imag != 0.0]
-    div = [c for c in unstable if c.lam.imag == 0.0]
     res = FlutterResult(
         q_max=q_max,
         V=model.V,
@@ -146,7 +143,7 @@ def flutter(
         G=G,
     )
     res.eig_refine = EIG_COUNT.n - n0
-    _classify(res, sw, pencil, flut, div, lambda c: c.t)
+    _classify(res, sw, pencil, crossings, lambda c: c.t)
     return res
 
 
@@ -162,8 +159,8 @@ def _rigid_branches(sw: Sweep, pencil: Pencil) -> set[int]:
     return {int(r) for r in np.flatnonzero(np.abs(sw.lam[0]) < 0.05 * w_el)}
 
 
-def _classify(res: FlutterResult, sw: Sweep, pencil: Pencil, flut, div, q_of) -> None:
-    """Fill q_f (lowest destabilising crossing of an elastic root), divergence and the roots
+def _classify(res: FlutterResult, sw: Sweep, pencil: Pencil, crossings: list[Crossing], q_of) -> None:
+    """Fill q_f (lowest destabilising crossing of an elastic root with omega > 0), divergence (omega = 0) and the roots
     unstable from the start. Roots already unstable at the smallest q analysed do not cross: they
     are reported, not flutter (rigid-body flight mechanics, or a loop unstable without airflow)."""
     rigid = _rigid_branches(sw, pencil)
@@ -172,8 +169,9 @@ def _classify(res: FlutterResult, sw: Sweep, pencil: Pencil, flut, div, q_of) ->
     start = [(complex(sw.lam[0, r]), r in rigid) for r in sw.unstable_at_start if sw.lam[0, r].imag >= 0]
     res.unstable_roots_at_start = start
     res.unstable_at_start = any(not is_rigid for _, is_rigid in start)
-    flut = [c for c in flut if c.branch not in rigid]
-    div = [c for c in div if c.branch not in rigid]
+    unstable = [c for c in crossings if c.direction == "unstable" and c.branch not in rigid]
+    flut = [c for c in unstable if c.lam.imag != 0.0]
+    div = [c for c in unstable if c.lam.imag == 0.0]
     if flut:
         c = min(flut, key=q_of)
         res.q_f, res.omega_f, res.critical = float(q_of(c)), float(abs(c.lam.imag)), c
@@ -231,7 +229,6 @@ def matched_flutter(
     crossings = find_crossings(fam, sw)
     q_of_V = 0.5 * density
     listed = [Crossing(q_of_V * c.t**2, c.lam, c.x, c.y, c.dlam, c.direction, c.branch, c.n_eig) for c in crossings]
-    unstable = [c for c in crossings if c.direction == "unstable"]
     pencil = model.pencil()
     res = FlutterResult(
         q_max=q_max,
@@ -243,14 +240,7 @@ def matched_flutter(
         G=fam.G,
         density=density,
     )
-    _classify(
-        res,
-        sw,
-        pencil,
-        [c for c in unstable if c.lam.imag != 0.0],
-        [c for c in unstable if c.lam.imag == 0.0],
-        lambda c: q_of_V * c.t**2,
-    )
+    _classify(res, sw, pencil, crossings, lambda c: q_of_V * c.t**2)
     if res.critical is not None:
         res.V_f = float(res.critical.t)
         res.V = res.V_f  # k_f = omega_f b / V_f
