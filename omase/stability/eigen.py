@@ -90,7 +90,11 @@ def _match(prev: EigenPoint, cur: EigenPoint) -> tuple[np.ndarray, float]:
     Xp = prev.X / np.linalg.norm(prev.X, axis=0)
     Xc = cur.X / np.linalg.norm(cur.X, axis=0)
     mac = np.abs(Xp.conj().T @ Xc)
-    cost = dist + (1.0 - mac)
+    # Within a cluster of repeated roots (identical actuators, uncoupled modes) the eigenvectors
+    # are any basis of the shared eigenspace: their correlation means nothing, and the branches are
+    # interchangeable, so only the distance counts there.
+    repeated = np.min(sep, axis=1) < 1e-7 * scale if N > 1 else np.zeros(N, bool)
+    cost = dist + np.where(repeated[:, None], 0.0, 1.0 - mac)
     rows, cols = linear_sum_assignment(cost)
     perm = np.empty(N, dtype=int)
     perm[rows] = cols

@@ -104,13 +104,24 @@ class MarginsResult:
         return {"q_design": self.q_design, "loops": [lp.to_json() for lp in self.loops]}
 
 
+CHUNKS = 4  # the range is swept in pieces, stopping at the first destabilising crossing
+
+
 def _first_unstable(fam: GainFamily, t_end: float, n: int) -> Crossing | None:
-    sw = sweep(fam, np.linspace(0.0, t_end, n))
-    if sw.unstable_at_start:
-        return None
-    for c in find_crossings(fam, sw, first_unstable_only=True):
-        if c.direction == "unstable" and (fam.real or c.lam.imag > 0):
-            return c
+    """First destabilising crossing in ``t`` from 0 to ``t_end`` (``n`` grid points in all).
+
+    Swept chunk by chunk (each chunk starts at the previous one's last point, so no sign change
+    falls between chunks): a margin well inside the range costs only the chunks up to it.
+    """
+    grid = np.linspace(0.0, t_end, n)
+    edges = np.linspace(0, n - 1, CHUNKS + 1).round().astype(int)
+    for c0, c1 in zip(edges[:-1], edges[1:]):
+        sw = sweep(fam, grid[c0 : c1 + 1])
+        if c0 == 0 and sw.unstable_at_start:
+            return None
+        for c in find_crossings(fam, sw, first_unstable_only=True):
+            if c.direction == "unstable" and (fam.real or c.lam.imag > 0):
+                return c
     return None
 
 
