@@ -301,6 +301,23 @@ def cmd_import_nastran(args) -> int:
 REQUIREMENTS = {"FM": 0.44, "GM": 6.0, "PM": 60.0}  # paper / BENCHMARKS.md section 6
 
 
+def cmd_design(args) -> int:
+    """Load ``DIR/design.py`` (a study script of the case directory) and run its ``main``."""
+    import importlib.util
+
+    script = Path(args.dir) / "design.py"
+    if not script.is_file():
+        raise CaseError(str(args.dir), "design.py", "missing: the directory holds no design study")
+    if args.jobs < 1:
+        raise CaseError(str(args.dir), "--jobs", f"must be at least 1, got {args.jobs}")
+    spec = importlib.util.spec_from_file_location(f"omase_design_{Path(args.dir).resolve().name}", script)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # worker processes find the study's functions by module name
+    spec.loader.exec_module(mod)
+    argv = ["--jobs", str(args.jobs)] + (["--quick"] if args.quick else []) + (["--out", args.out] if args.out else [])
+    return int(mod.main(argv) or 0)
+
+
 def cmd_analyse(args) -> int:
     """Clearance summary: flutter and flutter margin, gain and phase margins against requirements."""
     from .analysis import model_of, require
@@ -472,6 +489,12 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--max-omega", type=float, help="upper limit of the frequency axis [rad/s]")
     rl.add_argument("--density", type=float, help="matched-point sweep over V at this density (V-g plot over V)")
     rl.set_defaults(func=cmd_rootlocus)
+    ds = sub.add_parser("design", help="run a case directory's design study end to end (its design.py) and its report")
+    ds.add_argument("dir", nargs="?", default="cases/afw_like", help="case directory with a design.py")
+    ds.add_argument("--quick", action="store_true", help="a few iterations per optimisation (smoke test)")
+    ds.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    ds.add_argument("--out", help="report directory (default: the study's own, reports/<case>)")
+    ds.set_defaults(func=cmd_design)
     return p
 
 

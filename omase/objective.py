@@ -22,8 +22,10 @@ def smallest(values: np.ndarray, ks_rho: float | None = None) -> tuple:
 FLOOR = 1e-3  # J is defined for positive margins only; at or below this floor it is held at its (large) value
 
 
-def objective(FM: float, gm: np.ndarray, ks_rho: float | None = None) -> tuple:
+def objective(FM: float, gm: np.ndarray, ks_rho: float | None = None, fm_weight: float = 0.1) -> tuple:
     """``J = 0.1/FM + 1/GM_m`` (Eq. 42) and ``(dJ/dFM, dJ/dgm)`` (Eq. 43 before the chain rule).
+
+    ``fm_weight`` replaces the paper's 0.1 (0: J = 1/GM_m, for a flutter requirement posed as a constraint).
 
     Eq. 42 needs a design stable at q_d (FM > 0, GM_m > 0); a negative FM would otherwise make J negative
     and reward instability. Margins below ``FLOOR`` are held at it (J = 100 + ... or ... + 1000, zero slope),
@@ -33,5 +35,5 @@ def objective(FM: float, gm: np.ndarray, ks_rho: float | None = None) -> tuple:
     fm_ok, gm_ok = np.real(FM) > FLOOR, np.real(gm_m) > FLOOR
     fm = FM if fm_ok else FLOOR
     g = gm_m if gm_ok else FLOOR
-    J = 0.1 / fm + 1.0 / g
-    return J, (-0.1 / fm**2 if fm_ok else 0.0), (-dgm / g**2 if gm_ok else 0.0 * dgm)
+    J = fm_weight / fm + 1.0 / g
+    return J, (-fm_weight / fm**2 if fm_ok else 0.0), (-dgm / g**2 if gm_ok else 0.0 * dgm)

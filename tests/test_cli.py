@@ -124,3 +124,11 @@ def test_analyse_summarises_clearance_and_writes_a_report(workdir, capsys):
     assert (rep / "ase-rootlocus.png").stat().st_size > 20_000 and (rep / "ase-damping.png").stat().st_size > 20_000
     code, out, _ = run(capsys, ["analyse", str(workdir / "hp1.yaml")])
     assert code == 0 and "q_f" in out  # open loop, no q_design: flutter only
+
+
+def test_design_without_a_study_is_a_one_line_error(tmp_path, capsys):
+    from omase.cli import main
+
+    assert main(["design", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "design.py" in err[0] and str(tmp_path) in err[0]

@@ -22,7 +22,7 @@ import numpy as np
 from omase.aero.dlm import dlm_gaf, trapezoid_grid
 from omase.case import Actuator, Case, Sensor, load_case, save_case
 from omase.rfa import fit_case, save_fit
-from omase.structure.beam import Beam, assemble, interpolate, modal_analysis
+from omase.structure.beam import Beam, LumpedMass, assemble, interpolate, modal_analysis
 
 HERE = Path(__file__).resolve().parent
 SPAN, C_ROOT, C_TIP, X_LE_TIP = 50.0, 28.0, 14.0, 12.0  # in
@@ -91,8 +91,81 @@ def mode_function(bm: Beam, phi: np.ndarray):
     return modes
 
 
-def afw_like(cache_dir: Path | None = HERE / ".dlm-cache") -> Case:
+# Structural design (issue 5, beyond the paper): the skin gauge of ZONES spanwise zones scales the bending
+# and torsion stiffness of its elements (thin-walled box: EI, GJ proportional to the gauge) and SKIN of their
+# mass; a balance mass (up to BALANCE_MAX of the wing's mass) sits at the tip, at the leading edge.
+ZONES = 4
+SKIN = 0.3
+BALANCE_MAX = 0.05
+
+
+def wing_mass(bm: Beam) -> float:
+    return float(np.sum(bm.m * np.diff(bm.y)) + sum(lm.m for lm in bm.lumped))
+
+
+def balance_mass(bm: Beam, scale: float) -> LumpedMass:
+    """The tip balance mass at the leading edge (``x`` is measured aft of the elastic axis)."""
+    return LumpedMass(N_EL, scale * BALANCE_MAX * wing_mass(beam()), x=-EA * C_TIP)
+
+
+def zone_of(e: int) -> int:
+    return e * ZONES // N_EL
+
+
+def fe_beam(p: np.ndarray) -> Beam:
+    """The FE beam at structural design variables ``p = (t_1..t_ZONES, b)``: gauge scales and the balance
+    mass scale (the model a fresh modal analysis of the final design is made from)."""
     bm = beam()
+    t = np.asarray(p[:ZONES], float)[[zone_of(e) for e in range(N_EL)]]
+    fm = 1.0 - SKIN + SKIN * t
+    lumped = [balance_mass(bm, float(p[ZONES]))] if p[ZONES] != 0 else []
+    return Beam(bm.y, bm.EI * t, bm.GJ * t, bm.m * fm, bm.x_cg, bm.I_alpha * fm, bm.bc, lumped)
+
+
+def structural_basis():
+    """The fixed modal basis of the baseline wing with the structural design variables (Eq. 25-26):
+    ``(ModalBasis, p0, lower, upper)``; the basis carries the structural mass (mass0, dmass)."""
+    from omase.structure.modification import ModalBasis
+
+    bm = beam()
+    K, M, parts = assemble(bm)
+    phi = modal_analysis(bm, N_MODES, K, M).phi
+    dK, dM, dmass = [], [], []
+    for z in range(ZONES):
+        els = [e for e in range(N_EL) if zone_of(e) == z]
+        dK.append(sum(parts["EI"][e] + parts["GJ"][e] for e in els))
+        mask = np.isin(np.arange(N_EL), els).astype(float)
+        zb = Beam(bm.y, bm.EI, bm.GJ, bm.m * mask, bm.x_cg, bm.I_alpha * mask, bm.bc)
+        dM.append(SKIN * assemble(zb)[1])
+        dmass.append(SKIN * float(np.sum(zb.m * np.diff(zb.y))))
+    lb = Beam(bm.y, bm.EI, bm.GJ, 0 * bm.m, bm.x_cg, 0 * bm.I_alpha, bm.bc, [balance_mass(bm, 1.0)])
+    dK.append(np.zeros_like(K))
+    dM.append(assemble(lb)[2]["mass"][0])
+    dmass.append(BALANCE_MAX * wing_mass(bm))
+    names = [f"gauge_zone_{z + 1}" for z in range(ZONES)] + ["balance_mass"]
+    p0 = np.array([1.0] * ZONES + [0.0])
+    K0 = K - sum(p * d for p, d in zip(p0, dK))
+    M0 = M - sum(p * d for p, d in zip(p0, dM))
+    basis = ModalBasis.from_fe(
+        phi,
+        K0,
+        M0,
+        dK,
+        dM,
+        names,
+        Psi_c=np.zeros((K.shape[0], len(SURFACES))),
+        mass0=wing_mass(bm) - float(p0 @ np.array(dmass)),
+        dmass=np.array(dmass),
+    )
+    for A in (basis.Ks0, *basis.dKs):  # the rigid roll mode carries no strain energy: exact zeros
+        A[0, :] = 0.0
+        A[:, 0] = 0.0
+    return basis, p0, np.array([0.5] * ZONES + [0.0]), np.array([2.0] * ZONES + [1.0])
+
+
+def afw_like(cache_dir: Path | None = HERE / ".dlm-cache", bm: Beam | None = None) -> Case:
+    """The case (baseline wing, or the FE beam ``bm`` of a modified design: fresh modes and aerodynamics)."""
+    bm = beam() if bm is None else bm
     K, M, parts = assemble(bm)
     md = modal_analysis(bm, N_MODES, K, M)
     phi = md.phi

@@ -12,6 +12,7 @@ named; the procedure then returns to the best point and stops, as the paper's di
 
 from __future__ import annotations
 
+import argparse
 import importlib.util
 from pathlib import Path
 
@@ -119,11 +120,15 @@ def flutter_path(case, dq_step: float = 0.1, max_steps: int = 20, bound: float =
     }
 
 
-def main() -> int:
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
+    args = ap.parse_args(argv)
     case = load_case(HERE / "afw_like.yaml")
     res = flutter_path(case)
     path, exp, change, best = res["path"], res["expected"], res["change"], res["best"]
-    out = ROOT / "reports" / "afw_like"
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
     g4 = np.array([p["G"][3, 0] for p in path])
     fig, ax = plt.subplots(3, 2, figsize=(11, 11))
     ax[0, 0].plot(g4, [p["q_f"] for p in path], "o-", label="calculated")

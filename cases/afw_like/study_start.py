@@ -10,6 +10,7 @@ from the requirement).
 
 from __future__ import annotations
 
+import argparse
 import importlib.util
 from pathlib import Path
 
@@ -69,10 +70,14 @@ def table2(case, h: float = 1e-5) -> dict:
     }
 
 
-def main() -> int:
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
+    args = ap.parse_args(argv)
     case = load_case(HERE / "afw_like.yaml")
     t = table2(case)
-    out = ROOT / "reports" / "afw_like"
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
     root_locus(
         t["result"],
         out / "start-rootlocus.png",

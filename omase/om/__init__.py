@@ -6,6 +6,7 @@ The components hold no numerics of their own: they map core functions and core d
 """
 
 from .control import ControlEffectivenessComp, DependentGainComp, RollMomentComp
+from .damping import DampingKSComp
 from .driver import SteepestDescentDriver
 from .flutter import FlutterComp
 from .group import ASEDesignGroup, problem_from_case
@@ -15,6 +16,7 @@ from .statespace import StateSpaceComp
 from .structure import GeneralizedStructureComp, StructuralModificationComp
 
 __all__ = [
+    "DampingKSComp",
     "ASEDesignGroup",
     "ControlEffectivenessComp",
     "DependentGainComp",

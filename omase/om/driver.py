@@ -15,7 +15,8 @@ class SteepestDescentDriver(Driver):
     paper's rule, which is also how it recovers from a change of flutter mechanism). Stops when the
     step falls below ``step_tol``, the projected gradient below ``grad_tol``, or after ``maxiter``
     iterations. Every evaluated point is recorded through the driver's recorders; ``history``
-    holds (iteration, x, objective, step, accepted).
+    holds (iteration, x, objective, step, accepted, expected), ``expected`` being the first-order
+    prediction of the objective from the gradient at the point stepped from (the paper's Fig. 9).
     """
 
     def __init__(self, **kwargs):
@@ -31,7 +32,7 @@ class SteepestDescentDriver(Driver):
         self.supports["simultaneous_derivatives"] = False
         self.supports["active_set"] = False
         self.supports._read_only = True
-        self.history: list[tuple[int, np.ndarray, float, float, bool]] = []
+        self.history: list[tuple[int, np.ndarray, float, float, bool, float]] = []
 
     def _declare_options(self):
         self.options.declare("step", types=float, default=0.01, lower=0.0, desc="initial step length")
@@ -81,7 +82,7 @@ class SteepestDescentDriver(Driver):
         self._set(x)
         J = self._evaluate()
         step = self.options["step"]
-        self.history.append((0, x.copy(), J, step, True))
+        self.history.append((0, x.copy(), J, step, True, J))
         g = self._gradient()
         fail = True
         for it in range(1, self.options["maxiter"] + 1):
@@ -97,7 +98,7 @@ class SteepestDescentDriver(Driver):
             self._set(x_new)
             J_new = self._evaluate()
             accepted = J_new <= J
-            self.history.append((it, x_new.copy(), J_new, step, accepted))
+            self.history.append((it, x_new.copy(), J_new, step, accepted, float(J + g @ (x_new - x))))
             if self.options["disp"]:
                 print(
                     f"steepest descent {it:3d}: J = {J_new:.6g} step = {step:.3g} "

@@ -15,6 +15,7 @@ from ..errors import CaseError
 from ..statespace import ASEModel, model_inputs
 from ..structure.modification import ModalBasis
 from .control import ControlEffectivenessComp, DependentGainComp, RollMomentComp
+from .damping import DampingKSComp
 from .flutter import FlutterComp
 from .margins import MarginsComp
 from .objective import ObjectiveComp
@@ -36,7 +37,12 @@ class DesignSpec:
     the case's gains; ``struct``: structural design variables ``{name: {"Ks": [[k, l]], ...}}``
     scaling entries of the generalized matrices (or ``basis``: a ModalBasis from an FE model), with
     ``struct_bounds``; ``roll_constraint``: the requirement as an equality constraint instead of a
-    dependent gain (for SLSQP); ``ks_rho``: KS aggregation of the gain margins in J.
+    dependent gain (for SLSQP); ``ks_rho``: KS aggregation of the gain margins in J;
+    ``ks_damping``: add the smooth damping constraint output ``ks_damping`` (options of
+    :class:`~omase.om.damping.DampingKSComp`: ``fm_req``, ``rho``, ``n_q``); ``struct_bounds`` may
+    hold arrays (one bound per structural variable); ``mass_penalty`` ``w``: add the output
+    ``J_mass = J + w (m - m0)/m0`` with ``m`` the basis's structural mass ``mass_struct``;
+    ``fm_weight``: the 0.1 of J (0: J = 1/GM_m, when flutter is a constraint).
     """
 
     gains: list[tuple[int, int]] = field(default_factory=list)
@@ -47,7 +53,7 @@ class DesignSpec:
     L_req: float | None = None
     struct: dict = field(default_factory=dict)
     basis: ModalBasis | None = None
-    struct_bounds: tuple[float, float] = (0.5, 2.0)
+    struct_bounds: tuple = (0.5, 2.0)
     roll_constraint: bool = False
     ks_rho: float | None = None
     q_design: float | None = None
@@ -55,6 +61,9 @@ class DesignSpec:
     n_q: int = 61
     objective: bool = True
     loops: list[tuple[int, int]] | None = None
+    ks_damping: dict | None = None
+    mass_penalty: float | None = None
+    fm_weight: float = 0.1
 
 
 def _g_units(model: ASEModel) -> str | None:
@@ -131,7 +140,32 @@ class ASEDesignGroup(om.Group):
                 promotes_outputs=["*"],
             )
             if spec.objective:
-                self.add_subsystem("objective", ObjectiveComp(n_loops=len(loops), ks_rho=spec.ks_rho), promotes=["*"])
+                self.add_subsystem(
+                    "objective",
+                    ObjectiveComp(n_loops=len(loops), ks_rho=spec.ks_rho, fm_weight=spec.fm_weight),
+                    promotes=["*"],
+                )
+                if spec.mass_penalty is not None:
+                    if basis is None or not np.any(basis.dmass) or basis.mass0 <= 0:
+                        raise ValueError("mass_penalty needs structural variables whose basis carries mass0 and dmass")
+                    w, m0 = float(spec.mass_penalty), float(basis.mass0)
+                    self.add_subsystem(
+                        "penalty",
+                        om.ExecComp(
+                            "J_mass = J + w * (mass_struct - m0) / m0",
+                            w={"val": w, "constant": True},
+                            m0={"val": m0, "constant": True},
+                            has_diag_partials=True,
+                        ),
+                        promotes=["*"],
+                    )
+        if spec.ks_damping is not None:
+            self.add_subsystem(
+                "damping",
+                DampingKSComp(model=m, q_units=qu, g_units=gu, **spec.ks_damping),
+                promotes_inputs=["E0", "F0", "B", "Cv", "Ca", "q_design"] + closed,
+                promotes_outputs=["*"],
+            )
         if has_roll:
             self.add_subsystem(
                 "roll",
@@ -152,7 +186,13 @@ def _find(items: list[str], name, what: str, file: str) -> int:
 
 
 def problem_from_case(
-    path: str | os.PathLike | Case, driver=None, recorder: str | None = None, reports=None, **spec
+    path: str | os.PathLike | Case,
+    driver=None,
+    recorder: str | None = None,
+    reports=None,
+    objective: str = "J",
+    constraints: dict | None = None,
+    **spec,
 ) -> om.Problem:
     """An ``om.Problem`` for a case, set up and ready; with no spec, the analysis of the case as it is.
 
@@ -162,6 +202,8 @@ def problem_from_case(
     ``roll_constraint``, ``roll_moment == L_req``. ``recorder`` names a SqliteRecorder file that
     records every driver iteration. ``reports`` is passed to ``om.Problem`` (None: no reports;
     True: OpenMDAO's reports plus the omase root-locus and margins report of each run).
+    ``objective`` names the output minimised (``J``, ``J_mass``, ...); ``constraints`` maps outputs
+    to ``add_constraint`` keywords (``{"FM": {"lower": 0.44}, "gm_pos_db": {"lower": 6.0}}``).
     """
     case = path if isinstance(path, Case) else load_case(path)
     model = model_of(case)
@@ -198,9 +240,11 @@ def problem_from_case(
             prob.model.add_design_var("G", indices=flat, lower=-s.gain_bound, upper=s.gain_bound)
         if s.struct or s.basis is not None:
             prob.model.add_design_var("p_struct", lower=s.struct_bounds[0], upper=s.struct_bounds[1])
-        prob.model.add_objective("J")
+        prob.model.add_objective(objective)
         if s.roll_constraint and s.roll is not None:
             prob.model.add_constraint("roll_moment", equals=s.L_req)
+        for name, kw in (constraints or {}).items():
+            prob.model.add_constraint(name, **kw)
         if recorder is not None:
             rec = om.SqliteRecorder(recorder)
             prob.driver.add_recorder(rec)

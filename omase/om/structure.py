@@ -25,6 +25,10 @@ class StructuralModificationComp(om.ExplicitComponent):
         self.add_output("Ms", shape=(n, n), desc="generalized mass matrix")
         self.add_output("Ks", shape=(n, n), desc="generalized stiffness matrix")
         self.add_output("Mc", shape=(n, nc), desc="structure/control-mode coupling mass")
+        self.add_output("mass_struct", val=b.mass0, desc="structural mass (basis mass0 + sum p_i dmass_i)")
+        cols = np.flatnonzero(b.dmass)
+        if cols.size:
+            self.declare_partials("mass_struct", "p_struct", rows=np.zeros_like(cols), cols=cols, val=b.dmass[cols])
         for name, d in (("Ms", b.dMs), ("Ks", b.dKs), ("Mc", b.dMc)):
             flat = d.reshape(nv, -1).T  # (n_entries, nv)
             rows, cols = np.nonzero(flat)
@@ -32,7 +36,9 @@ class StructuralModificationComp(om.ExplicitComponent):
                 self.declare_partials(name, "p_struct", rows=rows, cols=cols, val=flat[rows, cols])
 
     def compute(self, inputs, outputs):
-        outputs["Ms"], outputs["Ks"], outputs["Mc"] = modified_matrices(self.options["basis"], inputs["p_struct"])
+        b = self.options["basis"]
+        outputs["Ms"], outputs["Ks"], outputs["Mc"] = modified_matrices(b, inputs["p_struct"])
+        outputs["mass_struct"] = b.mass(inputs["p_struct"])
 
 
 class GeneralizedStructureComp(om.ExplicitComponent):

@@ -20,6 +20,8 @@ class ModalBasis:
 
     ``Ks0, Ms0`` (n, n) and ``Mc0`` (n, nc) are the generalized matrices of ``K0, M0``;
     ``dKs, dMs`` (np, n, n) and ``dMc`` (np, n, nc) the constant derivatives (Eq. 25-26).
+    ``mass0`` and ``dmass`` (np,) give the physical structural mass ``mass0 + sum_i p_i dmass_i``
+    (for a mass penalty; zero when not given).
     """
 
     names: list[str]
@@ -29,13 +31,22 @@ class ModalBasis:
     dKs: np.ndarray
     dMs: np.ndarray
     dMc: np.ndarray
+    mass0: float = 0.0
+    dmass: np.ndarray | None = None
+
+    def __post_init__(self):
+        self.dmass = np.zeros(len(self.names)) if self.dmass is None else np.asarray(self.dmass, float)
+
+    def mass(self, p: np.ndarray) -> float:
+        """Structural mass at design variables ``p`` (linear, like the matrices)."""
+        return self.mass0 + np.asarray(p) @ self.dmass
 
     @property
     def n_vars(self) -> int:
         return len(self.names)
 
     @classmethod
-    def from_fe(cls, Psi, K0, M0, dK, dM, names, Psi_c=None) -> ModalBasis:
+    def from_fe(cls, Psi, K0, M0, dK, dM, names, Psi_c=None, mass0: float = 0.0, dmass=None) -> ModalBasis:
         """Reduce FE matrices: ``dK[i] = K_i/p_i``, ``dM[i] = M_i/p_i`` (dense or scipy sparse)."""
         Psi = np.asarray(Psi, float)
         Psi_c = np.zeros((Psi.shape[0], 0)) if Psi_c is None else np.asarray(Psi_c, float)
@@ -51,6 +62,8 @@ class ModalBasis:
             np.array([red(A, Psi) for A in dK]).reshape(len(names), Psi.shape[1], Psi.shape[1]),
             np.array([red(A, Psi) for A in dM]).reshape(len(names), Psi.shape[1], Psi.shape[1]),
             np.array([red(A, Psi_c) for A in dM]).reshape(len(names), Psi.shape[1], Psi_c.shape[1]),
+            mass0,
+            dmass,
         )
 
     @classmethod

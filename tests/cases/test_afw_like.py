@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import openmdao.api as om
 import pytest
 
 from omase.analysis import model_of
@@ -118,3 +119,89 @@ def test_minimise_J_steepest_descent_short(case):
     J0 = drv.history[0][2]
     assert r["J"][0] < J0 and r["FM"][0] > 0
     assert r["roll_moment"][0] == pytest.approx(r["L_req"], rel=1e-10)
+
+
+def test_structural_basis_reproduces_the_case_and_the_fe_model(case):
+    """The fixed modal basis with gauge and balance-mass variables (Eq. 25-26): at p0 it is the case's own
+    Ms and Ks; its mass is the FE beam's mass at any p (linear); for a small change its frequencies agree
+    with a fresh FE modal analysis."""
+    from omase.structure.beam import modal_analysis
+    from omase.structure.modification import modified_matrices
+
+    basis, p0, lo, hi = gen.structural_basis()
+    Ms, Ks, _ = modified_matrices(basis, p0)
+    assert np.allclose(Ms, case.Ms, atol=1e-12 * np.abs(case.Ms).max())
+    assert np.allclose(Ks, case.Ks, atol=1e-9 * np.abs(case.Ks).max())
+    assert np.all(lo <= p0) and np.all(p0 <= hi)
+    p = np.array([1.04, 0.97, 1.02, 0.98, 0.1])
+    assert basis.mass(p) == pytest.approx(gen.wing_mass(gen.fe_beam(p)), rel=1e-12)
+    Ms, Ks, _ = modified_matrices(basis, p)
+    w_basis = np.sqrt(np.sort(np.abs(np.linalg.eigvals(np.linalg.solve(Ms, Ks)).real)))[1:]
+    w_fe = modal_analysis(gen.fe_beam(p), gen.N_MODES).omega[1:]
+    # Rayleigh-Ritz: the fixed basis is a subspace of the FE model's, so its frequencies bound the FE ones
+    # from above; close for a small change.
+    assert np.all(w_basis >= w_fe * (1 - 1e-9)) and np.all(w_basis <= 1.01 * w_fe)
+
+
+def test_mass_penalised_objective_gradient_matches_central_differences(case):
+    """check_totals of J + w (m - m0)/m0 with respect to gains and structural variables, through the whole
+    group (flutter, margins, dependent gain with the elastic L_delta of the current structure)."""
+    from omase.om import problem_from_case
+
+    basis, p0, lo, hi = gen.structural_basis()
+    p = problem_from_case(
+        case,
+        driver=om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=1, disp=False),
+        objective="J_mass",
+        gains=[("TE_in", "roll_rate"), ("TE_out", "roll_rate")],
+        dependent="TE_in",
+        roll=gen.roll_spec(case),
+        loops=[(1, 0), (3, 0)],
+        basis=basis,
+        struct_bounds=(lo, hi),
+        mass_penalty=1.0,
+    )
+    G = case.G.copy()
+    G[1, 0], G[3, 0] = -0.062, -0.0323
+    p.set_val("G", G)
+    p.set_val("p_struct", [1.1, 0.95, 1.05, 1.0, 0.2])
+    p.run_model()
+    assert p.get_val("J_mass")[0] == pytest.approx(
+        p.get_val("J")[0] + (basis.mass(p.get_val("p_struct")) - basis.mass0) / basis.mass0, rel=1e-12
+    )
+    data = p.check_totals(of=["J_mass"], wrt=["G", "p_struct"], method="fd", form="central", step=1e-6, out_stream=None)
+    for key, d in data.items():
+        J, fd = np.asarray(d["J_rev"] if "J_rev" in d else d["J_fwd"]), np.asarray(d["J_fd"])
+        assert np.abs(J - fd).max() <= 1e-4 * np.abs(fd).max(), key
+
+
+def test_design_quick_runs_every_study_and_writes_the_readme(tmp_path):
+    """`omase design --quick` (a few iterations per optimisation): every study's report and the README."""
+    import subprocess
+    import sys
+
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "omase.cli",
+            "design",
+            str(ROOT / "cases" / "afw_like"),
+            "--quick",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "[6/6]" in r.stdout
+    text = (tmp_path / "README.md").read_text()
+    for name in ("afw_like.md", "start.md", "flutter_path.md", "min_j.md", "structure.md", "ks.md"):
+        assert (tmp_path / name).is_file(), name
+    for section in ("Table 2", "Figs. 3-7", "Table 3", "structure/control", "KS damping", "fresh modal analysis"):
+        assert section in text, section
+    for png in ("min-j-steps.png", "min-j-g4.png", "structure-trade.png", "ks.png", "flutter-path.png"):
+        assert (tmp_path / png).stat().st_size > 10000, png

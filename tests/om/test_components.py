@@ -9,6 +9,7 @@ from openmdao.utils.assert_utils import assert_check_partials
 
 from omase.om import (
     ControlEffectivenessComp,
+    DampingKSComp,
     DependentGainComp,
     FlutterComp,
     GeneralizedStructureComp,
@@ -42,8 +43,11 @@ def test_structural_modification_complex_step(ase_model):
     ndof, n, nc = 5, 2, 1
     Psi, Psi_c = rng.normal(size=(ndof, n)), rng.normal(size=(ndof, nc))
     sym = [(lambda a: a + a.T)(rng.normal(size=(ndof, ndof))) for _ in range(5)]
-    basis = ModalBasis.from_fe(Psi, sym[0], sym[1], [sym[2], sym[3]], [sym[4], 0 * sym[4]], ["t1", "t2"], Psi_c)
+    basis = ModalBasis.from_fe(
+        Psi, sym[0], sym[1], [sym[2], sym[3]], [sym[4], 0 * sym[4]], ["t1", "t2"], Psi_c, mass0=2.0, dmass=[0.5, 0.0]
+    )
     p = _prob(StructuralModificationComp(basis=basis), {"p_struct": [1.3, 0.7]})
+    assert p.get_val("mass_struct")[0] == pytest.approx(2.0 + 1.3 * 0.5, rel=1e-15)
     # Eq. 25-26: Ks = Psi^T (K0 + sum p_i K_i/p_i) Psi.
     assert np.allclose(p.get_val("Ks"), Psi.T @ (sym[0] + 1.3 * sym[2] + 0.7 * sym[3]) @ Psi)
     assert np.allclose(p.get_val("Mc"), Psi.T @ (sym[1] + 1.3 * sym[4]) @ Psi_c)
@@ -137,3 +141,10 @@ def test_objective_never_rewards_an_unstable_design():
     J_bad, dfm, _ = objective(-0.2, np.array([3.0]))
     assert J_bad > 10 * J_ok and dfm == 0.0
     assert objective(0.3, np.array([0.0]))[0] > 100
+
+
+def test_damping_ks_comp_partials_central_fd(ase_model):
+    vals = {**_pencil_values(ase_model), "G": ase_model.G, "q_design": 40000.0}
+    p = _prob(DampingKSComp(model=ase_model, fm_req=0.44, q_units="Pa"), vals)
+    assert p.get_val("ks_damping")[0] > -1.0
+    _fd_check(p, "c", 1e-5)

@@ -33,7 +33,8 @@ def test_steepest_descent_improves_J_keeps_bounds_and_records(tmp_path):
     assert hist[0][3] == 0.01  # the paper's initial step
     accepted = [h[2] for h in hist if h[4]]
     assert all(b <= a for a, b in zip(accepted, accepted[1:]))  # accepted J never rises
-    for _, x, _, _, _ in hist:
+    assert hist[0][5] == hist[0][2]  # the start: expected = calculated
+    for _, x, _, _, _, _ in hist:
         assert np.all(np.abs(x[:1]) <= 0.16) and 0.9 <= x[1] <= 1.1  # gains then p_struct, within bounds
     rejected = [i for i, h in enumerate(hist) if not h[4]]
     for i in rejected:  # a rejected step halves the next one

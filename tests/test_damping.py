@@ -1,0 +1,87 @@
+"""KS damping constraint (omase.stability.damping): value against the exact flutter boundary, analytic
+derivatives against central differences of the whole function, smoothness through a mechanism change."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from omase.stability.damping import damping_ks
+from omase.stability.frequency_domain import flutter_boundary
+from omase_test_support import ROOT
+
+
+@pytest.fixture(scope="module")
+def q_exact(ase_model, ase_exact):
+    """Exact frequency-domain flutter dynamic pressure of the ASE section (no RFA)."""
+    return flutter_boundary(ase_exact, 1500.0, q_max=3e5)[0][0]
+
+
+def test_sign_changes_at_the_exact_flutter_boundary(ase_model, q_exact):
+    P, G = ase_model.pencil(), ase_model.G
+    below = damping_ks(P, 0.97 * q_exact, G, fm_req=0.0, n_q=30, derivatives=False)
+    above = damping_ks(P, 1.03 * q_exact, G, fm_req=0.0, n_q=30, derivatives=False)
+    assert below.sigma_max < 0 < above.sigma_max
+    # KS bounds the largest sigma from above, by at most ln(count)/rho.
+    for r in (below, above):
+        count = np.count_nonzero(~np.isnan(r.sigma))
+        assert r.sigma_max <= r.value <= r.sigma_max + np.log(count) / 1000.0
+
+
+def test_derivatives_match_central_differences(ase_model_two_sensors):
+    m = ase_model_two_sensors
+    P, G, qd = m.pencil(), m.G, 40000.0
+    r = damping_ks(P, qd, G, fm_req=0.44)
+
+    def val(P=P, G=G, qd=qd):
+        return damping_ks(P, qd, G, fm_req=0.44, derivatives=False).value
+
+    for j in range(G.shape[1]):
+        h = 1e-6 * abs(G[0, j])
+        Gp, Gm = G.copy(), G.copy()
+        Gp[0, j] += h
+        Gm[0, j] -= h
+        assert r.derivatives["G"][0, j] == pytest.approx((val(G=Gp) - val(G=Gm)) / (2 * h), rel=1e-5)
+    h = 1e-6 * qd
+    assert r.derivatives["q_design"] == pytest.approx((val(qd=qd + h) - val(qd=qd - h)) / (2 * h), rel=1e-5)
+    k, l = np.unravel_index(np.argmax(np.abs(r.derivatives["F0"])), P.F0.shape)  # the most sensitive entry
+    h = 1e-7 * max(abs(P.F0[k, l]), 1.0)
+    dF = np.zeros_like(P.F0)
+    dF[k, l] = h
+    fd = (val(P=P.with_arrays(F0=P.F0 + dF)) - val(P=P.with_arrays(F0=P.F0 - dF))) / (2 * h)
+    assert r.derivatives["F0"][k, l] == pytest.approx(fd, rel=1e-5)
+
+
+def test_smooth_where_q_f_has_a_kink():
+    """AFW-like wing, G4 through the change of flutter mechanism (G2 from the roll requirement): the slope
+    of q_f changes sign across it, the slope of the KS damping (analytic) stays close to itself."""
+    pytest.importorskip("yaml")
+    from omase.analysis import model_of
+    from omase.case import load_case
+    from omase.stability.flutter import flutter
+    from omase.static_aeroelastic import control_effectiveness
+
+    case = load_case(ROOT / "cases" / "afw_like" / "afw_like.yaml")
+    m = model_of(case)
+    r = np.zeros(case.n)
+    r[0] = 1.0 / case.sensors[0].modal[0]
+    L = control_effectiveness(m.Ks, m.rfa.A0, case.q_design, r, [0]).elastic[list(m.surface_of)]
+    L_req = float(case.G[:, 0] @ L)
+
+    def gains(g4):
+        G = np.zeros_like(case.G)
+        G[3, 0], G[1, 0] = g4, (L_req - g4 * L[3]) / L[1]
+        return G
+
+    def ks_slope(g4):  # d KS / d G4 along the roll requirement (Eq. 41)
+        d = damping_ks(m.pencil(), case.q_design, gains(g4)).derivatives["G"][:, 0]
+        return d[3] - L[3] / L[1] * d[1]
+
+    def qf(g4):
+        return flutter(m, case.q_max, G=gains(g4)).q_f
+
+    a, b, h = -0.0209, -0.0216, 5e-5  # just either side of the change (between -0.0212 and -0.0213)
+    s_a, s_b = (qf(a + h) - qf(a - h)) / (2 * h), (qf(b + h) - qf(b - h)) / (2 * h)
+    assert s_a < 0 < s_b  # q_f rises as G4 goes negative, then falls: a kink between
+    k_a, k_b = ks_slope(a), ks_slope(b)
+    assert k_a > 0 and k_b > 0 and abs(k_a - k_b) < 0.1 * max(k_a, k_b)
