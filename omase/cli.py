@@ -11,6 +11,7 @@ import json
 import math
 import os
 import sys
+import time
 from pathlib import Path
 
 from . import __version__
@@ -301,6 +302,44 @@ def cmd_import_nastran(args) -> int:
 REQUIREMENTS = {"FM": 0.44, "GM": 6.0, "PM": 60.0}  # paper / BENCHMARKS.md section 6
 
 
+def cmd_sweep(args) -> int:
+    """Run a sweep spec; one progress line per finished tenth on stderr, a summary or JSON on stdout."""
+    from .sweep import load_spec, run_sweep
+
+    spec = load_spec(args.spec)
+    if args.executor:
+        spec.executor = args.executor
+    if args.workers is not None:
+        if args.workers < 1:
+            raise CaseError(args.spec, "--workers", f"must be at least 1, got {args.workers}")
+        spec.workers = args.workers
+    if args.scheduler:
+        spec.executor, spec.scheduler = "dask", args.scheduler
+    n = len(spec.tasks)
+    step = max(1, n // 10)
+    t0 = time.perf_counter()
+
+    def progress(i, total):
+        if i % step == 0 or i == total:
+            _eprint(f"omase sweep: {i}/{total} conditions ({time.perf_counter() - t0:.1f} s)")
+
+    _eprint(f"omase sweep: {n} conditions on {spec.executor} ({spec.workers} workers)")
+    rows = run_sweep(spec, progress)
+    if args.json:
+        print(json.dumps({"rows": rows}, default=float))
+        return 0
+    bad = [r for r in rows if r["error"]]
+    cleared = sum(bool(r["cleared"]) for r in rows)
+    print(f"{n} conditions: {cleared} cleared, {n - cleared - len(bad)} not cleared, {len(bad)} failed")
+    for r in bad:
+        print(f"  FAILED {Path(r['case']).name} q_d={r['q_design']} gains={r['gains']}: {r['error']}")
+    if spec.output is not None:
+        print(f"table: {spec.output}")
+    if spec.plot is not None:
+        print(f"plot: {spec.plot}")
+    return 0
+
+
 def cmd_design(args) -> int:
     """Load ``DIR/design.py`` (a study script of the case directory) and run its ``main``."""
     import importlib.util
@@ -489,6 +528,13 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--max-omega", type=float, help="upper limit of the frequency axis [rad/s]")
     rl.add_argument("--density", type=float, help="matched-point sweep over V at this density (V-g plot over V)")
     rl.set_defaults(func=cmd_rootlocus)
+    sw = sub.add_parser("sweep", help="flutter clearance and margins over many conditions (serial, process pool, dask)")
+    sw.add_argument("spec", help="sweep spec (omase-sweep/1 YAML)")
+    sw.add_argument("--executor", choices=["serial", "process", "dask"], help="override the spec's executor")
+    sw.add_argument("--workers", type=int, help="override the spec's worker count")
+    sw.add_argument("--scheduler", help="dask scheduler address (default: a LocalCluster)")
+    sw.add_argument("--json", action="store_true", help="print the rows as JSON")
+    sw.set_defaults(func=cmd_sweep)
     ds = sub.add_parser("design", help="run a case directory's design study end to end (its design.py) and its report")
     ds.add_argument("dir", nargs="?", default="cases/afw_like", help="case directory with a design.py")
     ds.add_argument("--quick", action="store_true", help="a few iterations per optimisation (smoke test)")
