@@ -340,6 +340,36 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_bench(args) -> int:
+    """Run the benchmarks (progress on stderr); JSON or a summary on stdout; the report for full runs."""
+    from .bench import report, run
+    from .case import write_atomic_text
+
+    root = Path(args.root).resolve()
+    if not (root / "cases" / "afw_like" / "afw_like.yaml").is_file():
+        raise CaseError(str(root), "--root", "not an omase checkout (cases/afw_like/afw_like.yaml missing)")
+    t0 = time.perf_counter()
+    res = run(root, args.quick, lambda msg: _eprint(f"omase bench [{time.perf_counter() - t0:5.0f} s] {msg}"))
+    res["seconds"] = time.perf_counter() - t0
+    path = args.report or (None if args.quick else str(root / "reports" / "benchmarks.md"))
+    if path:
+        write_atomic_text(path, report(res))
+    if args.json:
+        print(json.dumps(res, default=float))
+    else:
+        print(
+            f"eigen-solutions per flutter point: {res['eig_per_flutter_point']:.0f} (bisection "
+            f"{res['bisection_eig_per_flutter_point']:.0f})"
+        )
+        print("gradient / FD ratio: " + ", ".join(f"N={k}: {v:.3g}" for k, v in res["grad_vs_fd_ratio"].items()))
+        print(
+            "flutter+margins+gradients [s]: "
+            + ", ".join(f"n={k}: {v:.2f}" for k, v in res["flutter_grad_seconds"].items())
+        )
+        print(f"design study: {res['design_seconds']:.0f} s" + (f"; report {path}" if path else ""))
+    return 0
+
+
 def cmd_design(args) -> int:
     """Load ``DIR/design.py`` (a study script of the case directory) and run its ``main``."""
     import importlib.util
@@ -535,6 +565,12 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--scheduler", help="dask scheduler address (default: a LocalCluster)")
     sw.add_argument("--json", action="store_true", help="print the rows as JSON")
     sw.set_defaults(func=cmd_sweep)
+    bn = sub.add_parser("bench", help="benchmarks: eigen-solutions per flutter point, gradients vs FD, model size")
+    bn.add_argument("--quick", action="store_true", help="smaller N and model sizes, design --quick (< 3 min)")
+    bn.add_argument("--json", action="store_true", help="print the JSON result")
+    bn.add_argument("--report", help="write the markdown report here (default: reports/benchmarks.md for a full run)")
+    bn.add_argument("--root", default=".", help="the omase checkout (cases/ and reports/), default .")
+    bn.set_defaults(func=cmd_bench)
     ds = sub.add_parser("design", help="run a case directory's design study end to end (its design.py) and its report")
     ds.add_argument("dir", nargs="?", default="cases/afw_like", help="case directory with a design.py")
     ds.add_argument("--quick", action="store_true", help="a few iterations per optimisation (smoke test)")

@@ -10,6 +10,7 @@ root crosses ``Re = 0`` by a safeguarded Newton iteration with ``dlambda/dt`` (E
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -17,6 +18,7 @@ from typing import Protocol
 import numpy as np
 import scipy.linalg as sla
 from scipy.optimize import linear_sum_assignment
+from threadpoolctl import ThreadpoolController
 
 from ..errors import ConvergenceError
 
@@ -149,7 +151,25 @@ def _hermite_max(g0: float, g1: float, s0: float, s1: float, h: float) -> float:
     return max(a * u**3 + b * u**2 + m0 * u + g0 for u in cand)
 
 
-def sweep(
+def blas_threads():
+    """BLAS threads for the small dense eigenproblems of a sweep: one (``OMASE_BLAS_THREADS``) is
+    fastest, a 100 x 100 eig takes 3 x longer on two threads than on one (``omase bench``)."""
+    global _CONTROLLER
+    if _CONTROLLER is None:  # inspecting the loaded libraries costs ~1 ms: once per process
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER.limit(limits=int(os.environ.get("OMASE_BLAS_THREADS", "1")), user_api="blas")
+
+
+_CONTROLLER = None
+
+
+def sweep(*args, **kwargs) -> Sweep:
+    """:func:`_sweep` with the BLAS thread limit of :func:`blas_threads`."""
+    with blas_threads():
+        return _sweep(*args, **kwargs)
+
+
+def _sweep(
     family: Family,
     t_grid: np.ndarray,
     max_rounds: int = 8,
@@ -236,6 +256,12 @@ def _neutral(lam: np.ndarray) -> np.ndarray:
 
 
 def find_crossings(family: Family, sw: Sweep, first_unstable_only: bool = False) -> list[Crossing]:
+    """:func:`_find_crossings` with the BLAS thread limit of :func:`blas_threads`."""
+    with blas_threads():
+        return _find_crossings(family, sw, first_unstable_only)
+
+
+def _find_crossings(family: Family, sw: Sweep, first_unstable_only: bool = False) -> list[Crossing]:
     """Refine every sign change of Re(lambda) of a non-neutral branch (upper half-plane or real).
 
     With ``first_unstable_only`` the search stops at the first destabilising crossing (margins).

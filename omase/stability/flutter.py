@@ -62,6 +62,7 @@ class FlutterResult:
     unstable_at_start: bool = False  # an elastic root is unstable already at the smallest q analysed
     unstable_roots_at_start: list = field(default_factory=list)  # (root, is rigid-body)
     rigid_branches: list = field(default_factory=list)
+    basis: np.ndarray | None = None  # the structural Ritz basis of the large-model path (omase.stability.reduced)
     history: list = field(default_factory=list)
 
     @property

@@ -1,0 +1,372 @@
+"""Benchmarks: eigen-solutions per flutter point, analytic gradients against finite differences, model
+size, and the AFW-like design study (``omase bench``). Medians of repeats, ratios measured side by side
+in one run; machine facts (cores, BLAS, threads) recorded with the numbers."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from .rfa import RFA
+from .statespace import ASEModel
+
+
+def augmented_model(base: ASEModel, n_states: int, n_lags: int = 8, seed: int = 0) -> ASEModel:
+    """``base`` with extra structural modes and aerodynamic lags up to ``n_states`` states (synthetic).
+
+    The extra modes lie above the base model's (from 1.2 x its highest frequency up, 1 % damping) and
+    are weakly coupled to every mode through random aerodynamic stiffness, damping and lag terms (a few
+    per cent of the base terms), so the flutter mechanism stays the base model's while every matrix is
+    as large as a model with that many modes. ``n_states = 2 n + n_lags + 3 n_act``.
+    """
+    rng = np.random.default_rng(seed)
+    r = base.rfa
+    n0, nc, na = base.n, base.Mc.shape[1], base.n_act
+    nL = max(n_lags, r.R.size)
+    n = (n_states - nL - 3 * na) // 2
+    if n < n0:
+        raise ValueError(f"{n_states} states leave {n} modes, fewer than the base model's {n0}")
+    ne = n - n0
+    w0 = np.sqrt(np.abs(np.diag(base.Ks) / np.diag(base.Ms))).max()
+    w = w0 * (1.2 + 0.15 * np.arange(ne))
+    Ms = np.eye(n)
+    Ms[:n0, :n0] = base.Ms
+    Ks = np.diag(np.r_[np.zeros(n0), w**2])
+    Ks[:n0, :n0] = base.Ks
+    Bs = np.diag(np.r_[np.zeros(n0), 0.02 * w])
+    Bs[:n0, :n0] = base.Bs
+    Mc = np.zeros((n, nc))
+    Mc[:n0] = base.Mc
+
+    def grow(A: np.ndarray) -> np.ndarray:
+        out = 0.03 * np.abs(A[:n0, :n0]).mean() * rng.standard_normal((n, n + nc)) / np.sqrt(n)
+        out[:n0, :n0] = A[:, :n0]
+        out[:n0, n:] = A[:, n0:]
+        out[n0:, n:] = 0.0
+        return out
+
+    D = 0.03 * np.abs(r.D).mean() * rng.standard_normal((n, nL))
+    D[:n0, : r.R.size] = r.D
+    E = 0.03 * np.abs(r.E).mean() * rng.standard_normal((nL, n + nc))
+    E[: r.R.size, :n0] = r.E[:, :n0]
+    E[: r.R.size, n:] = r.E[:, n0:]
+    E[:, n:][r.R.size :] = 0.0
+    R = np.r_[r.R, r.R.min() * (1.3 + 0.3 * np.arange(nL - r.R.size))]
+    rfa = RFA(r.method, np.unique(-R), grow(r.A0), grow(r.A1), grow(r.A2), D, E, R, n)
+    sensors = [replace(s, modal=np.r_[s.modal, np.zeros(ne)]) for s in base.sensors]
+    return replace(base, Ms=Ms, Ks=Ks, Bs=Bs, Mc=Mc, rfa=rfa, sensors=sensors, modes=None, design=None)
+
+
+def _median_time(fn: Callable[[], object], repeat: int) -> float:
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def machine() -> dict:
+    """Cores, CPU, Python and numpy, the BLAS libraries and their thread counts."""
+    from threadpoolctl import threadpool_info
+
+    cpu = ""
+    try:
+        cpu = next(x.split(":", 1)[1].strip() for x in open("/proc/cpuinfo") if x.startswith("model name"))
+    except (OSError, StopIteration):
+        cpu = platform.processor()
+    return {
+        "cores": os.cpu_count(),
+        "cpu": cpu,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "blas": [
+            {"library": i.get("internal_api"), "version": i.get("version"), "threads": i.get("num_threads")}
+            for i in threadpool_info()
+            if i.get("user_api") == "blas"
+        ],
+        "OMASE_BLAS_THREADS": os.environ.get("OMASE_BLAS_THREADS", "1 (default)"),
+    }
+
+
+def _bundled(root: Path) -> dict[str, tuple[ASEModel, float]]:
+    from .analysis import model_of
+    from .case import load_case
+
+    out = {}
+    for name, rel in (
+        ("HP-1", "cases/typical_section/hp1.yaml"),
+        ("Karpel 3-DOF", "cases/typical_section/karpel3.yaml"),
+        ("ASE section", "cases/typical_section/ase.yaml"),
+        ("AFW-like", "cases/afw_like/afw_like.yaml"),
+    ):
+        case = load_case(root / rel)
+        out[name] = (model_of(case), float(case.q_max))
+    return out
+
+
+def eig_per_flutter_point(root: Path) -> dict:
+    """Eigen-solutions to refine each case's flutter crossing after the sweep: the safeguarded Newton
+    (Eq. 16) against bisection on the same sweep bracket, to the same tolerance (1e-10 relative)."""
+    from .stability.eigen import EIG_COUNT, _bisect_crossing
+    from .stability.flutter import QFamily, flutter
+
+    rows = {}
+    for name, (m, q_max) in _bundled(root).items():
+        f = flutter(m, q_max)
+        c = f.critical
+        j = int(np.searchsorted(f.sweep.t, c.t)) - 1
+        pa, pb = f.sweep.points[j], f.sweep.points[j + 1]
+        n0 = EIG_COUNT.n
+        b = _bisect_crossing(QFamily(f.pencil, f.G), pa, pb, c.branch, c.direction, 1e-10, n0)
+        rows[name] = {"newton": c.n_eig, "bisection": b.n_eig, "q_f": c.t, "q_f_bisection": b.t}
+    return rows
+
+
+def grad_vs_fd(root: Path, Ns: list[int], repeat: int = 5, n_fd: int = 10, seed: int = 0) -> dict:
+    """All N derivatives of q_f (AFW-like wing, N synthetic structural variables, each a rank-2
+    stiffness and mass change in the modal basis like an element gauge) from one eigen-triplet,
+    against forward finite differences (N flutter solves; timed on ``n_fd`` of them, medians, and
+    checked against the analytic values)."""
+    from .analysis import model_of
+    from .case import load_case
+    from .stability.flutter import flutter
+    from .statespace import eigen_derivatives
+
+    case = load_case(root / "cases/afw_like/afw_like.yaml")
+    m = model_of(case)
+    G = np.array([[0.0], [-0.062], [0.0], [-0.0323]])  # the J-minimum with G1 = G3 = 0 (flutter at 2.4 psi)
+    rng = np.random.default_rng(seed)
+    n = m.n
+    f0 = flutter(m, case.q_max, G=G)
+    t_solve = _median_time(lambda: flutter(m, case.q_max, G=G), 3)
+    out = {"t_solve": t_solve, "q_f": f0.q_f, "N": {}}
+    for N in Ns:
+        a = rng.standard_normal((N, n, 2))
+        a[:, np.abs(np.diag(m.Ks)) == 0] = 0.0  # like element gauges: no strain energy in the rigid roll mode
+        dKs = 0.01 * np.abs(m.Ks).max() * np.einsum("ikr,ilr->ikl", a, a) / n
+        dMs = 0.01 * np.einsum("ikr,ilr->ikl", a, a) / n
+
+        def grad(f0=f0, dKs=dKs, dMs=dMs):
+            c = f0.critical
+            d = eigen_derivatives(f0.pencil, f0.q_f, f0.G, c.lam, c.x, c.y)
+            dlam = np.einsum("ikl,kl->i", dKs, d.Ks) + np.einsum("ikl,kl->i", dMs, d.Ms)
+            return -dlam.real / d.q.real  # Eq. 18
+
+        t_grad = _median_time(grad, repeat)
+        g = grad()
+        h = 1e-6
+        fd, t_fd_each = [], []
+        for i in range(min(N, n_fd)):
+            mi = replace(m, Ms=m.Ms + h * dMs[i], Ks=m.Ks + h * dKs[i])
+            t0 = time.perf_counter()
+            fd.append((flutter(mi, case.q_max, G=G).q_f - f0.q_f) / h)
+            t_fd_each.append(time.perf_counter() - t0)
+        fd = np.array(fd)
+        err = float(np.max(np.abs(fd - g[: fd.size])) / np.max(np.abs(g[: fd.size])))
+        t_fd = float(np.median(t_fd_each)) * N
+        out["N"][N] = {
+            "grad_s": t_grad,
+            "fd_s": t_fd,
+            "ratio": t_fd / t_grad,
+            "grad_over_solve": t_grad / t_solve,
+            "fd_rel_diff": err,
+        }
+    return out
+
+
+def model_size(n_states: int, root: Path, dense_check: bool = False) -> dict:
+    """Flutter, the margins of both loops and every gradient (q_f and each margin with respect to all
+    model inputs) of the AFW-like wing augmented to ``n_states`` states, on the reduced path (and on
+    the dense one for comparison when ``dense_check``)."""
+    from .analysis import model_of
+    from .case import load_case
+    from .stability.flutter import flutter
+    from .stability.margins import margin_derivatives, margins
+    from .stability.reduced import flutter_reduced, margins_reduced
+    from .statespace import eigen_derivatives
+
+    case = load_case(root / "cases/afw_like/afw_like.yaml")
+    base = model_of(case)
+    m = base if n_states <= 28 else augmented_model(base, n_states)
+    G = np.array([[0.0], [-0.062], [0.0], [-0.0323]])
+    loops = [(1, 0), (3, 0)]
+    N = m.pencil().E0.shape[0]
+
+    def run(reduced: bool):
+        t0 = time.perf_counter()
+        if reduced:
+            f = flutter_reduced(m, case.q_max, G=G, q_design=case.q_design)
+            t1 = time.perf_counter()
+            mr = margins_reduced(m, case.q_design, G, f.basis, loops=loops)
+        else:
+            f = flutter(m, case.q_max, G=G)
+            t1 = time.perf_counter()
+            mr = margins(m, case.q_design, G=G, loops=loops)
+        t2 = time.perf_counter()
+        c = f.critical
+        eigen_derivatives(f.pencil, f.q_f, f.G, c.lam, c.x, c.y)
+        for lp in mr.loops:
+            for key in ("gm_pos", "gm_neg", "pm_pos", "pm_neg"):
+                margin_derivatives(mr, lp, key)
+        t3 = time.perf_counter()
+        gm = [getattr(lp, k).value for lp in mr.loops for k in ("gm_pos", "pm_pos", "pm_neg")]
+        return {
+            "flutter_s": t1 - t0,
+            "margins_s": t2 - t1,
+            "gradients_s": t3 - t2,
+            "total_s": t3 - t0,
+            "q_f": f.q_f,
+            "margins": gm,
+            "basis": None if not reduced else int(f.basis.shape[1]),
+        }
+
+    out = {"n_states": N, "n_modes": m.n, "reduced": run(True)}
+    if dense_check:
+        out["dense"] = run(False)
+    out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return out
+
+
+def model_size_subprocess(n_states: int, root: Path, dense_check: bool) -> dict:
+    """:func:`model_size` in a fresh process, so the peak memory is that size's alone."""
+    code = (
+        "import json, sys; from pathlib import Path; from omase.bench import model_size; "
+        f"print(json.dumps(model_size({n_states}, Path({str(root)!r}), {dense_check})))"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    if r.returncode:
+        raise RuntimeError(f"model size {n_states}: {r.stderr.strip().splitlines()[-1] if r.stderr else r.returncode}")
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def design_seconds(root: Path, quick: bool) -> float:
+    """Wall time of ``omase design cases/afw_like`` (``--quick`` for the quick bench), written to a
+    scratch directory so the committed reports stay as they are."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "omase.cli", "design", str(root / "cases/afw_like"), "--out", tmp]
+        t0 = time.perf_counter()
+        r = subprocess.run(cmd + (["--quick"] if quick else []), capture_output=True, text=True, cwd=root)
+        dt = time.perf_counter() - t0
+    if r.returncode:
+        raise RuntimeError(f"omase design failed: {r.stderr.strip()[-300:]}")
+    return dt
+
+
+QUICK = {"Ns": [10, 100, 1000], "sizes": [28, 100, 300]}
+FULL = {"Ns": [10, 100, 1000, 10000], "sizes": [28, 100, 300, 1000, 2000]}
+
+
+def run(root: Path, quick: bool = False, progress: Callable[[str], None] | None = None) -> dict:
+    """Every benchmark; the JSON of ``omase bench`` (keys of the issue's contract plus details)."""
+    say = progress or (lambda _msg: None)
+    plan = QUICK if quick else FULL
+    out: dict = {"quick": quick, "machine": machine()}
+    say("eigen-solutions per flutter point (Newton vs bisection)")
+    eig = eig_per_flutter_point(root)
+    out["eig_per_flutter_point"] = float(np.median([r["newton"] for r in eig.values()]))
+    out["bisection_eig_per_flutter_point"] = float(np.median([r["bisection"] for r in eig.values()]))
+    out["eig_detail"] = eig
+    say(f"gradients of q_f for N = {plan['Ns']} structural variables vs finite differences")
+    g = grad_vs_fd(root, plan["Ns"])
+    out["grad_vs_fd_ratio"] = {str(N): v["ratio"] for N, v in g["N"].items()}
+    out["grad_detail"] = g
+    sizes = {}
+    for n in plan["sizes"]:
+        say(f"model size: {n} states (flutter + margins + all gradients)")
+        sizes[str(n)] = model_size_subprocess(n, root, dense_check=n <= 100)
+    out["flutter_grad_seconds"] = {k: v["reduced"]["total_s"] for k, v in sizes.items()}
+    out["size_detail"] = sizes
+    say("the AFW-like design study (omase design" + (" --quick)" if quick else ")"))
+    out["design_seconds"] = design_seconds(root, quick)
+    return out
+
+
+def report(res: dict) -> str:
+    """``reports/benchmarks.md`` from a bench result."""
+    m = res["machine"]
+    blas = ", ".join(f"{b['library']} {b['version']} ({b['threads']} threads)" for b in m["blas"])
+    lines = [
+        "# omase benchmarks",
+        "",
+        f"Written by `omase bench{' --quick' if res['quick'] else ''}`. Machine: {m['cores']} cores ({m['cpu']}),",
+        f"Python {m['python']}, numpy {m['numpy']}, BLAS {blas}; dense sweeps run on OMASE_BLAS_THREADS =",
+        f"{m['OMASE_BLAS_THREADS']} thread(s) (a 100 x 100 eigen-solution is 3x faster on one thread than on two).",
+        "Times are medians of repeats measured side by side in one run; the machine is shared, so ratios",
+        "mean more than absolute seconds.",
+        "",
+        "## Eigen-solutions per flutter point (after the sweep)",
+        "",
+        "| case | safeguarded Newton (Eq. 16) | bisection, same bracket and tolerance | q_f Newton | q_f bisection |",
+        "|---|---|---|---|---|",
+    ]
+    for name, r in res["eig_detail"].items():
+        lines.append(f"| {name} | {r['newton']} | {r['bisection']} | {r['q_f']:.10g} | {r['q_f_bisection']:.10g} |")
+    g = res["grad_detail"]
+    lines += [
+        "",
+        f"Median: {res['eig_per_flutter_point']:.0f} (target <= 8) against "
+        f"{res['bisection_eig_per_flutter_point']:.0f}.",
+        "",
+        "## All N derivatives of q_f against finite differences",
+        "",
+        "AFW-like wing (28 states), N synthetic structural variables (rank-2 stiffness and mass changes in the",
+        f"modal basis, like element gauges). One flutter solve: {g['t_solve']:.3f} s. Analytic: one eigen-triplet",
+        "and a contraction per variable (Eq. 18). Finite differences: N forward-difference flutter solves (timed",
+        "on 10, median x N), checked against the analytic values.",
+        "",
+        "| N | analytic [s] | analytic / one solve | finite differences [s] | ratio FD / analytic | "
+        "max rel. diff (10 checked) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for N, v in g["N"].items():
+        lines.append(
+            f"| {N} | {v['grad_s']:.2e} | {v['grad_over_solve']:.4f} | {v['fd_s']:.3g} | {v['ratio']:.3g} | "
+            f"{v['fd_rel_diff']:.1e} |"
+        )
+    lines += [
+        "",
+        "Target: ratio >= 100 at N = 100.",
+        "",
+        "## Model size: flutter + margins of two loops + every gradient",
+        "",
+        "The AFW-like wing augmented with weakly coupled higher modes and extra lags (`omase.bench.augmented_model`):",
+        "flutter stays the wing's, every matrix is as large as the model's. Large models take the reduced path",
+        "(`omase.stability.reduced`: shift-invert Arnoldi at 6 samples, Ritz structural basis, dense sweep of the",
+        "reduced model, Newton refinement of every crossing on the full model); the dense path is the check",
+        "where it is affordable. Each size runs in its own process (peak resident memory is that size's).",
+        "",
+        "| states | modes | Ritz basis | flutter [s] | margins [s] | gradients [s] | total [s] | peak RSS [MB] | "
+        "q_f [psi] | dense q_f | dense total [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for v in res["size_detail"].values():
+        r, d = v["reduced"], v.get("dense")
+        lines.append(
+            f"| {v['n_states']} | {v['n_modes']} | {r['basis']} | {r['flutter_s']:.2f} | {r['margins_s']:.2f} | "
+            f"{r['gradients_s']:.3f} | {r['total_s']:.2f} | {v['peak_rss_mb']:.0f} | {r['q_f']:.10f} | "
+            f"{'-' if d is None else format(d['q_f'], '.10f')} | {'-' if d is None else format(d['total_s'], '.2f')} |"
+        )
+    lines += [
+        "",
+        "Target: n = 1000 under 5 s.",
+        "",
+        "## The AFW-like design study",
+        "",
+        f"`omase design cases/afw_like{' --quick' if res['quick'] else ''}`: {res['design_seconds']:.0f} s "
+        "(target < 180 s).",
+        "",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,277 @@
+"""Large models: sweep a reduced pencil, refine every crossing on the full one.
+
+A dense eigen-solution of the full closed loop at every sweep point costs O(N^3) and dominates
+above a few hundred states. Flutter and the margins only concern the few roots near the imaginary
+axis: the low structural modes, the aerodynamic lags and the actuators. Here
+
+1. those roots are found at a few dynamic pressures and gain settings by shift-invert Arnoldi
+   (ARPACK ``eigs`` on ``(F - sigma E)^-1 E``, one real LU per sample); the displacement parts of
+   their right eigenvectors span a real structural Ritz basis ``Phi`` (n x m, m << n);
+2. the ASE model is rebuilt in that basis (``Ms -> Phi^T Ms Phi``, the RFA's structural rows and
+   columns, sensor rows; lags and actuators whole: Eq. 24-26 with a Ritz basis), which keeps the
+   second-order structure (no spurious roots, as a plain Galerkin projection of the first-order
+   pencil gives), and swept with the dense machinery of :mod:`omase.stability.eigen` at O(m^3);
+3. each crossing the reduced sweep brackets is refined on the full pencil: Newton in ``t`` on
+   ``Re lambda = 0`` with the eigenpair from two-sided inverse iteration (one complex LU per
+   Newton step, two-sided Rayleigh quotient), so q_f, the margins and their derivatives (from the
+   full left and right eigenvectors, Eq. 15) are those of the full model.
+
+A root that the basis does not capture (far from every sample's window) is not followed: the
+window ``k`` must cover the frequencies where flutter can occur. The dense path stays the default
+for small models and is the check of this one (tests compare both).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import scipy.linalg as sla
+from scipy.sparse.linalg import LinearOperator, eigs
+
+from ..statespace import ASEModel, Pencil
+from .eigen import EIG_COUNT, Crossing, find_crossings, sweep
+from .flutter import DEFAULT_N_Q, FlutterResult, QFamily, _classify
+from .margins import (
+    DB,
+    DEG,
+    GAIN_RANGE,
+    N_GAIN,
+    N_PHASE,
+    GainFamily,
+    LoopMargins,
+    Margin,
+    MarginsResult,
+    _first_unstable,
+    nominal_stable,
+)
+
+
+def nearest_roots(F: np.ndarray, E: np.ndarray, sigma: float, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` eigenvalues of ``F x = lambda E x`` nearest ``sigma`` (real) and their right vectors."""
+    N = F.shape[0]
+    if k >= N - 1:
+        lam, X = sla.eig(F, E)
+        idx = np.argsort(np.abs(lam - sigma))[:k]
+        return lam[idx], X[:, idx]
+    lu = sla.lu_factor(F - sigma * E, check_finite=False)
+    op = LinearOperator((N, N), matvec=lambda v: sla.lu_solve(lu, E @ v, check_finite=False), dtype=F.dtype)
+    nu, X = eigs(op, k=k, which="LM", ncv=min(N, 2 * k + 1), tol=1e-12)
+    EIG_COUNT.n += 1
+    return sigma + 1.0 / nu, X
+
+
+def ritz_modes(pencil: Pencil, samples: list[tuple[float, np.ndarray]], k: int, sigma: float) -> np.ndarray:
+    """Real orthonormal structural basis ``Phi`` (n, m): the displacement parts of the right
+    eigenvectors of the ``k`` roots nearest ``sigma`` at each ``(q, G)`` sample (real and imaginary
+    parts), completed by nothing else: the aerodynamic lag and actuator states are kept whole."""
+    cols = []
+    for q, G in samples:
+        _, X = nearest_roots(*pencil.closed(q, G), sigma, k)
+        Xs = X[pencil.xi]
+        cols += [Xs.real, Xs.imag]
+    U, s, _ = np.linalg.svd(np.hstack(cols), full_matrices=False)
+    return U[:, s > 1e-8 * s[0]]
+
+
+def reduced_model(model: ASEModel, Phi: np.ndarray) -> ASEModel:
+    """The ASE model in the structural basis ``xi = Phi eta`` (Eq. 24-26 with a Ritz basis): Ms, Ks,
+    Bs, Mc, the RFA's structural rows and columns and the sensor rows projected; lags, control modes
+    and actuators unchanged. Second-order structure and symmetry are kept, so no spurious roots."""
+    r, n = model.rfa, model.n
+
+    def aero(A):
+        return np.hstack([Phi.T @ A[:, :n] @ Phi, Phi.T @ A[:, n:]])
+
+    rfa = replace(
+        r,
+        A0=aero(r.A0),
+        A1=aero(r.A1),
+        A2=aero(r.A2),
+        D=Phi.T @ r.D,
+        E=np.hstack([r.E[:, :n] @ Phi, r.E[:, n:]]),
+        n=Phi.shape[1],
+    )
+    sensors = [replace(s, modal=np.asarray(s.modal) @ Phi) for s in model.sensors]
+    return replace(
+        model,
+        Ms=Phi.T @ model.Ms @ Phi,
+        Ks=Phi.T @ model.Ks @ Phi,
+        Bs=Phi.T @ model.Bs @ Phi,
+        Mc=Phi.T @ model.Mc,
+        rfa=rfa,
+        sensors=sensors,
+        modes=None,
+        design=None,
+    )
+
+
+def lift(pencil: Pencil, reduced: Pencil, Phi: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """A reduced state vector as a full one: structural parts through Phi, the others as they are."""
+    x = np.zeros(pencil.E0.shape[0], dtype=z.dtype)
+    x[pencil.xi] = Phi @ z[reduced.xi]
+    x[pencil.xd] = Phi @ z[reduced.xd]
+    x[pencil.xa] = z[reduced.xa]
+    x[pencil.xac] = z[reduced.xac]
+    return x
+
+
+class KinematicLU:
+    """LU of ``A = F - lam E`` through the kinematic rows ``xi_dot = v`` of the pencil (rows ``xi``:
+    ``E = I`` on ``xi``, ``F = I`` on ``xd``, nothing else): ``x_xd = r_xi + lam x_xi`` eliminates the
+    velocities, leaving ``S = [A_r,xi + lam A_r,xd | A_r,o]`` of size N - n, whose one LU solves both
+    ``A x = r`` and ``A^H y = r`` (8 x cheaper than the full LU when the structure dominates N)."""
+
+    def __init__(self, pencil: Pencil, F: np.ndarray, E: np.ndarray, lam: complex):
+        N = F.shape[0]
+        self.xi = np.arange(N)[pencil.xi]
+        self.xd = np.arange(N)[pencil.xd]
+        self.rest = np.setdiff1d(np.arange(N), self.xi)  # rows other than the kinematic ones
+        self.o = np.setdiff1d(self.rest, self.xd)  # states other than displacements and velocities
+        self.lam, self.N = lam, N
+        A = F[self.rest] - lam * E[self.rest]
+        self.A_xd = A[:, self.xd]
+        S = np.hstack([A[:, self.xi] + lam * self.A_xd, A[:, self.o]])
+        self.lu = sla.lu_factor(S, check_finite=False)
+        self.n = self.xi.size
+
+    def solve(self, r: np.ndarray) -> np.ndarray:
+        n = self.n
+        z = sla.lu_solve(self.lu, r[self.rest] - self.A_xd @ r[self.xi], check_finite=False)
+        x = np.zeros(self.N, dtype=z.dtype)
+        x[self.xi], x[self.o] = z[:n], z[n:]
+        x[self.xd] = r[self.xi] + self.lam * x[self.xi]
+        return x
+
+    def solve_h(self, r: np.ndarray) -> np.ndarray:
+        rhs = np.concatenate([r[self.xi] + np.conj(self.lam) * r[self.xd], r[self.o]])
+        y_r = sla.lu_solve(self.lu, rhs, trans=2, check_finite=False)
+        y = np.zeros(self.N, dtype=y_r.dtype)
+        y[self.rest] = y_r
+        y[self.xi] = r[self.xd] - self.A_xd.conj().T @ y_r
+        return y
+
+
+def refine_full(family, t: float, lam: complex, x: np.ndarray, step_tol: float = 1e-8, max_iter: int = 12) -> Crossing:
+    """Newton on ``Re lambda(t) = 0`` for the full family's root near ``lam`` (start vector ``x``).
+
+    Newton converges quadratically from the reduced model's crossing: after a step below ``step_tol``
+    (relative) the crossing is exact to round-off, and the eigenvectors, taken at the last iterate,
+    are within ``step_tol`` of the crossing's (so are the derivatives). One complex LU per step is the
+    cost that matters for large N; two or three steps are usual."""
+    n0 = EIG_COUNT.n
+    y = x.copy()
+    for _ in range(max_iter):
+        F, E = family.matrices(t)
+        lu = KinematicLU(family.pencil, F, E, lam)
+        EIG_COUNT.n += 1
+        for _ in range(2):  # two-sided inverse iteration from the predicted root
+            x = lu.solve(E @ x)
+            x /= np.linalg.norm(x)
+            y = lu.solve_h((y.conj() @ E).conj())  # E^H y without forming E^H
+            y /= np.linalg.norm(y)
+        yc = y.conj()
+        den = yc @ (E @ x)
+        lam = complex((yc @ (F @ x)) / den)
+        dF, dE = family.dmatrices(t)
+        dl = complex((yc @ (dF @ x) - lam * (yc @ (dE @ x))) / den)
+        dt = -lam.real / dl.real
+        t_new = t + dt
+        lam = lam + dl * dt
+        if abs(dt) <= step_tol * max(abs(t), 1.0):
+            return Crossing(t_new, lam, x, y, dl, "unstable", -1, EIG_COUNT.n - n0)
+        t = t_new
+    raise RuntimeError(f"full-model refinement did not converge near t = {t:.6g} (lambda = {lam:.6g})")
+
+
+def _refined(c: Crossing, family, x0: np.ndarray) -> Crossing:
+    """A reduced crossing refined on the full family (the reduced sweep's direction and branch)."""
+    full = refine_full(family, c.t, c.lam, x0)
+    full.direction, full.branch = c.direction, c.branch
+    if family.real and full.lam.imag < 0:  # keep the upper half-plane root of a real family
+        full.lam, full.x, full.y, full.dlam = np.conj(full.lam), full.x.conj(), full.y.conj(), np.conj(full.dlam)
+    return full
+
+
+def default_samples(model: ASEModel, q_max: float, G: np.ndarray, q_design: float | None) -> list:
+    """Closed loop at the start, middle and end of the q range, and the loop at 10x gain at q_d (where
+    the gain margins are found; the phase sweeps stay near the nominal loop's roots)."""
+    qs = q_max * np.array([1e-3, 0.5, 1.0])
+    out = [(q, G) for q in qs]
+    if q_design is not None and G.any():
+        out += [(q_design, 10.0 * G)]
+    return out
+
+
+def flutter_reduced(
+    model: ASEModel,
+    q_max: float,
+    G: np.ndarray | None = None,
+    Phi: np.ndarray | None = None,
+    k: int = 30,
+    sigma: float | None = None,
+    n_q: int = DEFAULT_N_Q,
+    q_design: float | None = None,
+) -> FlutterResult:
+    """:func:`omase.stability.flutter.flutter` for large models (reduced sweep, full refinement).
+
+    ``Phi`` defaults to :func:`ritz_modes` of the ``k`` roots nearest ``sigma`` (default: a small
+    negative shift, so a neutral root at the origin does not make the shifted matrix singular) at
+    :func:`default_samples`. ``result.sweep`` is the reduced sweep, ``result.basis`` is ``Phi``;
+    crossings and ``critical`` are full-model roots with full left and right eigenvectors.
+    """
+    pencil = model.pencil()
+    G = np.asarray(model.G if G is None else G, float)
+    if Phi is None:
+        Phi = ritz_modes(pencil, default_samples(model, q_max, G, q_design), k, _shift(model, sigma))
+    red = reduced_model(model, Phi).pencil()
+    fam_r, fam = QFamily(red, G), QFamily(pencil, G)
+    sw = sweep(fam_r, np.linspace(q_max * 1e-3, q_max, n_q))
+    n0 = EIG_COUNT.n
+    crossings = [_refined(c, fam, lift(pencil, red, Phi, c.x)) for c in find_crossings(fam_r, sw)]
+    res = FlutterResult(q_max=q_max, V=model.V, b=model.b, crossings=crossings, sweep=sw, pencil=pencil, G=G)
+    res.eig_refine = EIG_COUNT.n - n0
+    res.basis = Phi
+    _classify(res, sw, red, crossings, lambda c: c.t)
+    return res
+
+
+def margins_reduced(
+    model: ASEModel, q_design: float, G: np.ndarray, Phi: np.ndarray, loops: list[tuple[int, int]] | None = None
+) -> MarginsResult:
+    """:func:`omase.stability.margins.margins` for large models: the gain and phase sweeps on the
+    reduced model, each first destabilising crossing refined on the full one. The nominal stability
+    check is the reduced model's (roots outside the basis are the well-damped high-frequency ones)."""
+    pencil = model.pencil()
+    red = reduced_model(model, Phi).pencil()
+    G = np.array(G, float)
+    stable = nominal_stable(red, q_design, G)
+    pairs = list(zip(*np.nonzero(G))) if loops is None else [(i, j) for i, j in loops if G[i, j] != 0]
+    out = []
+    for i, j in pairs:
+        lp = LoopMargins(int(i), int(j), model.actuators[i].surface, model.sensors[j].name, float(G[i, j]))
+        out.append(lp)
+        if not stable:
+            continue
+        for key, kind, t_end, npts in (
+            ("gm_pos", "gain", np.log(GAIN_RANGE), N_GAIN),
+            ("gm_neg", "gain", -np.log(GAIN_RANGE), N_GAIN),
+            ("pm_pos", "phase", -np.pi, N_PHASE),
+            ("pm_neg", "phase", np.pi, N_PHASE),
+        ):
+            c = _first_unstable(GainFamily(red, q_design, G, int(i), int(j), kind), t_end, npts)
+            if c is None:
+                continue
+            fam = GainFamily(pencil, q_design, G, int(i), int(j), kind)
+            c = _refined(c, fam, lift(pencil, red, Phi, c.x))
+            value = DB * c.t if kind == "gain" else -DEG * c.t
+            setattr(lp, key, Margin(float(value), c.omega, float(c.t), c, fam.gains(c.t)))
+    return MarginsResult(float(q_design), out, stable, pencil)
+
+
+def _shift(model: ASEModel, sigma: float | None) -> float:
+    if sigma is not None:
+        return float(sigma)
+    w2 = np.abs(np.diag(model.Ks) / np.diag(model.Ms))
+    w_ref = np.sqrt(w2[w2 > 0].min()) if np.any(w2 > 0) else 1.0
+    return -1e-3 * w_ref

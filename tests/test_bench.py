@@ -1,0 +1,63 @@
+"""omase bench building blocks (the full suite is `omase bench`, the targets tests/benchmarks/): the
+synthetic large model has the asked size and the base model's flutter, the gradient benchmark's analytic
+derivatives are the finite differences of the full solver, the report renders."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from omase import bench
+from omase.analysis import model_of
+from omase.case import load_case
+from omase_test_support import ROOT
+
+
+def test_augmented_model_size_and_flutter_mechanism():
+    from omase.stability.flutter import flutter
+
+    base = model_of(load_case(ROOT / "cases" / "afw_like" / "afw_like.yaml"))
+    m = bench.augmented_model(base, 100)
+    assert m.pencil().E0.shape == (100, 100)
+    G = np.array([[0.0], [-0.062], [0.0], [-0.0323]])
+    f0, f = flutter(base, 6.0, G=G), flutter(m, 6.0, G=G)
+    assert f.q_f == pytest.approx(f0.q_f, rel=1e-3)  # weak coupling: the base wing's flutter
+
+
+def test_gradient_benchmark_derivatives_match_full_solver_differences():
+    g = bench.grad_vs_fd(ROOT, [10], repeat=1, n_fd=4)
+    v = g["N"][10]
+    assert v["fd_rel_diff"] < 1e-4 and v["ratio"] > 1
+
+
+def test_report_renders_every_section():
+    res = {
+        "quick": True,
+        "machine": bench.machine(),
+        "eig_per_flutter_point": 3.0,
+        "bisection_eig_per_flutter_point": 29.0,
+        "eig_detail": {"x": {"newton": 3, "bisection": 29, "q_f": 1.0, "q_f_bisection": 1.0}},
+        "grad_detail": {
+            "t_solve": 0.1,
+            "N": {10: {"grad_s": 1e-4, "fd_s": 1.0, "ratio": 1e4, "grad_over_solve": 1e-3, "fd_rel_diff": 1e-7}},
+        },
+        "size_detail": {
+            "28": {
+                "n_states": 28,
+                "n_modes": 6,
+                "peak_rss_mb": 100.0,
+                "reduced": {
+                    "basis": 6,
+                    "flutter_s": 0.1,
+                    "margins_s": 0.4,
+                    "gradients_s": 0.001,
+                    "total_s": 0.5,
+                    "q_f": 2.39,
+                },
+            }
+        },
+        "design_seconds": 20.0,
+    }
+    text = bench.report(res)
+    for s in ("Eigen-solutions per flutter point", "finite differences", "Model size", "design study", "BLAS"):
+        assert s in text
