@@ -137,7 +137,7 @@ class KinematicLU:
 
     def solve(self, r: np.ndarray) -> np.ndarray:
         n = self.n
-        z = sla.lu_solve(self.lu, r[self.rest] - self.A_xd @ r[self.xi], check_finite=False)
+        z = sla.lu_solve(self.lu, r[self.rest] - _mv(self.A_xd, r[self.xi]), check_finite=False)
         x = np.zeros(self.N, dtype=z.dtype)
         x[self.xi], x[self.o] = z[:n], z[n:]
         x[self.xd] = r[self.xi] + self.lam * x[self.xi]
@@ -150,6 +150,20 @@ class KinematicLU:
         y[self.rest] = y_r
         y[self.xi] = r[self.xd] - self.A_xd.conj().T @ y_r
         return y
+
+
+def _mv(A: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``A @ v`` without numpy's copy of a real ``A`` to complex when ``v`` is complex (N^2 memory)."""
+    if np.isrealobj(A) and np.iscomplexobj(v):
+        return A @ v.real + 1j * (A @ v.imag)
+    return A @ v
+
+
+def _vm(v: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """``v @ A``, likewise."""
+    if np.isrealobj(A) and np.iscomplexobj(v):
+        return v.real @ A + 1j * (v.imag @ A)
+    return v @ A
 
 
 def refine_full(family, t: float, lam: complex, x: np.ndarray, step_tol: float = 1e-8, max_iter: int = 12) -> Crossing:
@@ -166,15 +180,15 @@ def refine_full(family, t: float, lam: complex, x: np.ndarray, step_tol: float =
         lu = KinematicLU(family.pencil, F, E, lam)
         EIG_COUNT.n += 1
         for _ in range(2):  # two-sided inverse iteration from the predicted root
-            x = lu.solve(E @ x)
+            x = lu.solve(_mv(E, x))
             x /= np.linalg.norm(x)
-            y = lu.solve_h((y.conj() @ E).conj())  # E^H y without forming E^H
+            y = lu.solve_h(_vm(y.conj(), E).conj())  # E^H y without forming E^H
             y /= np.linalg.norm(y)
         yc = y.conj()
-        den = yc @ (E @ x)
-        lam = complex((yc @ (F @ x)) / den)
+        den = yc @ _mv(E, x)
+        lam = complex((yc @ _mv(F, x)) / den)
         dF, dE = family.dmatrices(t)
-        dl = complex((yc @ (dF @ x) - lam * (yc @ (dE @ x))) / den)
+        dl = complex((yc @ _mv(dF, x) - lam * (yc @ _mv(dE, x))) / den)
         dt = -lam.real / dl.real
         t_new = t + dt
         lam = lam + dl * dt
@@ -208,7 +222,7 @@ def flutter_reduced(
     q_max: float,
     G: np.ndarray | None = None,
     Phi: np.ndarray | None = None,
-    k: int = 30,
+    k: int = 24,
     sigma: float | None = None,
     n_q: int = DEFAULT_N_Q,
     q_design: float | None = None,
