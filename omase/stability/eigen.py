@@ -120,6 +120,7 @@ class Crossing:
     direction: str
     branch: int
     n_eig: int = 0
+    refined: bool = True  # False: a reduced-model crossing the full-model refinement could not converge on
 
     @property
     def omega(self) -> float:

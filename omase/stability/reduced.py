@@ -29,6 +29,7 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.sparse.linalg import LinearOperator, eigs
 
+from ..errors import ConvergenceError
 from ..statespace import ASEModel, Pencil
 from .eigen import EIG_COUNT, Crossing, find_crossings, sweep
 from .flutter import DEFAULT_N_Q, FlutterResult, QFamily, _classify
@@ -199,8 +200,15 @@ def refine_full(family, t: float, lam: complex, x: np.ndarray, step_tol: float =
 
 
 def _refined(c: Crossing, family, x0: np.ndarray) -> Crossing:
-    """A reduced crossing refined on the full family (the reduced sweep's direction and branch)."""
-    full = refine_full(family, c.t, c.lam, x0)
+    """A reduced crossing refined on the full family (the reduced sweep's direction and branch).
+
+    Where the refinement cannot converge (a real root crossing at the origin beside a neutral rigid-body
+    root: inverse iteration cannot separate them) the reduced crossing is kept, lifted, with
+    ``refined = False``; callers refuse to report such a crossing as q_f or a margin."""
+    try:
+        full = refine_full(family, c.t, c.lam, x0)
+    except RuntimeError:
+        return Crossing(c.t, c.lam, x0, x0, c.dlam, c.direction, c.branch, c.n_eig, refined=False)
     full.direction, full.branch = c.direction, c.branch
     if family.real and full.lam.imag < 0:  # keep the upper half-plane root of a real family
         full.lam, full.x, full.y, full.dlam = np.conj(full.lam), full.x.conj(), full.y.conj(), np.conj(full.dlam)
@@ -247,6 +255,11 @@ def flutter_reduced(
     res.eig_refine = EIG_COUNT.n - n0
     res.basis = Phi
     _classify(res, sw, red, crossings, lambda c: c.t)
+    if res.critical is not None and not res.critical.refined:
+        raise ConvergenceError(
+            f"flutter crossing near q = {res.critical.t:.6g}: the full-model Newton refinement "
+            "did not converge (use the dense path, omase.stability.flutter.flutter)"
+        )
     return res
 
 
@@ -278,6 +291,11 @@ def margins_reduced(
                 continue
             fam = GainFamily(pencil, q_design, G, int(i), int(j), kind)
             c = _refined(c, fam, lift(pencil, red, Phi, c.x))
+            if not c.refined:
+                raise ConvergenceError(
+                    f"{key} of loop ({i}, {j}) near t = {c.t:.6g}: the full-model refinement did "
+                    "not converge (use the dense path, omase.stability.margins.margins)"
+                )
             value = DB * c.t if kind == "gain" else -DEG * c.t
             setattr(lp, key, Margin(float(value), c.omega, float(c.t), c, fam.gains(c.t)))
     return MarginsResult(float(q_design), out, stable, pencil)
