@@ -285,8 +285,10 @@ def run(root: Path, quick: bool = False, progress: Callable[[str], None] | None 
     out["grad_detail"] = g
     sizes = {}
     for n in plan["sizes"]:
-        say(f"model size: {n} states (flutter + margins + all gradients)")
-        sizes[str(n)] = model_size_subprocess(n, root, dense_check=n <= 100)
+        say(f"model size: {n} states (flutter + margins + all gradients), 3 runs")
+        runs = [model_size_subprocess(n, root, dense_check=(k == 0 and n <= 100)) for k in range(3)]
+        med = sorted(runs, key=lambda r: r["reduced"]["total_s"])[1]  # the median run
+        sizes[str(n)] = med | {"dense": runs[0].get("dense"), "totals_s": [r["reduced"]["total_s"] for r in runs]}
     out["flutter_grad_seconds"] = {k: v["reduced"]["total_s"] for k, v in sizes.items()}
     out["size_detail"] = sizes
     say("the AFW-like design study (omase design" + (" --quick)" if quick else ")"))
@@ -346,18 +348,20 @@ def report(res: dict) -> str:
         "flutter stays the wing's, every matrix is as large as the model's. Large models take the reduced path",
         "(`omase.stability.reduced`: shift-invert Arnoldi at 6 samples, Ritz structural basis, dense sweep of the",
         "reduced model, Newton refinement of every crossing on the full model); the dense path is the check",
-        "where it is affordable. Each size runs in its own process (peak resident memory is that size's).",
+        "where it is affordable. Each size runs three times, each in its own process (peak resident memory is",
+        "that size's); the table shows the median run, the last column all three totals.",
         "",
         "| states | modes | Ritz basis | flutter [s] | margins [s] | gradients [s] | total [s] | peak RSS [MB] | "
-        "q_f [psi] | dense q_f | dense total [s] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "q_f [psi] | dense q_f | dense total [s] | totals of the 3 runs [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for v in res["size_detail"].values():
         r, d = v["reduced"], v.get("dense")
         lines.append(
             f"| {v['n_states']} | {v['n_modes']} | {r['basis']} | {r['flutter_s']:.2f} | {r['margins_s']:.2f} | "
             f"{r['gradients_s']:.3f} | {r['total_s']:.2f} | {v['peak_rss_mb']:.0f} | {r['q_f']:.10f} | "
-            f"{'-' if d is None else format(d['q_f'], '.10f')} | {'-' if d is None else format(d['total_s'], '.2f')} |"
+            f"{'-' if d is None else format(d['q_f'], '.10f')} | {'-' if d is None else format(d['total_s'], '.2f')} | "
+            f"{', '.join(f'{x:.2f}' for x in v.get('totals_s', [r['total_s']]))} |"
         )
     lines += [
         "",

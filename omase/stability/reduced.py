@@ -32,7 +32,7 @@ from scipy.sparse.linalg import LinearOperator, eigs
 from ..errors import ConvergenceError
 from ..statespace import ASEModel, Pencil
 from .eigen import EIG_COUNT, Crossing, find_crossings, sweep
-from .flutter import DEFAULT_N_Q, FlutterResult, QFamily, _classify
+from .flutter import DEFAULT_N_Q, FlutterResult, QFamily, _classify, _rigid_branches
 from .margins import (
     DB,
     DEG,
@@ -167,7 +167,7 @@ def _vm(v: np.ndarray, A: np.ndarray) -> np.ndarray:
     return v @ A
 
 
-def refine_full(family, t: float, lam: complex, x: np.ndarray, step_tol: float = 1e-8, max_iter: int = 12) -> Crossing:
+def refine_full(family, t: float, lam: complex, x: np.ndarray, step_tol: float = 1e-8, max_iter: int = 6) -> Crossing:
     """Newton on ``Re lambda(t) = 0`` for the full family's root near ``lam`` (start vector ``x``).
 
     Newton converges quadratically from the reduced model's crossing: after a step below ``step_tol``
@@ -250,7 +250,23 @@ def flutter_reduced(
     fam_r, fam = QFamily(red, G), QFamily(pencil, G)
     sw = sweep(fam_r, np.linspace(q_max * 1e-3, q_max, n_q))
     n0 = EIG_COUNT.n
-    crossings = [_refined(c, fam, lift(pencil, red, Phi, c.x)) for c in find_crossings(fam_r, sw)]
+    rigid = _rigid_branches(sw, red)  # flight-mechanics crossings are listed, not flutter: not refined
+    crossings = [
+        _refined(c, fam, lift(pencil, red, Phi, c.x))
+        if c.branch not in rigid
+        else Crossing(
+            c.t,
+            c.lam,
+            lift(pencil, red, Phi, c.x),
+            lift(pencil, red, Phi, c.y),
+            c.dlam,
+            c.direction,
+            c.branch,
+            c.n_eig,
+            refined=False,
+        )
+        for c in find_crossings(fam_r, sw)
+    ]
     res = FlutterResult(q_max=q_max, V=model.V, b=model.b, crossings=crossings, sweep=sw, pencil=pencil, G=G)
     res.eig_refine = EIG_COUNT.n - n0
     res.basis = Phi
