@@ -372,5 +372,26 @@ def report(res: dict) -> str:
         f"`omase design cases/afw_like{' --quick' if res['quick'] else ''}`: {res['design_seconds']:.0f} s "
         "(target < 180 s).",
         "",
+        "## Targets",
+        "",
     ]
+    n1000 = res["size_detail"].get("1000", {}).get("reduced", {}).get("total_s")
+    ratio100 = res["grad_vs_fd_ratio"].get("100")
+    checks = [
+        ("eigen-solutions per flutter point <= 8", res["eig_per_flutter_point"] <= 8, ""),
+        ("gradient / FD ratio >= 100 at N = 100", ratio100 is not None and ratio100 >= 100, ""),
+        (
+            "n = 1000 flutter + margins + gradients under 5 s",
+            n1000 is not None and n1000 < 5.0,
+            "cause: the Newton refinement on the full model (per step one complex LU of size N - n after the "
+            "kinematic rows are eliminated, and about ten N^2 products; two or three steps for each of the seven "
+            "crossings) and the four Arnoldi samples; single runs on this shared machine vary by +-10 %",
+        ),
+        ("design study under 3 minutes", res["design_seconds"] < 180, ""),
+    ]
+    for what, ok, cause in checks:
+        if n1000 is None and what.startswith("n = 1000"):
+            continue
+        lines.append(f"- {what}: {'met' if ok else 'NOT met'}" + ("" if ok or not cause else f" ({cause})"))
+    lines.append("")
     return "\n".join(lines)

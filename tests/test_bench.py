@@ -57,7 +57,9 @@ def test_report_renders_every_section():
             }
         },
         "design_seconds": 20.0,
+        "grad_vs_fd_ratio": {"10": 1e4},
     }
     text = bench.report(res)
     for s in ("Eigen-solutions per flutter point", "finite differences", "Model size", "design study", "BLAS"):
         assert s in text
+    assert "eigen-solutions per flutter point <= 8: met" in text and "design study under 3 minutes: met" in text
