@@ -185,6 +185,48 @@ def grad_vs_fd(root: Path, Ns: list[int], repeat: int = 5, n_fd: int = 10, seed:
     return out
 
 
+def frequency_domain_comparison(root: Path, N: int = 100, repeat: int = 3) -> dict:
+    """What a p-k user compares: the AFW-like closed loop by omase (state space, minimum-state RFA) against
+    the exact frequency-domain flutter determinant on the tabulated doublet-lattice Q(ik) (no RFA: spline
+    in k, as a p-k code interpolates its tables), and the cost of q_f with N gradients each way (omase: one
+    solve and one eigen-triplet; frequency domain: N + 1 solves for forward differences)."""
+    from .analysis import model_of
+    from .case import load_case
+    from .stability.flutter import flutter
+    from .stability.frequency_domain import FDSystem, flutter_boundary, tabulated_gaf
+    from .statespace import eigen_derivatives
+
+    c = load_case(root / "cases/afw_like/afw_like.yaml")
+    m = model_of(c)
+    G = np.array([[0.0], [-0.062], [0.0], [-0.0323]])
+    Q = np.concatenate([c.Qs, c.Qc], axis=2)
+    fd_sys = FDSystem(
+        c.Ms, c.Ks, c.Bs, c.Mc, tabulated_gaf(c.k, Q), c.b, c.V, c.actuators, list(m.surface_of), c.sensors, G
+    )
+    w_max = 500.0  # rad/s, above every elastic frequency in play
+
+    def exact():
+        return flutter_boundary(fd_sys, w_max, n_omega=1000, q_max=float(c.q_max))[0]
+
+    q_exact, w_exact = exact()
+    f = flutter(m, float(c.q_max), G=G)
+    t_fd_sys = _median_time(exact, repeat)
+    t_ss = _median_time(lambda: flutter(m, float(c.q_max), G=G), repeat)
+    crit = f.critical
+    t_grad = _median_time(lambda: eigen_derivatives(f.pencil, f.q_f, f.G, crit.lam, crit.x, crit.y), repeat)
+    return {
+        "q_f_state_space": f.q_f,
+        "omega_f_state_space": f.omega_f,
+        "q_f_frequency_domain": q_exact,
+        "omega_f_frequency_domain": w_exact,
+        "state_space_s": t_ss,
+        "frequency_domain_s": t_fd_sys,
+        "N": N,
+        "omase_with_gradients_s": t_ss + t_grad,
+        "frequency_domain_fd_s": (N + 1) * t_fd_sys,
+    }
+
+
 def model_size(n_states: int, root: Path, dense_check: bool = False) -> dict:
     """Flutter, the margins of both loops and every gradient (q_f and each margin with respect to all
     model inputs) of the AFW-like wing augmented to ``n_states`` states, on the reduced path (and on
@@ -283,6 +325,8 @@ def run(root: Path, quick: bool = False, progress: Callable[[str], None] | None 
     g = grad_vs_fd(root, plan["Ns"])
     out["grad_vs_fd_ratio"] = {str(N): v["ratio"] for N, v in g["N"].items()}
     out["grad_detail"] = g
+    say("against the exact frequency-domain (p-k-like) flutter solution")
+    out["pk_like"] = frequency_domain_comparison(root)
     sizes = {}
     for n in plan["sizes"]:
         say(f"model size: {n} states (flutter + margins + all gradients), 3 runs")
@@ -342,11 +386,37 @@ def report(res: dict) -> str:
         "",
         "Target: ratio >= 100 at N = 100.",
         "",
+    ]
+    pk = res.get("pk_like")
+    if pk:
+        lines += [
+            "## Against a frequency-domain (p-k-like) solution with finite differences",
+            "",
+            "AFW-like closed loop (G2 = -0.062, G4 = -0.0323): omase (state space, 4-lag minimum-state fit) and the",
+            "exact flutter determinant on the tabulated doublet-lattice Q(ik) (spline in k, no rational",
+            "approximation, 1000 frequencies, Brent refinement), the way a p-k code uses its tables.",
+            "",
+            f"| | q_f [psi] | omega_f [rad/s] | one solve [s] | q_f and {pk['N']} gradients [s] |",
+            "|---|---|---|---|---|",
+            f"| omase (analytic gradients) | {pk['q_f_state_space']:.4f} | {pk['omega_f_state_space']:.1f} | "
+            f"{pk['state_space_s']:.3f} | {pk['omase_with_gradients_s']:.3f} |",
+            f"| frequency domain + forward differences | {pk['q_f_frequency_domain']:.4f} | "
+            f"{pk['omega_f_frequency_domain']:.1f} | {pk['frequency_domain_s']:.3f} | "
+            f"{pk['frequency_domain_fd_s']:.1f} |",
+            "",
+            f"The case's fit (4 lags, exact at k = 0 only) costs "
+            f"{100 * (pk['q_f_state_space'] / pk['q_f_frequency_domain'] - 1):+.1f} % in q_f at this design.",
+            "Measured once by hand: the same 4 lags made exact also at the tabulated k = 0.2 near the flutter point",
+            "(`exact_k: [0.2]`) give +0.006 %; 6 lags without it +2.0 %: accuracy is not monotone in the lag count.",
+            "",
+        ]
+    lines += [
         "## Model size: flutter + margins of two loops + every gradient",
         "",
-        "The AFW-like wing augmented with weakly coupled higher modes and extra lags (`omase.bench.augmented_model`):",
+        "The AFW-like wing augmented with weakly coupled higher modes and extra lags",
+        "(`omase.bench.augmented_model`):",
         "flutter stays the wing's, every matrix is as large as the model's. Large models take the reduced path",
-        "(`omase.stability.reduced`: shift-invert Arnoldi at 6 samples, Ritz structural basis, dense sweep of the",
+        "(`omase.stability.reduced`: shift-invert Arnoldi at 4 samples, Ritz structural basis, dense sweep of the",
         "reduced model, Newton refinement of every crossing on the full model); the dense path is the check",
         "where it is affordable. Each size runs three times, each in its own process (peak resident memory is",
         "that size's); the table shows the median run, the last column all three totals.",

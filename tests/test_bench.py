@@ -58,8 +58,19 @@ def test_report_renders_every_section():
         },
         "design_seconds": 20.0,
         "grad_vs_fd_ratio": {"10": 1e4},
+        "pk_like": {
+            "q_f_state_space": 2.395,
+            "omega_f_state_space": 184.8,
+            "q_f_frequency_domain": 2.449,
+            "omega_f_frequency_domain": 183.3,
+            "state_space_s": 0.06,
+            "frequency_domain_s": 0.11,
+            "N": 100,
+            "omase_with_gradients_s": 0.06,
+            "frequency_domain_fd_s": 11.4,
+        },
     }
     text = bench.report(res)
-    for s in ("Eigen-solutions per flutter point", "finite differences", "Model size", "design study", "BLAS"):
+    for s in ("Eigen-solutions per flutter point", "finite differences", "Model size", "design study", "BLAS", "p-k"):
         assert s in text
     assert "eigen-solutions per flutter point <= 8: met" in text and "design study under 3 minutes: met" in text
