@@ -53,19 +53,35 @@ def _run(name: str, argv: list[str], out: Path) -> tuple[str, float, int]:
     t0 = time.perf_counter()
     log = io.StringIO()
     with threadpool_limits(1), contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
-        if name == "analyse":
-            from omase.cli import main as cli
+        try:
+            rc = _study(name, argv, out)
+        except Exception as exc:  # one failed study must not lose the others: its log says why
+            import traceback
 
-            rel = os.path.relpath  # the report names the command as typed from the repository
-            rc = cli(["analyse", rel(HERE / "afw_like.yaml"), "--report", rel(out), "--max-omega", "400"])
-        else:
-            spec = importlib.util.spec_from_file_location(f"afw_like_{name}", HERE / f"{name}.py")
-            mod = importlib.util.module_from_spec(spec)
-            spec.loader.exec_module(mod)
-            rc = mod.main([*argv, "--out", str(out)])
+            traceback.print_exc()
+            print(f"{name} failed: {type(exc).__name__}: {exc}")
+            rc = 1
     (out / "histories").mkdir(parents=True, exist_ok=True)
     (out / "histories" / f"{name}.log").write_text(log.getvalue())
     return name, time.perf_counter() - t0, int(rc or 0)
+
+
+def _study(name: str, argv: list[str], out: Path) -> int:
+    """Run one study's ``main`` (or the case report) and return its exit status."""
+    if name == "analyse":
+        from omase.cli import main as cli
+
+        rel = os.path.relpath  # the report names the command as typed from the repository
+        return cli(["analyse", rel(HERE / "afw_like.yaml"), "--report", rel(out), "--max-omega", "400"])
+    spec = importlib.util.spec_from_file_location(f"afw_like_{name}", HERE / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.main([*argv, "--out", str(out)])
+
+
+def _last_line(out: Path, name: str) -> str:
+    lines = (out / "histories" / f"{name}.log").read_text().strip().splitlines()
+    return lines[-1] if lines else "no output"
 
 
 def _anchor(title: str) -> str:
@@ -114,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
             name, dt, rc = f.result()
             if rc:
                 failed.append(name)
-            state = "done" if rc == 0 else f"FAILED (exit {rc}, see histories/{name}.log)"
+            state = "done" if rc == 0 else f"FAILED (exit {rc}: {_last_line(out, name)}; see histories/{name}.log)"
             print(f"  [{k}/{len(STUDIES)}] {name:20s} {state} in {dt:5.1f} s", flush=True)
     path = readme(out, time.perf_counter() - t0, args.quick)
     print(f"wrote {path} ({time.perf_counter() - t0:.0f} s)", flush=True)
