@@ -16,6 +16,7 @@ from .stability.margins import margin_derivatives, margins
 from .stability.sensitivity import flutter_omega_derivatives, flutter_q_derivatives, named
 from .statespace import ASEModel, eigen_derivatives
 
+REQUIREMENTS = {"FM": 0.44, "GM": 6.0, "PM": 60.0}  # paper / BENCHMARKS.md section 6: FM, |GM| [dB], |PM| [deg]
 MARGIN_KEYS = (("gm_pos", "gm_pos_db"), ("gm_neg", "gm_neg_db"), ("pm_pos", "pm_pos_deg"), ("pm_neg", "pm_neg_deg"))
 
 

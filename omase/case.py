@@ -193,20 +193,27 @@ def _load_npz(file: str, yaml_dir: Path, rel: Any, where: str) -> tuple[str, dic
         raise CaseError(str(path), "", f"not a readable NPZ file ({exc})") from None
 
 
-def load_case(path: str | os.PathLike) -> Case:
-    """Read and validate an ``omase-case/1`` YAML file and the NPZ files it names."""
+def read_yaml(path: str | os.PathLike):
+    """The YAML document of an input file; a missing, non-text or invalid file is a one-line CaseError."""
     path = Path(path)
     file = str(path)
     if not path.is_file():
         raise CaseError(file, "", "file not found")
     try:
-        raw = yaml.safe_load(path.read_text())
+        return yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = f" at line {mark.line + 1}" if mark is not None else ""
         raise CaseError(file, "", f"not valid YAML{line}") from None
     except UnicodeDecodeError:
         raise CaseError(file, "", "not a text file") from None
+
+
+def load_case(path: str | os.PathLike) -> Case:
+    """Read and validate an ``omase-case/1`` YAML file and the NPZ files it names."""
+    path = Path(path)
+    file = str(path)
+    raw = read_yaml(path)
     top = _check_keys(file, "", raw if raw is not None else {}, "")
     if top["format"] != FORMAT:
         raise CaseError(file, "format", f"expected {FORMAT!r}, got {top['format']!r}")

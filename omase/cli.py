@@ -299,9 +299,6 @@ def cmd_import_nastran(args) -> int:
     return 0
 
 
-REQUIREMENTS = {"FM": 0.44, "GM": 6.0, "PM": 60.0}  # paper / BENCHMARKS.md section 6
-
-
 def cmd_sweep(args) -> int:
     """Run a sweep spec; one progress line per finished tenth on stderr, a summary or JSON on stdout."""
     from .sweep import load_spec, run_sweep
@@ -389,7 +386,7 @@ def cmd_design(args) -> int:
 
 def cmd_analyse(args) -> int:
     """Clearance summary: flutter and flutter margin, gain and phase margins against requirements."""
-    from .analysis import model_of, require
+    from .analysis import REQUIREMENTS, model_of, require
     from .case import write_atomic_text
     from .plots import damping_frequency, root_locus
     from .stability.flutter import flutter

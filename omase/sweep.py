@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .analysis import REQUIREMENTS
 from .errors import CaseError
 
 FORMAT = "omase-sweep/1"
@@ -72,23 +73,18 @@ class SweepSpec:
     scheduler: str | None = None
     output: Path | None = None
     plot: Path | None = None
-    requirements: dict = field(default_factory=lambda: {"FM": 0.44, "GM": 6.0, "PM": 60.0})
+    requirements: dict = field(default_factory=lambda: dict(REQUIREMENTS))
 
 
 def load_spec(path: str | os.PathLike) -> SweepSpec:
     """Read and validate a sweep spec; every error names the file and the field (CaseError, exit 2)."""
-    import yaml
+    from .case import read_yaml
 
     path = Path(path)
     file = str(path)
-    if not path.is_file():
-        raise CaseError(file, "-", "file not found")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise CaseError(file, "-", f"not valid YAML ({str(exc).splitlines()[0]})") from None
+    data = read_yaml(path)
     if not isinstance(data, dict):
-        raise CaseError(file, "-", "must be a mapping")
+        raise CaseError(file, "", "must be a mapping")
     if data.get("format") != FORMAT:
         raise CaseError(file, "format", f"must be {FORMAT!r}, got {data.get('format')!r}")
     base = path.parent
@@ -122,7 +118,7 @@ def load_spec(path: str | os.PathLike) -> SweepSpec:
                 np.asarray(rule["G"], float)
             except (TypeError, ValueError):
                 raise CaseError(file, f"gains.{name}.G", "must be a matrix of numbers") from None
-    req = {"FM": 0.44, "GM": 6.0, "PM": 60.0} | dict(data.get("requirements") or {})
+    req = REQUIREMENTS | dict(data.get("requirements") or {})
     for k, v in req.items():
         if k not in ("FM", "GM", "PM") or not isinstance(v, (int, float)):
             raise CaseError(file, f"requirements.{k}", "known requirements FM, GM [dB], PM [deg], numbers")

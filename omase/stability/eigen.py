@@ -164,10 +164,16 @@ def blas_threads():
 _CONTROLLER = None
 
 
-def sweep(*args, **kwargs) -> Sweep:
+def sweep(
+    family: Family,
+    t_grid: np.ndarray,
+    max_rounds: int = 8,
+    min_step: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Sweep:
     """:func:`_sweep` with the BLAS thread limit of :func:`blas_threads`."""
     with blas_threads():
-        return _sweep(*args, **kwargs)
+        return _sweep(family, t_grid, max_rounds, min_step, progress)
 
 
 def _sweep(

@@ -11,6 +11,7 @@ its range is ``None``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -141,12 +142,19 @@ def margins(
     G: np.ndarray | None = None,
     pencil: Pencil | None = None,
     loops: list[tuple[int, int]] | None = None,
+    search: Pencil | None = None,
+    refine: Callable[[Crossing, GainFamily], Crossing] | None = None,
 ) -> MarginsResult:
     """Positive and negative gain and phase margins at ``q_design`` of every nonzero gain (or of the
-    nonzero gains among ``loops``)."""
+    nonzero gains among ``loops``).
+
+    ``search`` (default ``pencil``) is the pencil the nominal stability check and the gain and phase
+    sweeps run on; ``refine(crossing, family)`` turns each first destabilising crossing found there into
+    one of ``family``, the loop's family on ``pencil`` (the large-model path, :mod:`.reduced`)."""
     pencil = model.pencil() if pencil is None else pencil
+    search = pencil if search is None else search
     G = np.array(model.G if G is None else G, float)
-    stable = nominal_stable(pencil, q_design, G)
+    stable = nominal_stable(search, q_design, G)
     pairs = list(zip(*np.nonzero(G))) if loops is None else [(i, j) for i, j in loops if G[i, j] != 0]
     loops = []
     for i, j in pairs:
@@ -161,9 +169,11 @@ def margins(
             ("pm_neg", "phase", np.pi, N_PHASE),
         ):
             fam = GainFamily(pencil, q_design, G, int(i), int(j), kind)
-            c = _first_unstable(fam, t_end, npts)
+            c = _first_unstable(fam if search is pencil else GainFamily(search, q_design, G, i, j, kind), t_end, npts)
             if c is None:
                 continue
+            if refine is not None:
+                c = refine(c, fam)
             value = DB * c.t if kind == "gain" else -DEG * c.t
             setattr(lp, key, Margin(float(value), c.omega, float(c.t), c, fam.gains(c.t)))
     return MarginsResult(float(q_design), loops, stable, pencil)

@@ -33,19 +33,7 @@ from ..errors import ConvergenceError
 from ..statespace import ASEModel, Pencil
 from .eigen import EIG_COUNT, Crossing, find_crossings, sweep
 from .flutter import DEFAULT_N_Q, FlutterResult, QFamily, _classify, _rigid_branches
-from .margins import (
-    DB,
-    DEG,
-    GAIN_RANGE,
-    N_GAIN,
-    N_PHASE,
-    GainFamily,
-    LoopMargins,
-    Margin,
-    MarginsResult,
-    _first_unstable,
-    nominal_stable,
-)
+from .margins import GainFamily, MarginsResult, margins
 
 
 def nearest_roots(F: np.ndarray, E: np.ndarray, sigma: float, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -208,7 +196,7 @@ def _refined(c: Crossing, family, x0: np.ndarray) -> Crossing:
     try:
         full = refine_full(family, c.t, c.lam, x0)
     except RuntimeError:
-        return Crossing(c.t, c.lam, x0, x0, c.dlam, c.direction, c.branch, c.n_eig, refined=False)
+        return replace(c, x=x0, y=x0, refined=False)
     full.direction, full.branch = c.direction, c.branch
     if family.real and full.lam.imag < 0:  # keep the upper half-plane root of a real family
         full.lam, full.x, full.y, full.dlam = np.conj(full.lam), full.x.conj(), full.y.conj(), np.conj(full.dlam)
@@ -254,17 +242,7 @@ def flutter_reduced(
     crossings = [
         _refined(c, fam, lift(pencil, red, Phi, c.x))
         if c.branch not in rigid
-        else Crossing(
-            c.t,
-            c.lam,
-            lift(pencil, red, Phi, c.x),
-            lift(pencil, red, Phi, c.y),
-            c.dlam,
-            c.direction,
-            c.branch,
-            c.n_eig,
-            refined=False,
-        )
+        else replace(c, x=lift(pencil, red, Phi, c.x), y=lift(pencil, red, Phi, c.y), refined=False)
         for c in find_crossings(fam_r, sw)
     ]
     res = FlutterResult(q_max=q_max, V=model.V, b=model.b, crossings=crossings, sweep=sw, pencil=pencil, G=G)
@@ -287,34 +265,17 @@ def margins_reduced(
     check is the reduced model's (roots outside the basis are the well-damped high-frequency ones)."""
     pencil = model.pencil()
     red = reduced_model(model, Phi).pencil()
-    G = np.array(G, float)
-    stable = nominal_stable(red, q_design, G)
-    pairs = list(zip(*np.nonzero(G))) if loops is None else [(i, j) for i, j in loops if G[i, j] != 0]
-    out = []
-    for i, j in pairs:
-        lp = LoopMargins(int(i), int(j), model.actuators[i].surface, model.sensors[j].name, float(G[i, j]))
-        out.append(lp)
-        if not stable:
-            continue
-        for key, kind, t_end, npts in (
-            ("gm_pos", "gain", np.log(GAIN_RANGE), N_GAIN),
-            ("gm_neg", "gain", -np.log(GAIN_RANGE), N_GAIN),
-            ("pm_pos", "phase", -np.pi, N_PHASE),
-            ("pm_neg", "phase", np.pi, N_PHASE),
-        ):
-            c = _first_unstable(GainFamily(red, q_design, G, int(i), int(j), kind), t_end, npts)
-            if c is None:
-                continue
-            fam = GainFamily(pencil, q_design, G, int(i), int(j), kind)
-            c = _refined(c, fam, lift(pencil, red, Phi, c.x))
-            if not c.refined:
-                raise ConvergenceError(
-                    f"{key} of loop ({i}, {j}) near t = {c.t:.6g}: the full-model refinement did "
-                    "not converge (use the dense path, omase.stability.margins.margins)"
-                )
-            value = DB * c.t if kind == "gain" else -DEG * c.t
-            setattr(lp, key, Margin(float(value), c.omega, float(c.t), c, fam.gains(c.t)))
-    return MarginsResult(float(q_design), out, stable, pencil)
+
+    def refine(c: Crossing, fam: GainFamily) -> Crossing:
+        full = _refined(c, fam, lift(pencil, red, Phi, c.x))
+        if not full.refined:
+            raise ConvergenceError(
+                f"margin of loop ({fam.i}, {fam.j}) ({fam.kind}) near t = {c.t:.6g}: the full-model refinement "
+                "did not converge (use the dense path, omase.stability.margins.margins)"
+            )
+        return full
+
+    return margins(model, q_design, G=G, pencil=pencil, loops=loops, search=red, refine=refine)
 
 
 def _shift(model: ASEModel, sigma: float | None) -> float:
