@@ -1,23 +1,30 @@
-"""The questions a user asks of a case, answered from the core: flutter, margins, sensitivities.
+"""The questions a user asks of a case, answered from the core: flutter, margins, sensitivities, clearance.
 
-Each function returns the JSON object of the CLI contract (CONVENTIONS.md) together with the
-result objects behind it, so scripts, the CLI and the OpenMDAO layer share one path.
+Each function returns the result objects behind the CLI contract (CONVENTIONS.md), so scripts, the CLI,
+the sweeps and the OpenMDAO layer share one path. Every state-space answer comes with its exact check
+(:mod:`omase.verification`) unless the caller asks for none, and then it says so.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
 
 from .case import Case
 from .errors import CaseError
 from .rfa import load_or_fit
 from .stability.flutter import FlutterResult, flutter, matched_flutter
-from .stability.margins import margin_derivatives, margins
+from .stability.margins import MarginsResult, margin_derivatives, margins
 from .stability.sensitivity import flutter_omega_derivatives, flutter_q_derivatives, named
 from .statespace import ASEModel, eigen_derivatives
+from .verification import Verification, tolerance_of, unverified, verify
 
 REQUIREMENTS = {"FM": 0.44, "GM": 6.0, "PM": 60.0}  # paper / BENCHMARKS.md section 6: FM, |GM| [dB], |PM| [deg]
 MARGIN_KEYS = (("gm_pos", "gm_pos_db"), ("gm_neg", "gm_neg_db"), ("pm_pos", "pm_pos_deg"), ("pm_neg", "pm_neg_deg"))
+Q_UNITS = {"SI": "Pa", "in-lb-s": "psi"}
+NOT_VERIFIED = "not verified (--no-verify): the answer rests on the rational approximation alone"
 
 
 def model_of(case: Case, warn: Callable[[str], None] | None = None) -> ASEModel:
@@ -26,13 +33,14 @@ def model_of(case: Case, warn: Callable[[str], None] | None = None) -> ASEModel:
 
 
 def require(case: Case, value: float | None, field: str, flag: str) -> float:
-    """A positive analysis setting from the command line or the case, else a CaseError."""
-    if value is None:
-        value = getattr(case, field)
+    """A positive analysis setting from the command line (``flag``) or the case, else a CaseError naming it."""
+    if value is not None:
+        if not (value > 0 and np.isfinite(value)):
+            raise CaseError(flag, "", f"must be positive and finite, got {value}")
+        return float(value)
+    value = getattr(case, field)
     if value is None:
         raise CaseError(case.file, f"analysis.{field}", f"missing (give it in the case or with {flag})")
-    if not value > 0 or value != value or value == float("inf"):
-        raise CaseError(case.file, f"analysis.{field}", f"must be positive and finite, got {value}")
     return float(value)
 
 
@@ -41,8 +49,46 @@ def flutter_of(
 ) -> FlutterResult:
     """Flutter at the case's V, or the matched point at ``density``."""
     if density is not None:
-        return matched_flutter(model, density, q_max)
+        return matched_flutter(model, density, q_max, progress=progress)
     return flutter(model, q_max, progress=progress)
+
+
+def checked(
+    case: Case | None,
+    model: ASEModel,
+    flutter_result: FlutterResult | None = None,
+    margins_result: MarginsResult | None = None,
+    do_verify: bool = True,
+) -> Verification:
+    """The exact check of the answers (or a verification that says it was not requested)."""
+    tol = tolerance_of(case)
+    if not do_verify:
+        return unverified(NOT_VERIFIED, tol)
+    unit = Q_UNITS.get(case.units, "") if case is not None else ""
+    return verify(model, flutter_result, margins_result, tol, q_unit=unit)
+
+
+def advice(case: Case | None) -> str:
+    """What to do about a failed check, in the user's terms."""
+    if case is None or case.path is None:
+        return "refit the approximation (omase.rfa.fit_case with the automatic fit)"
+    from .rfa import is_auto
+
+    cmd = f"omase fit {case.path}"
+    if not is_auto(case):
+        return f"let omase choose the fit (aerodynamics.rfa.auto: true) and run `{cmd}`"
+    return f"run `{cmd}` (the automatic fit is verified at the case's conditions)"
+
+
+def unstable_at_start_json(res: FlutterResult) -> list[dict]:
+    """Roots unstable already at the smallest q analysed (upper half-plane), for the JSON contract, with
+    their reduced frequency there (beyond the tabulated range the fit extrapolates)."""
+    from .verification import start_roots
+
+    return [
+        {"re": float(lam.real), "im": float(lam.imag), "rigid_body": bool(rigid), "k": float(k)}
+        for lam, rigid, k in start_roots(res, np.inf)
+    ]
 
 
 def sensitivities(model: ASEModel, q_max: float, q_design: float | None) -> dict:
@@ -51,6 +97,13 @@ def sensitivities(model: ASEModel, q_max: float, q_design: float | None) -> dict
     One eigen-triplet per critical point (the flutter point, and each margin's critical root)
     gives the derivatives with respect to every variable at once.
     """
+    return sensitivity_results(model, q_max, q_design)[0]
+
+
+def sensitivity_results(
+    model: ASEModel, q_max: float, q_design: float | None
+) -> tuple[dict, FlutterResult, MarginsResult | None]:
+    """:func:`sensitivities` with the flutter and margins results it came from (for their verification)."""
     fr = flutter(model, q_max)
     out: dict = {"q_f": fr.q_f, "omega_f": fr.omega_f, "d": {}}
     if fr.critical is not None and fr.q_f:
@@ -58,6 +111,7 @@ def sensitivities(model: ASEModel, q_max: float, q_design: float | None) -> dict
         d = eigen_derivatives(fr.pencil, fr.q_f, fr.G, c.lam, c.x, c.y)
         out["d"]["q_f"] = named(flutter_q_derivatives(d), model)
         out["d"]["omega_f"] = named(flutter_omega_derivatives(d), model)
+    mr = None
     if q_design is not None and model.G.size:
         mr = margins(model, q_design, pencil=fr.pencil)
         out["q_design"] = q_design
@@ -66,4 +120,93 @@ def sensitivities(model: ASEModel, q_max: float, q_design: float | None) -> dict
                 dm = margin_derivatives(mr, lp, key)
                 if dm is not None:
                     out["d"][f"{name}[{lp.i},{lp.j}]"] = named(dm, model)
-    return out
+    return out, fr, mr
+
+
+@dataclass
+class Clearance:
+    """A clearance verdict at q_d: the instability margin, the loops' margins against the requirements, and
+    the exact check. ``cleared`` only when every requirement is shown met by a verified answer;
+    ``reasons`` says why not, one line each."""
+
+    q_design: float | None
+    q_max: float
+    flutter: FlutterResult
+    margins: MarginsResult | None
+    verification: Verification
+    requirements: dict
+    fm: float | None = None
+    fm_lower_bound: bool = False
+    reasons: list[str] = field(default_factory=list)
+    cleared: bool = False
+    has_verdict: bool = False
+
+
+def clearance(
+    case: Case,
+    model: ASEModel,
+    q_max: float,
+    q_design: float | None,
+    do_verify: bool = True,
+    requirements: dict | None = None,
+    G: np.ndarray | None = None,
+    n_q: int = 121,
+    progress: Callable[[int, int], None] | None = None,
+) -> Clearance:
+    """Flutter to q_max, the flutter margin ``FM = (q_f - q_d)/q_d`` (Eq. 10) and the margins at q_d against
+    the requirements (default: the paper's FM >= 0.44, |GM| >= 6 dB, |PM| >= 60 deg), with the exact check.
+
+    Never cleared: a model with roots unstable at the smallest q analysed; a q range too short to show the
+    flutter-margin requirement (``q_max < (1 + FM_req) q_d`` with no flutter found); a divergence below
+    ``(1 + FM_req) q_d``; a nominal loop unstable at q_d; an answer the exact solution contradicts.
+    """
+    req = dict(REQUIREMENTS if requirements is None else requirements)
+    unit = Q_UNITS.get(case.units, "")
+    Gc = model.G if G is None else np.asarray(G, float)
+    fr = flutter(model, q_max, G=Gc, n_q=n_q, progress=progress)
+    mr = margins(model, q_design, G=Gc) if (q_design is not None and Gc.size and Gc.any()) else None
+    v = checked(case, model, fr, mr, do_verify)
+    c = Clearance(q_design, q_max, fr, mr, v, req)
+    if q_design is None:
+        return c
+    c.has_verdict = True
+    need = (1.0 + req["FM"]) * q_design
+    if fr.unstable_roots_at_start:
+        lam = fr.unstable_roots_at_start[0][0]
+        c.reasons.append(
+            f"{len(fr.unstable_roots_at_start)} root(s) unstable already at the smallest q analysed "
+            f"(e.g. {lam.real:.4g}{lam.imag:+.4g}i 1/s): the model is never cleared"
+        )
+    if fr.q_f is not None:
+        c.fm = (fr.q_f - q_design) / q_design
+        if c.fm < req["FM"]:
+            c.reasons.append(f"flutter margin FM = {c.fm:.3f} < {req['FM']} (q_f = {fr.q_f:.6g} {unit})")
+    else:
+        c.fm, c.fm_lower_bound = (q_max - q_design) / q_design, True
+        if q_max < need:
+            c.reasons.append(
+                f"no flutter below q_max = {q_max:g} {unit}, but q_max < (1 + {req['FM']}) q_d = {need:g} {unit}: "
+                "the range cannot show the flutter-margin requirement (raise --q-max)"
+            )
+    if fr.divergence_q is not None and fr.divergence_q < need:
+        c.reasons.append(f"divergence at q = {fr.divergence_q:.6g} {unit} < (1 + {req['FM']}) q_d = {need:g} {unit}")
+    if mr is not None:
+        if not mr.stable:
+            c.reasons.append(f"the nominal closed loop is unstable at q_d = {q_design:g} {unit}: no margins")
+        for lp in mr.loops:
+            for key, name in MARGIN_KEYS:
+                m = getattr(lp, key)
+                lim = req["GM"] if key.startswith("gm") else req["PM"]
+                if m.value is not None and abs(m.value) < lim:
+                    u = "dB" if key.startswith("gm") else "deg"
+                    c.reasons.append(
+                        f"{name.split('_')[0].upper()}{'+' if 'pos' in key else '-'} of {lp.actuator} <- {lp.sensor} "
+                        f"= {m.value:.2f} {u} (required |{name[:2].upper()}| >= {lim:g} {u})"
+                    )
+    if not v.ok:
+        c.reasons.append(
+            "the state-space answer is not verified against the exact solution"
+            + (f" ({v.reason})" if v.reason else f" ({len(v.problems)} disagreement(s), see the warnings)")
+        )
+    c.cleared = not c.reasons
+    return c

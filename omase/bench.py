@@ -64,7 +64,7 @@ def augmented_model(base: ASEModel, n_states: int, n_lags: int = 8, seed: int = 
     R = np.r_[r.R, r.R.min() * (1.3 + 0.3 * np.arange(nL - r.R.size))]
     rfa = RFA(r.method, np.unique(-R), grow(r.A0), grow(r.A1), grow(r.A2), D, E, R, n)
     sensors = [replace(s, modal=np.r_[s.modal, np.zeros(ne)]) for s in base.sensors]
-    return replace(base, Ms=Ms, Ks=Ks, Bs=Bs, Mc=Mc, rfa=rfa, sensors=sensors, modes=None, design=None)
+    return replace(base, Ms=Ms, Ks=Ks, Bs=Bs, Mc=Mc, rfa=rfa, sensors=sensors, modes=None, design=None, gaf=None)
 
 
 def _median_time(fn: Callable[[], object], repeat: int) -> float:

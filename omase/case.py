@@ -9,7 +9,6 @@ from __future__ import annotations
 import copy
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,8 +17,10 @@ import numpy as np
 import yaml
 
 from .errors import CaseError
+from .outputs import save_npz_atomic, write_atomic, write_atomic_text  # noqa: F401 (re-exported)
 
 FORMAT = "omase-case/1"
+MAX_LAGS_LIMIT = 30
 UNITS = ("SI", "in-lb-s")
 RFA_METHODS = ("minimum-state", "roger")
 SENSOR_KINDS = ("rate", "acceleration")
@@ -30,12 +31,27 @@ _KEYS: dict[str, tuple[str, ...]] = {
     "reference": ("semichord", "velocity"),
     "structure": ("npz", "modes", "design"),
     "aerodynamics": ("npz", "rfa"),
-    "aerodynamics.rfa": ("method", "lags", "n_lags", "weights", "exact_k", "max_iter", "tol", "fit", "k_max"),
+    "aerodynamics.rfa": (
+        "method",
+        "auto",
+        "max_lags",
+        "lags",
+        "n_lags",
+        "weights",
+        "exact_k",
+        "max_iter",
+        "tol",
+        "fit",
+        "k_max",
+    ),
     "control": ("surfaces", "actuators", "sensors", "gains"),
     "control.actuators[]": ("surface", "a", "omega", "zeta"),
     "control.sensors[]": ("name", "kind", "modal", "location", "modal_d"),
-    "analysis": ("q_design", "q_max", "density"),
+    "analysis": ("q_design", "q_max", "density", "tolerance"),
+    "analysis.tolerance": ("q_f", "omega_f", "gm_db", "pm_deg"),
 }
+# Fit settings the automatic fit chooses itself; a case that gives one fixes its fit (auto: false).
+MANUAL_RFA_KEYS = ("lags", "n_lags", "exact_k", "k_max")
 _REQUIRED: dict[str, tuple[str, ...]] = {
     "": ("format", "reference", "structure", "aerodynamics"),
     "reference": ("semichord", "velocity"),
@@ -98,10 +114,12 @@ class Case:
     q_design: float | None = None
     q_max: float | None = None
     density: float | None = None
+    tolerance: dict[str, float] | None = None  # analysis.tolerance: verification tolerances (CONVENTIONS.md)
     path: Path | None = None
     has_Bs: bool = False
     design: dict[str, np.ndarray] | None = None  # structural design variables (Eq. 25-26), see load_case
     design_file: str | None = None
+    input_files: list[str] = field(default_factory=list)  # the NPZ files the YAML names (relative to it)
 
     @property
     def n(self) -> int:
@@ -276,6 +294,12 @@ def load_case(path: str | os.PathLike) -> Case:
     rfa = ae.get("rfa", {}) or {}
     rfa = _check_keys(file, "aerodynamics.rfa", rfa, "aerodynamics.rfa")
     _validate_rfa(file, rfa)
+    if "fit" in rfa:
+        reads = {path.name, Path(st["npz"]).name, Path(ae["npz"]).name} | (
+            {Path(st["design"]).name} if "design" in st else set()
+        )
+        if rfa["fit"] in reads:
+            raise CaseError(file, "aerodynamics.rfa.fit", f"{rfa['fit']!r} is a file the case reads; name another")
     if k[0] != 0.0:
         raise CaseError(afile, "k", "the rational function fit needs k = 0 (steady) as the first reduced frequency")
 
@@ -386,6 +410,10 @@ def load_case(path: str | os.PathLike) -> Case:
     q_design = _real(file, "analysis.q_design", an["q_design"], positive=True) if "q_design" in an else None
     q_max = _real(file, "analysis.q_max", an["q_max"], positive=True) if "q_max" in an else None
     density = _real(file, "analysis.density", an["density"], positive=True) if "density" in an else None
+    tolerance = None
+    if "tolerance" in an:
+        tol = _check_keys(file, "analysis.tolerance", an["tolerance"], "analysis.tolerance")
+        tolerance = {k: _real(file, f"analysis.tolerance.{k}", v, positive=True) for k, v in tol.items()}
 
     return Case(
         name=name,
@@ -409,10 +437,12 @@ def load_case(path: str | os.PathLike) -> Case:
         q_design=q_design,
         q_max=q_max,
         density=density,
+        tolerance=tolerance,
         path=path,
         has_Bs=has_Bs,
         design=design,
         design_file=design_file,
+        input_files=sorted({st["npz"], ae["npz"]} | ({design_file} if design_file else set())),
     )
 
 
@@ -470,6 +500,24 @@ def _validate_rfa(file: str, rfa: dict) -> None:
         v = rfa.get(key, 1)
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise CaseError(file, f"aerodynamics.rfa.{key}", f"expected a positive integer, got {v!r}")
+    if rfa.get("n_lags", 1) > MAX_LAGS_LIMIT or len(rfa.get("lags", [])) > MAX_LAGS_LIMIT:
+        raise CaseError(file, "aerodynamics.rfa.n_lags", f"at most {MAX_LAGS_LIMIT} lag roots")
+    if rfa.get("max_iter", 1) > 10000:
+        raise CaseError(file, "aerodynamics.rfa.max_iter", f"at most 10000 iterations, got {rfa['max_iter']}")
+    if "auto" in rfa and not isinstance(rfa["auto"], bool):
+        raise CaseError(file, "aerodynamics.rfa.auto", f"expected true or false, got {rfa['auto']!r}")
+    if rfa.get("auto") is True:
+        fixed = [k for k in MANUAL_RFA_KEYS if k in rfa]
+        if fixed:
+            raise CaseError(
+                file,
+                f"aerodynamics.rfa.{fixed[0]}",
+                "fixes the fit, but auto: true lets omase choose it (set auto: false)",
+            )
+    if "max_lags" in rfa:
+        v = rfa["max_lags"]
+        if isinstance(v, bool) or not isinstance(v, int) or not 2 <= v <= MAX_LAGS_LIMIT:
+            raise CaseError(file, "aerodynamics.rfa.max_lags", f"expected an integer in 2..{MAX_LAGS_LIMIT}, got {v!r}")
     if "weights" in rfa and rfa["weights"] not in ("normalised", "uniform", "user"):
         raise CaseError(
             file, "aerodynamics.rfa.weights", f"expected normalised, uniform or user, got {rfa['weights']!r}"
@@ -482,35 +530,13 @@ def _validate_rfa(file: str, rfa: dict) -> None:
         _real(file, "aerodynamics.rfa.tol", rfa["tol"], positive=True)
     if "k_max" in rfa:
         _real(file, "aerodynamics.rfa.k_max", rfa["k_max"], positive=True)
-    if "fit" in rfa and (not isinstance(rfa["fit"], str) or not rfa["fit"]):
-        raise CaseError(file, "aerodynamics.rfa.fit", f"expected a file name, got {rfa['fit']!r}")
-
-
-def _write_atomic(path: Path, write) -> None:
-    """Write through a temporary file in the same folder and rename, so no file is half written."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs get the usual permissions
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def write_atomic_text(path: str | os.PathLike, text: str) -> None:
-    """Write a text file atomically."""
-    _write_atomic(Path(path), lambda fh: fh.write(text.encode()))
-
-
-def save_npz_atomic(path: str | os.PathLike, **arrays: np.ndarray) -> None:
-    """Write an NPZ file atomically."""
-    _write_atomic(Path(path), lambda fh: np.savez(fh, **arrays))
+    if "fit" in rfa:
+        name = rfa["fit"]
+        # The stored fit is an output: a plain file name beside the case, never a path elsewhere.
+        if not isinstance(name, str) or not name or Path(name).name != name or not name.endswith(".npz"):
+            raise CaseError(
+                file, "aerodynamics.rfa.fit", f"expected a file name ending in .npz beside the case, got {name!r}"
+            )
 
 
 def case_to_dict(case: Case, npz_name: str) -> dict[str, Any]:
@@ -542,6 +568,8 @@ def case_to_dict(case: Case, npz_name: str) -> dict[str, Any]:
         val = getattr(case, key)
         if val is not None:
             an[key] = float(val)
+    if case.tolerance:
+        an["tolerance"] = {k: float(v) for k, v in case.tolerance.items()}
     if an:
         out["analysis"] = an
     return out

@@ -11,12 +11,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .case import _write_atomic  # noqa: E402
+from .outputs import write_atomic  # noqa: E402
 
 
 def _save(fig, path: str | os.PathLike) -> Path:
     path = Path(path)
-    _write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=130, bbox_inches="tight"))
+    write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=130, bbox_inches="tight"))
     plt.close(fig)
     return path
 
@@ -76,46 +76,64 @@ def root_locus(
 
 
 def damping_frequency(
-    result, path: str | os.PathLike, title: str = "", q_unit: str = "Pa", v_unit: str = "m/s"
+    result,
+    path: str | os.PathLike,
+    title: str = "",
+    q_unit: str = "Pa",
+    v_unit: str = "m/s",
+    rho_unit: str = "kg/m^3",
 ) -> Path:
-    """Damping ratio and frequency of every oscillatory root versus q, or versus V for a matched-point
-    sweep at a density (the V-g / V-f plot)."""
+    """Damping ``g = 2 Re(lambda)/|Im(lambda)|`` (positive: unstable, as on a p-k V-g plot) and frequency of every
+    oscillatory root versus q, or versus V for a matched-point sweep at a density (the V-g / V-f plot)."""
     sw = result.sweep
     lam = sw.lam
     branches = _oscillatory_branches(lam)
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.5, 7), sharex=True)
     matched = result.density is not None  # a matched-point sweep runs over V, not q
     x_flutter = result.V_f if matched else result.q_f
+    gs = []
     for r in branches:
         l = lam[:, r]
-        zeta = -l.real / np.abs(l)
-        a1.plot(sw.t, zeta, lw=1.2, label=f"{abs(l[0].imag):.4g} rad/s at start")
+        g = 2.0 * l.real / np.maximum(np.abs(l.imag), 1e-12 * np.abs(l))
+        gs.append(g)
+        a1.plot(sw.t, g, lw=1.2, label=f"{abs(l[0].imag):.4g} rad/s at start")
         a2.plot(sw.t, np.abs(l.imag), lw=1.2)
     a1.axhline(0.0, color="k", lw=0.8)
     if x_flutter is not None:
         for a in (a1, a2):
             a.axvline(x_flutter, color="crimson", ls="--", lw=1)
-    a1.set_ylabel("damping ratio -Re/|lambda|")
-    lo = np.nanpercentile(-lam[:, branches].real / np.abs(lam[:, branches]), 1) if branches.size else -0.1
-    a1.set_ylim(max(lo, -0.5), None)
+    a1.set_ylabel("damping g = 2 Re/|Im| (> 0 unstable)")
+    if gs:
+        hi = np.nanpercentile(np.array(gs), 99)
+        a1.set_ylim(max(np.nanmin(np.array(gs)), -1.0), max(hi, 0.05) * 1.1 + 0.02)
     a2.set_ylabel("frequency [rad/s]")
-    a2.set_xlabel(f"V [{v_unit}] at density {result.density:g}" if matched else f"q [{q_unit}]")
+    a2.set_xlabel(f"V [{v_unit}] at density {result.density:g} {rho_unit}" if matched else f"q [{q_unit}]")
     a1.legend(fontsize=7, ncol=3)
-    a1.set_title(title or "Damping and frequency versus q")
+    a1.set_title(title or "Damping and frequency versus q", wrap=True)
     for a in (a1, a2):
         a.grid(alpha=0.3)
+    fig.tight_layout()
     return _save(fig, path)
 
 
 def rfa_fit(
-    k: np.ndarray, Q: np.ndarray, rfa, path: str | os.PathLike, names: list[str] | None = None, max_terms: int = 4
+    k: np.ndarray,
+    Q: np.ndarray,
+    rfa,
+    path: str | os.PathLike,
+    names: list[str] | None = None,
+    max_terms: int = 4,
+    critical_k: list[float] | None = None,
 ) -> Path:
-    """Tabulated (markers) versus fitted (lines) real and imaginary parts of each term."""
+    """Tabulated (markers) versus fitted (lines) real and imaginary parts of each term, on a k axis that is
+    linear near 0 and logarithmic above the first tabulated k (so the low-k fit shows); dotted lines mark the
+    critical reduced frequencies of the automatic fit."""
     n, m = Q.shape[1], Q.shape[2]
     rows, cols = min(n, max_terms), min(m, max_terms)
-    kk = np.linspace(0.0, k[-1], 300)
+    k1 = k[1] if k.size > 1 and k[1] > 0 else 1e-3
+    kk = np.unique(np.r_[np.linspace(0.0, k1, 20), np.geomspace(k1, k[-1], 300)])
     Qf = rfa.evaluate(kk)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.3 * cols, 2.7 * rows), squeeze=False)
     names = names or [str(i) for i in range(m)]
     for i in range(rows):
         for j in range(cols):
@@ -124,14 +142,18 @@ def rfa_fit(
             ax.plot(k, Q[:, i, j].imag, "s", ms=3, color="C1")
             ax.plot(kk, Qf[:, i, j].real, "-", lw=1, color="C0", label="Re")
             ax.plot(kk, Qf[:, i, j].imag, "-", lw=1, color="C1", label="Im")
+            for kc in critical_k or []:
+                ax.axvline(kc, color="crimson", ls=":", lw=0.8)
+            ax.set_xscale("symlog", linthresh=k1, linscale=0.5)
             ax.set_title(f"Q[{names[i] if i < len(names) else i}, {names[j]}]  err {rfa.error[i, j]:.2%}", fontsize=8)
             ax.tick_params(labelsize=7)
             ax.grid(alpha=0.3)
             if i == rows - 1:
-                ax.set_xlabel("k", fontsize=8)
+                ax.set_xlabel("k (linear below the first tabulated k, log above)", fontsize=7)
     axes[0, 0].legend(fontsize=7)
     fig.suptitle(
-        f"{rfa.method} fit, {rfa.lags.size} lags ({rfa.n_states} aerodynamic states): markers tabulated, lines fitted",
+        f"{rfa.method} fit, {rfa.lags.size} lags ({rfa.n_states} aerodynamic states): markers tabulated, lines fitted"
+        + ("; dotted: critical k" if critical_k else ""),
         fontsize=9,
     )
     fig.tight_layout()

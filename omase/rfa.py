@@ -18,6 +18,7 @@ at k = 0; equality constraints make it exact at chosen ``exact_k`` as well.
 from __future__ import annotations
 
 import hashlib
+import json
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -58,6 +59,9 @@ class RFA:
     iterations: int = 0
     source_hash: str = ""
     exact_k: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    provenance: str = ""  # JSON: how the fit was made and verified (the automatic fit's report)
+    settings: str = ""  # JSON: the settings it was made with (fit_settings)
+    fit_hash: str = ""  # hash of the arrays, data hash and settings (fit_hash)
 
     @property
     def n_states(self) -> int:
@@ -93,6 +97,9 @@ class RFA:
             "iterations": np.array(self.iterations),
             "source_hash": np.array(self.source_hash),
             "exact_k": self.exact_k,
+            "provenance": np.array(self.provenance),
+            "settings": np.array(self.settings),
+            "fit_hash": np.array(self.fit_hash),
         }
 
 
@@ -113,6 +120,9 @@ def rfa_from_arrays(data: dict[str, np.ndarray]) -> RFA:
         iterations=int(data["iterations"]),
         source_hash=str(data["source_hash"]),
         exact_k=np.asarray(data["exact_k"], float),
+        provenance=str(data["provenance"]) if "provenance" in data else "",
+        settings=str(data["settings"]) if "settings" in data else "",
+        fit_hash=str(data["fit_hash"]) if "fit_hash" in data else "",
     )
 
 
@@ -145,10 +155,23 @@ def source_hash(k: np.ndarray, Q: np.ndarray, n: int, settings: dict, weights: n
     return h.hexdigest()
 
 
-def _lstsq_eq(A: np.ndarray, b: np.ndarray, C: np.ndarray | None, d: np.ndarray | None) -> np.ndarray:
-    """Minimise ``|A u - b|`` subject to ``C u = d`` (null-space method)."""
+def _lstsq_eq(A: np.ndarray, b: np.ndarray, C: np.ndarray | None, d: np.ndarray | None, soft: int = 0) -> np.ndarray:
+    """Minimise ``|A u - b|`` subject to ``C u = d`` (null-space method).
+
+    The first ``soft`` rows of C are exact points that leave no freedom when taken as equalities
+    (as many rows as unknowns or more): they are then weighted least-squares rows instead, so the
+    remaining constraints (k = 0 slopes) stay exact and the data still count."""
     if C is None or C.shape[0] == 0:
         return sla.lstsq(A, b, lapack_driver="gelsy")[0]
+    if soft and np.linalg.matrix_rank(C) >= A.shape[1]:
+        scale = (
+            30.0 * max(np.linalg.norm(A, axis=1).max(), 1e-300) / max(np.linalg.norm(C[:soft], axis=1).max(), 1e-300)
+        )
+        A = np.vstack([A, scale * C[:soft]])
+        b = np.concatenate([b, scale * d[:soft]])
+        C, d = C[soft:], d[soft:]
+        if C.shape[0] == 0:
+            return sla.lstsq(A, b, lapack_driver="gelsy")[0]
     up = sla.lstsq(C, d, lapack_driver="gelsy")[0]
     N = sla.null_space(C)
     if N.shape[1] == 0:
@@ -162,6 +185,14 @@ def _ri(M: np.ndarray) -> np.ndarray:
     return np.concatenate([M.real, M.imag], axis=0)
 
 
+def tabulated_slope(k: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """``dQ/ds_bar`` at k = 0 from the table: ``Im Q`` is odd in k, so the slope is ``Im Q(k1) / k1``
+    corrected by the next point (``Im Q = a k + c k^3``: exact for the first two odd terms)."""
+    k1, k2 = k[1], k[2]
+    i1, i2 = Q[1].imag / k1, Q[2].imag / k2
+    return (i1 * k2**2 - i2 * k1**2) / (k2**2 - k1**2)
+
+
 def fit_roger(
     k: np.ndarray,
     Q: np.ndarray,
@@ -170,11 +201,14 @@ def fit_roger(
     weights: np.ndarray | None = None,
     exact_k: np.ndarray | None = None,
     Q_exact: np.ndarray | None = None,
+    slope: np.ndarray | None = None,
+    slope_columns: np.ndarray | None = None,
 ) -> RFA:
     """Roger's approximation ``A0 + A1 s + A2 s^2 + sum_l A_{l+2} s / (s + gamma_l)`` (Eq. 2 form).
 
     Each term is fitted independently by weighted least squares, exact at k = 0 (and at
-    ``exact_k``, with the complex values ``Q_exact`` there).
+    ``exact_k``, with the complex values ``Q_exact`` there); with ``slope`` (n, m) and a column mask
+    ``slope_columns``, those columns also match the slope ``dQ/ds_bar`` at k = 0 exactly.
     """
     k = np.asarray(k, float)
     lags = np.asarray(lags, float)
@@ -186,6 +220,7 @@ def fit_roger(
     ex = np.zeros(0) if exact_k is None else np.asarray(exact_k, float)
     sc = 1j * ex
     cbasis = np.column_stack([sc, sc * sc] + [sc / (sc + g) for g in lags]) if ex.size else None
+    sbasis = np.r_[1.0, 0.0, 1.0 / lags][None, :]
     L = lags.size
     coef = np.zeros((2 + L, nr, m))
     for i in range(nr):
@@ -193,11 +228,14 @@ def fit_roger(
             w = W[:, i, j]
             A = _ri(w[:, None] * basis)
             b = _ri(w * (Q[:, i, j] - A0[i, j]))
-            C = d = None
+            C = np.zeros((0, 2 + L))
+            d = np.zeros(0)
             if cbasis is not None:
-                C = _ri(cbasis)
-                d = _ri(Q_exact[:, i, j] - A0[i, j])
-            coef[:, i, j] = _lstsq_eq(A, b, C, d)
+                C, d = _ri(cbasis), _ri(Q_exact[:, i, j] - A0[i, j])
+            soft = C.shape[0]
+            if slope is not None and slope_columns is not None and slope_columns[j]:
+                C, d = np.vstack([C, sbasis]), np.r_[d, slope[i, j]]
+            coef[:, i, j] = _lstsq_eq(A, b, C, d, soft=soft)
     D = np.tile(np.eye(nr), (1, L))
     E = coef[2:].reshape(L * nr, m)
     R = -np.repeat(lags, nr)
@@ -223,6 +261,8 @@ def fit_minimum_state(
     max_iter: int = 200,
     tol: float = 1e-9,
     D0: np.ndarray | None = None,
+    slope: np.ndarray | None = None,
+    slope_columns: np.ndarray | None = None,
 ) -> RFA:
     """Karpel's minimum-state approximation (Eq. 2) by alternating weighted least squares.
 
@@ -236,10 +276,13 @@ def fit_minimum_state(
     max_iter, tol : stop after ``max_iter`` iterations or when an iteration lowers the weighted
         error by less than ``tol`` relative.
     D0 : starting D (n, nL); by default the dominant singular vectors of Roger's lag matrices.
+    slope, slope_columns : ``dQ/ds_bar`` at k = 0 (n, n + nc) and the columns that must match it
+        exactly (Karpel's constrained fit: the aerodynamic damping of rigid-body modes,
+        ``A1 + D (-R)^-1 E = dQ/ds_bar(0)``).
 
     Returns
     -------
-    RFA with ``history`` the weighted error after every iteration (non-increasing).
+    RFA with ``history`` the weighted error after every iteration, and the fit of the lowest error.
     """
     k = np.asarray(k, float)
     lags = np.asarray(lags, float)
@@ -254,9 +297,13 @@ def fit_minimum_state(
     sc = 1j * ex
     lagc = sc[:, None] / (sc[:, None] + lags[None, :])
     dQc = (Q_exact - A0[None]) if ex.size else None
+    smask = np.zeros((nr, m), bool)
+    if slope is not None and slope_columns is not None:
+        smask[:, np.asarray(slope_columns, bool)] = True
+    slope_t = np.zeros((nr, m)) if slope is None else np.asarray(slope, float)
 
     if D0 is None:
-        roger = fit_roger(k, Q, n, lags, W, ex if ex.size else None, Q_exact)
+        roger = fit_roger(k, Q, n, lags, W, ex if ex.size else None, Q_exact, slope, slope_columns)
         D = np.zeros((nr, L))
         for r in range(L):
             Lr = roger.E[r * nr : (r + 1) * nr]
@@ -265,17 +312,18 @@ def fit_minimum_state(
     else:
         D = np.array(D0, float)
 
-    def right_factor(Lf, lag, lagc_, dQ_, dQc_, W_):
+    def right_factor(Lf, lag, lagc_, dQ_, dQc_, W_, sl_, sm_):
         """With the left factor ``Lf`` (r, L) fixed, solve each column j of the data for
         ``A1[:, j], A2[:, j]`` and the right factor's column (the E-step; on transposed data,
-        where D and E swap roles, it is the D-step)."""
+        where D and E swap roles, it is the D-step). ``sm_[a, j]``: entry (a, j) matches the slope
+        ``sl_[a, j]`` at k = 0."""
         r, c = dQ_.shape[1], dQ_.shape[2]
         A1 = np.zeros((r, c))
         A2 = np.zeros((r, c))
         Rf = np.zeros((L, c))
+        eye = np.eye(r)
 
         def basis(ss, lg):
-            eye = np.eye(r)
             return np.concatenate(
                 [
                     np.einsum("l,ia->lia", ss, eye),
@@ -287,25 +335,37 @@ def fit_minimum_state(
 
         base = basis(s, lag)
         cbase = basis(sc, lagc_) if ex.size else None
+        sbase = np.hstack([eye, np.zeros((r, r)), Lf / lags[None, :]])  # d/ds at s = 0
         for j in range(c):
             w = W_[:, :, j].reshape(-1)
             A = _ri(w[:, None] * base)
             b = _ri(w * dQ_[:, :, j].reshape(-1))
-            C = d = None
+            C = np.zeros((0, 2 * r + L))
+            d = np.zeros(0)
             if cbase is not None:
-                C = _ri(cbase)
-                d = _ri(dQc_[:, :, j].reshape(-1))
-            u = _lstsq_eq(A, b, C, d)
+                C, d = _ri(cbase), _ri(dQc_[:, :, j].reshape(-1))
+            soft = C.shape[0]
+            rows = np.flatnonzero(sm_[:, j])
+            if rows.size:
+                C, d = np.vstack([C, sbase[rows]]), np.r_[d, sl_[rows, j]]
+            u = _lstsq_eq(A, b, C, d, soft=soft)
             A1[:, j], A2[:, j], Rf[:, j] = u[:r], u[r : 2 * r], u[2 * r :]
         return A1, A2, Rf
 
     def e_step(D):
-        return right_factor(D, lagf, lagc, dQ, dQc, W)
+        return right_factor(D, lagf, lagc, dQ, dQc, W, slope_t, smask)
 
     def d_step(E):
         T = (0, 2, 1)
         A1t, A2t, Dt = right_factor(
-            E.T, lagf, lagc, dQ.transpose(T), None if dQc is None else dQc.transpose(T), W.transpose(T)
+            E.T,
+            lagf,
+            lagc,
+            dQ.transpose(T),
+            None if dQc is None else dQc.transpose(T),
+            W.transpose(T),
+            slope_t.T,
+            smask.T,
         )
         return A1t.T, A2t.T, Dt.T
 
@@ -315,6 +375,7 @@ def fit_minimum_state(
     history = []
     A1, A2, E = e_step(D)
     history.append(weighted_error(Q, current(A1, A2, D, E).evaluate(k), W))
+    best = (history[-1], (A1, A2, D, E))
     for _ in range(max_iter):
         A1, A2, D = d_step(E)
         # Balance D and E (the product is unchanged) so neither drifts to huge or tiny values.
@@ -322,32 +383,51 @@ def fit_minimum_state(
         D = D / scale
         A1, A2, E = e_step(D)
         history.append(weighted_error(Q, current(A1, A2, D, E).evaluate(k), W))
+        if history[-1] < best[0]:
+            best = (history[-1], (A1, A2, D, E))
         prev, now = history[-2], history[-1]
-        if prev - now <= tol * max(prev, 1e-300):
+        if abs(prev - now) <= tol * max(prev, 1e-300):
             break
-    rfa = current(A1, A2, D, E)
+    rfa = current(*best[1])
     rfa.iterations = len(history) - 1
     rfa.history = np.array(history)
     rfa.error = term_errors(Q, rfa.evaluate(k))
     return rfa
 
 
-def fit_settings(case) -> dict:
-    """The RFA settings of a case with defaults filled in (what the stored fit's hash covers)."""
-    spec = case.rfa
+def is_auto(case) -> bool:
+    """Whether the case's fit is the automatic one (``aerodynamics.rfa.auto``, default: unless the case fixes
+    lags, n_lags, exact_k or k_max, as a case written before the automatic fit does)."""
+    from .case import MANUAL_RFA_KEYS
+
+    spec = case.rfa or {}
+    return bool(spec.get("auto", not any(k in spec for k in MANUAL_RFA_KEYS)))
+
+
+def fit_settings(case, auto: bool | None = None) -> dict:
+    """The RFA settings of a case with defaults filled in (what the stored fit records and checks)."""
+    spec = case.rfa or {}
+    auto = is_auto(case) if auto is None else auto
+    common = {
+        "method": spec.get("method", "minimum-state"),
+        "weights": spec.get("weights", "normalised"),
+        "max_iter": int(spec.get("max_iter", 200)),
+        "tol": float(spec.get("tol", 1e-9)),
+    }
+    if auto:
+        from .autofit import MAX_LAGS
+
+        return {"auto": True, **common, "max_lags": int(spec.get("max_lags", MAX_LAGS))}
     lags = spec.get("lags")
     if lags is None:
         k_top = min(float(spec.get("k_max", case.k[-1])), float(case.k[-1]))
         lags = default_lags(int(spec.get("n_lags", DEFAULT_N_LAGS)), min(1.0, k_top)).tolist()
-    k_max = float(spec.get("k_max", case.k[-1]))
     return {
-        "k_max": k_max,
-        "method": spec.get("method", "minimum-state"),
+        "auto": False,
+        **common,
+        "k_max": float(spec.get("k_max", case.k[-1])),
         "lags": [float(g) for g in lags],
-        "weights": spec.get("weights", "normalised"),
         "exact_k": [float(x) for x in spec.get("exact_k", [])],
-        "max_iter": int(spec.get("max_iter", 200)),
-        "tol": float(spec.get("tol", 1e-9)),
     }
 
 
@@ -359,11 +439,26 @@ def _case_weights(case, st: dict, Q: np.ndarray) -> np.ndarray:
     return normalised_weights(Q)
 
 
-def fit_case(case) -> RFA:
-    """Fit the case's tabulated ``[Qs Qc]`` with the method, lags and weights it asks for."""
+def data_hash(case) -> str:
+    """Hash of the tables a fit approximates (k, [Qs Qc], n, user weights)."""
+    Q = np.concatenate([case.Qs, case.Qc], axis=2)
+    return source_hash(case.k, Q, case.n, {}, case.weights)
+
+
+def fit_hash(rfa: RFA) -> str:
+    """Hash of the fit itself (its arrays, data hash and settings): a stored fit edited by hand is refused."""
+    h = hashlib.sha256()
+    for name in ("lags", "A0", "A1", "A2", "D", "E", "R"):
+        arr = np.ascontiguousarray(getattr(rfa, name), float)
+        h.update(name.encode() + str(arr.shape).encode() + arr.tobytes())
+    h.update(rfa.method.encode() + str(rfa.n).encode() + rfa.source_hash.encode() + rfa.settings.encode())
+    return h.hexdigest()
+
+
+def fit_manual(case, st: dict) -> RFA:
+    """Fit the case's tabulated ``[Qs Qc]`` with exactly the method, lags, range and weights it gives."""
     from .errors import CaseError
 
-    st = fit_settings(case)
     use = case.k <= st["k_max"] * (1 + 1e-12)  # the fit range (aerodynamics.rfa.k_max)
     k = case.k[use]
     Q = np.concatenate([case.Qs, case.Qc], axis=2)
@@ -378,6 +473,14 @@ def fit_case(case) -> RFA:
         if hit.size == 0:
             raise CaseError(case.file, "aerodynamics.rfa.exact_k", f"k = {kk} is not a tabulated reduced frequency")
         idx.append(hit[0])
+    n_unknown = 2 + len(st["lags"]) if st["method"] == "roger" else 2 * case.n + len(st["lags"])
+    if 2 * (k.size - 1) < n_unknown:
+        raise CaseError(
+            case.file,
+            "aerodynamics.rfa.k_max",
+            f"k <= {st['k_max']:g} holds {k.size} tabulated reduced frequencies, too few for "
+            f"{len(st['lags'])} lags (each term needs at least {n_unknown // 2 + 1}); raise k_max",
+        )
     Q_exact = Q[idx] if idx else None
     lags = np.array(st["lags"], float)
     if st["method"] == "roger":
@@ -387,12 +490,31 @@ def fit_case(case) -> RFA:
             k, Qfit, case.n, lags, Wfit, ex if ex.size else None, Q_exact, max_iter=st["max_iter"], tol=st["tol"]
         )
     rfa.error = term_errors(Qfit, rfa.evaluate(k))
-    rfa.source_hash = source_hash(case.k, Q, case.n, st, W)
+    return rfa
+
+
+def fit_case(case, auto: bool | None = None, progress=None) -> RFA:
+    """The case's fit: the automatic one (:mod:`omase.autofit`) or the manual one its settings fix."""
+    st = fit_settings(case, auto)
+    if st["auto"]:
+        from .autofit import auto_fit
+
+        rfa, _ = auto_fit(case, max_lags=st["max_lags"], progress=progress)
+    else:
+        rfa = fit_manual(case, st)
+    return stamp(case, rfa, st)
+
+
+def stamp(case, rfa: RFA, settings: dict) -> RFA:
+    """Record what the fit was made from (data hash), how (settings) and its own hash."""
+    rfa.source_hash = data_hash(case)
+    rfa.settings = json.dumps(settings, sort_keys=True)
+    rfa.fit_hash = fit_hash(rfa)
     return rfa
 
 
 def stored_fit_path(case):
-    """Where the case's fit is stored: ``aerodynamics.rfa.fit`` or ``<case stem>.rfa.npz``."""
+    """Where the case's fit is stored: ``aerodynamics.rfa.fit`` or ``<case stem>.rfa.npz``, beside the case."""
     name = case.rfa.get("fit")
     if name:
         return case.directory / name
@@ -409,33 +531,54 @@ def save_fit(case, rfa: RFA):
     return path
 
 
+def read_fit(case, path) -> RFA:
+    """A stored fit, checked: readable, untouched since it was written, made from the case's tables, and made
+    with the case's settings when the case fixes them."""
+    from .errors import CaseError
+
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            rfa = rfa_from_arrays({k: data[k] for k in data.files})
+    except Exception:
+        raise CaseError(str(path), "", "not a readable RFA fit (rerun `omase fit`)") from None
+    if not rfa.fit_hash:
+        raise CaseError(
+            str(path), "fit_hash", "written by an earlier omase without an integrity hash; rerun `omase fit`"
+        )
+    if rfa.fit_hash != fit_hash(rfa):
+        raise CaseError(str(path), "fit_hash", "the stored fit was changed after it was written; rerun `omase fit`")
+    if rfa.source_hash != data_hash(case):
+        raise CaseError(
+            str(path),
+            "source_hash",
+            "stored RFA fit does not match the case's Q(ik) tables; rerun `omase fit` to refit",
+        )
+    if rfa.n != case.n or rfa.A0.shape != (case.n, case.n + case.nc):
+        raise CaseError(
+            str(path), "A0", f"the stored fit is for {rfa.n} modes, the case has {case.n}; rerun `omase fit`"
+        )
+    stored = json.loads(rfa.settings) if rfa.settings else {}
+    # A manual fit must be the one the case's settings ask for; an automatic fit is verified, so it stands.
+    if not is_auto(case) and not stored.get("auto", False):
+        if stored != fit_settings(case, False):
+            raise CaseError(
+                str(path),
+                "settings",
+                "stored RFA fit was made with other aerodynamics.rfa settings than the case's; rerun `omase fit`",
+            )
+    return rfa
+
+
 def load_or_fit(case, warn=None) -> RFA:
     """The case's stored fit if it matches the case's data and settings, else a new fit.
 
-    A stored fit whose hash does not match is an error (the tables or settings changed since
+    A stored fit that does not match is an error (the tables or settings changed since
     ``omase fit``), never silently replaced. With no stored fit the case is fitted in memory and
     ``warn`` (a callable taking a message) is told so.
     """
-    from .errors import CaseError
-
     path = stored_fit_path(case)
     if path.is_file():
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                rfa = rfa_from_arrays({k: data[k] for k in data.files})
-        except Exception as exc:
-            raise CaseError(str(path), "", f"not a readable RFA fit ({exc})") from None
-        st = fit_settings(case)
-        Q = np.concatenate([case.Qs, case.Qc], axis=2)
-        W = _case_weights(case, st, Q)
-        if rfa.source_hash != source_hash(case.k, Q, case.n, st, W):
-            raise CaseError(
-                str(path),
-                "source_hash",
-                "stored RFA fit does not match the case's Q(ik) tables or aerodynamics.rfa "
-                "settings; rerun `omase fit` to refit",
-            )
-        return rfa
+        return read_fit(case, path)
     rfa = fit_case(case)
     if warn is not None:
         warn(

@@ -25,6 +25,13 @@ from .case import Actuator, Case, Sensor
 from .rfa import RFA
 
 
+def case_gaf(case: Case):
+    """The case's tabulated ``[Qs Qc](ik)`` as a cubic spline in k (the exact aerodynamics on the axis)."""
+    from .stability.frequency_domain import GAF
+
+    return GAF(case.k, np.concatenate([case.Qs, case.Qc], axis=2))
+
+
 @dataclass
 class ASEModel:
     """Everything the pencil is built from.
@@ -48,6 +55,7 @@ class ASEModel:
     surfaces: list[str] = field(default_factory=list)
     modes: list[str] | None = None
     design: dict | None = None  # structural design variables of the case (Eq. 25-26)
+    gaf: object | None = None  # the tabulated Q(ik) the RFA approximates (frequency_domain.GAF), for verification
 
     @classmethod
     def from_case(cls, case: Case, rfa: RFA) -> ASEModel:
@@ -67,6 +75,7 @@ class ASEModel:
             surfaces=list(case.surfaces),
             modes=case.modes,
             design=case.design,
+            gaf=case_gaf(case),
         )
 
     @property

@@ -3,9 +3,14 @@
 A sweep spec (YAML, ``format: omase-sweep/1``) lists case files (one per Mach number or mass case: each
 carries its own aerodynamics and structure), design dynamic pressures and gain sets; every combination is
 one task. A task loads its case in the worker (one model per worker process, cached there; nothing set
-up is ever pickled), runs flutter and margins and returns one table row. Executors: ``serial``,
-``process`` (a process pool, one BLAS thread per worker) and ``dask`` (``dask.distributed``: a
-``LocalCluster`` or any scheduler address). Results go to one CSV or Parquet table and a clearance plot.
+up is ever pickled), runs the verified clearance of :func:`omase.analysis.clearance` and returns one table
+row. Executors: ``serial``, ``process`` (a process pool, one BLAS thread per worker) and ``dask``
+(``dask.distributed``: a ``LocalCluster`` or any scheduler address).
+
+Rows are appended to ``<output>.partial.jsonl`` as they complete and the table (CSV or Parquet) is
+published atomically at the end: a worker that dies loses only its own condition (marked failed with the
+reason), and ``omase sweep --resume`` keeps the rows already computed and runs only the missing or
+failed conditions. The table holds no wall times, so a rerun reproduces it byte for byte.
 
     format: omase-sweep/1
     cases: [cases/goland/goland.yaml]        # relative to the spec file
@@ -14,17 +19,19 @@ up is ever pickled), runs flutter and margins and returns one table row. Executo
     requirements: {FM: 0.44, GM: 6.0, PM: 60.0}                        # optional (the paper's)
     executor: {kind: process, workers: 2}    # serial | process | dask (+ scheduler: tcp://host:8786)
     output: sweep.csv                        # .csv or .parquet, relative to the spec file
-    plot: sweep.png                          # optional clearance plot
+    plot: sweep.png                          # optional clearance plot (.png)
+    verify: true                             # optional: the exact check of every condition (default)
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import json
+import math
 import os
-import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -36,6 +43,10 @@ from .errors import CaseError
 
 FORMAT = "omase-sweep/1"
 EXECUTORS = ("serial", "process", "dask")
+SPEC_KEYS = ("format", "cases", "q_design", "gains", "requirements", "executor", "output", "plot", "verify")
+EXECUTOR_KEYS = ("kind", "workers", "scheduler")
+MAX_TASKS = 100_000  # conditions in one spec
+MAX_GAIN_ENTRIES = 10_000  # entries of one gain matrix
 COLUMNS = [
     "case",
     "case_name",
@@ -44,11 +55,13 @@ COLUMNS = [
     "q_f",
     "omega_f",
     "FM",
+    "q_f_exact",
     "gm_min_db",
     "pm_min_deg",
     "stable_at_q_design",
+    "verified",
     "cleared",
-    "seconds",
+    "reasons",
     "error",
 ]
 
@@ -62,6 +75,11 @@ class Task:
     gains: str
     gain_rule: dict | None  # None: the case's gains; {"scale": s} or {"G": [[...]]}
     requirements: dict
+    verify: bool = True
+
+    @property
+    def key(self) -> tuple:
+        return (self.case, self.q_design, self.gains)
 
 
 @dataclass
@@ -74,17 +92,36 @@ class SweepSpec:
     output: Path | None = None
     plot: Path | None = None
     requirements: dict = field(default_factory=lambda: dict(REQUIREMENTS))
+    verify: bool = True
+
+    def without_verification(self) -> None:
+        """Skip the exact check of every condition (``--no-verify``)."""
+        self.verify = False
+        for t in self.tasks:
+            t.verify = False
+
+
+def _number(file: str, where: str, v, positive: bool = True) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (positive and v <= 0):
+        raise CaseError(file, where, f"must be a {'positive ' if positive else ''}finite number, got {v!r}")
+    return float(v)
 
 
 def load_spec(path: str | os.PathLike) -> SweepSpec:
-    """Read and validate a sweep spec; every error names the file and the field (CaseError, exit 2)."""
+    """Read and validate a sweep spec before anything runs; every error names the file and the field
+    (CaseError, exit 2): unknown or misspelt keys, wrong types, NaN, sizes beyond the limits, outputs that
+    cannot be written."""
     from .case import read_yaml
+    from .outputs import target
 
     path = Path(path)
     file = str(path)
     data = read_yaml(path)
     if not isinstance(data, dict):
         raise CaseError(file, "", "must be a mapping")
+    unknown = [k for k in data if k not in SPEC_KEYS]
+    if unknown:
+        raise CaseError(file, str(unknown[0]), f"unknown key (allowed: {', '.join(SPEC_KEYS)})")
     if data.get("format") != FORMAT:
         raise CaseError(file, "format", f"must be {FORMAT!r}, got {data.get('format')!r}")
     base = path.parent
@@ -100,9 +137,7 @@ def load_spec(path: str | os.PathLike) -> SweepSpec:
     qd = data.get("q_design", [None])
     if not isinstance(qd, list) or not qd:
         raise CaseError(file, "q_design", "must be a non-empty list of dynamic pressures")
-    for i, q in enumerate(qd):
-        if q is not None and (not isinstance(q, (int, float)) or not q > 0 or q == float("inf")):
-            raise CaseError(file, f"q_design[{i}]", f"must be positive and finite, got {q!r}")
+    qd = [None if q is None else _number(file, f"q_design[{i}]", q) for i, q in enumerate(qd)]
     gains = data.get("gains", {"case": None})
     if not isinstance(gains, dict) or not gains:
         raise CaseError(file, "gains", "must be a mapping of gain-set names to null, {scale: s} or {G: matrix}")
@@ -111,45 +146,59 @@ def load_spec(path: str | os.PathLike) -> SweepSpec:
             continue
         if not isinstance(rule, dict) or len(rule) != 1 or next(iter(rule)) not in ("scale", "G"):
             raise CaseError(file, f"gains.{name}", "must be null, {scale: s} or {G: matrix}")
-        if "scale" in rule and not isinstance(rule["scale"], (int, float)):
-            raise CaseError(file, f"gains.{name}.scale", f"must be a number, got {rule['scale']!r}")
+        if "scale" in rule:
+            _number(file, f"gains.{name}.scale", rule["scale"], positive=False)
         if "G" in rule:
-            try:
-                np.asarray(rule["G"], float)
-            except (TypeError, ValueError):
-                raise CaseError(file, f"gains.{name}.G", "must be a matrix of numbers") from None
-    req = REQUIREMENTS | dict(data.get("requirements") or {})
-    for k, v in req.items():
-        if k not in ("FM", "GM", "PM") or not isinstance(v, (int, float)):
-            raise CaseError(file, f"requirements.{k}", "known requirements FM, GM [dB], PM [deg], numbers")
+            G = rule["G"]
+            if not isinstance(G, list) or not all(isinstance(r, list) for r in G):
+                raise CaseError(file, f"gains.{name}.G", "must be a matrix (a list of rows) of numbers")
+            if sum(len(r) for r in G) > MAX_GAIN_ENTRIES:
+                raise CaseError(file, f"gains.{name}.G", f"more than {MAX_GAIN_ENTRIES} entries")
+            for r in G:
+                for x in r:
+                    _number(file, f"gains.{name}.G", x, positive=False)
+    req = dict(REQUIREMENTS)
+    raw_req = data.get("requirements") or {}
+    if not isinstance(raw_req, dict):
+        raise CaseError(file, "requirements", "must be a mapping {FM: ..., GM: ..., PM: ...}")
+    for k, v in raw_req.items():
+        if k not in ("FM", "GM", "PM"):
+            raise CaseError(file, f"requirements.{k}", "known requirements: FM, GM [dB], PM [deg]")
+        req[k] = _number(file, f"requirements.{k}", v)
     ex = data.get("executor", {"kind": "serial"})
     if isinstance(ex, str):
         ex = {"kind": ex}
+    if not isinstance(ex, dict):
+        raise CaseError(file, "executor", "must be a kind (serial, process, dask) or {kind: ..., workers: ...}")
+    unknown = [k for k in ex if k not in EXECUTOR_KEYS]
+    if unknown:
+        raise CaseError(file, f"executor.{unknown[0]}", f"unknown key (allowed: {', '.join(EXECUTOR_KEYS)})")
     kind = ex.get("kind", "serial")
-    if kind not in EXECUTORS:
+    if not isinstance(kind, str) or kind not in EXECUTORS:
         raise CaseError(file, "executor.kind", f"must be one of {', '.join(EXECUTORS)}, got {kind!r}")
     workers = ex.get("workers", os.cpu_count() or 1)
-    if not isinstance(workers, int) or workers < 1:
-        raise CaseError(file, "executor.workers", f"must be a positive integer, got {workers!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 1024:
+        raise CaseError(file, "executor.workers", f"must be an integer in 1..1024, got {workers!r}")
+    scheduler = ex.get("scheduler")
+    if scheduler is not None and not isinstance(scheduler, str):
+        raise CaseError(file, "executor.scheduler", f"must be an address such as tcp://host:8786, got {scheduler!r}")
+    verify = data.get("verify", True)
+    if not isinstance(verify, bool):
+        raise CaseError(file, "verify", f"must be true or false, got {verify!r}")
+    n_tasks = len(case_paths) * len(qd) * len(gains)
+    if n_tasks > MAX_TASKS:
+        raise CaseError(file, "cases", f"{n_tasks} conditions, more than the limit of {MAX_TASKS}")
     out = data.get("output")
-    if out is not None and not str(out).endswith((".csv", ".parquet")):
+    if out is not None and (not isinstance(out, str) or not out.endswith((".csv", ".parquet"))):
         raise CaseError(file, "output", f"must end in .csv or .parquet, got {out!r}")
-    tasks = [
-        Task(c, None if q is None else float(q), str(g), rule, req)
-        for c in case_paths
-        for q in qd
-        for g, rule in gains.items()
-    ]
-    return SweepSpec(
-        file=file,
-        tasks=tasks,
-        executor=kind,
-        workers=workers,
-        scheduler=ex.get("scheduler"),
-        output=None if out is None else (base / out).resolve(),
-        plot=None if data.get("plot") is None else (base / data["plot"]).resolve(),
-        requirements=req,
-    )
+    plot = data.get("plot")
+    if plot is not None and (not isinstance(plot, str) or not plot.endswith(".png")):
+        raise CaseError(file, "plot", f"must be a .png file, got {plot!r}")
+    inputs = [file, *case_paths]
+    out_p = None if out is None else target((base / out).resolve(), f"{file}: output", inputs)
+    plot_p = None if plot is None else target((base / plot).resolve(), f"{file}: plot", inputs)
+    tasks = [Task(c, q, str(g), rule, req, verify) for c in case_paths for q in qd for g, rule in gains.items()]
+    return SweepSpec(file, tasks, kind, workers, scheduler, out_p, plot_p, req, verify)
 
 
 @lru_cache(maxsize=8)
@@ -163,13 +212,11 @@ def _model(case_path: str):
 
 
 def run_task(task: Task) -> dict:
-    """Flutter and margins of one condition -> one row (errors are reported in the row, not raised)."""
-    from .stability.flutter import flutter
-    from .stability.margins import margins
+    """The verified clearance of one condition -> one row (errors are reported in the row, not raised)."""
+    from .analysis import clearance
 
-    t0 = time.perf_counter()
     row = dict.fromkeys(COLUMNS, None)
-    row |= {"case": task.case, "q_design": task.q_design, "gains": task.gains, "error": ""}
+    row |= {"case": task.case, "q_design": task.q_design, "gains": task.gains, "error": "", "reasons": ""}
     try:
         case, model = _model(task.case)
         row["case_name"] = case.name
@@ -182,33 +229,43 @@ def run_task(task: Task) -> dict:
             if "scale" in task.gain_rule:
                 G = G * float(task.gain_rule["scale"])
             else:
-                G = np.asarray(task.gain_rule["G"], float).reshape(G.shape)
-        f = flutter(model, case.q_max, G=G)
-        q_f = 0.0 if f.unstable_at_start else (f.q_f if f.q_f is not None else float(case.q_max))
-        row |= {"q_f": q_f, "omega_f": f.omega_f, "FM": (q_f - q_d) / q_d}
-        gm, pm, stable = np.inf, np.inf, True
-        if G.any():
-            mr = margins(model, q_d, G=G)
-            stable = mr.stable
-            for lp in mr.loops:
-                for key in ("gm_pos", "gm_neg"):
-                    v = getattr(lp, key).value
-                    gm = min(gm, abs(v)) if v is not None else gm
-                for key in ("pm_pos", "pm_neg"):
-                    v = getattr(lp, key).value
-                    pm = min(pm, abs(v)) if v is not None else pm
-            if not stable:
-                gm = pm = 0.0
-        r = task.requirements
+                Gr = np.asarray(task.gain_rule["G"], float)
+                if Gr.shape != G.shape:
+                    raise CaseError(task.case, f"gains.{task.gains}.G", f"expected shape {G.shape}, got {Gr.shape}")
+                G = Gr
+        cl = clearance(case, model, case.q_max, q_d, task.verify, task.requirements, G=G, n_q=61)
+        fr, mr, v = cl.flutter, cl.margins, cl.verification
+        gm = pm = None
+        if mr is not None and mr.stable:
+            gms = [
+                abs(getattr(lp, k).value)
+                for lp in mr.loops
+                for k in ("gm_pos", "gm_neg")
+                if getattr(lp, k).value is not None
+            ]
+            pms = [
+                abs(getattr(lp, k).value)
+                for lp in mr.loops
+                for k in ("pm_pos", "pm_neg")
+                if getattr(lp, k).value is not None
+            ]
+            gm = min(gms) if gms else None
+            pm = min(pms) if pms else None
         row |= {
-            "gm_min_db": None if gm == np.inf else gm,
-            "pm_min_deg": None if pm == np.inf else pm,
-            "stable_at_q_design": bool(stable),
-            "cleared": bool(row["FM"] >= r["FM"] and stable and gm >= r["GM"] and pm >= r["PM"]),
+            "q_f": fr.q_f,
+            "omega_f": fr.omega_f,
+            "FM": cl.fm,
+            "q_f_exact": v.q_f_exact,
+            "gm_min_db": gm,
+            "pm_min_deg": pm,
+            "stable_at_q_design": bool(mr.stable) if mr is not None else not fr.unstable_roots_at_start,
+            "verified": bool(v.ok) if v.checked else None,
+            "cleared": bool(cl.cleared),
+            "reasons": "; ".join(cl.reasons),
         }
     except Exception as exc:  # one bad condition must not lose the others
         row["error"] = f"{type(exc).__name__}: {exc}"
-    row["seconds"] = time.perf_counter() - t0
+        row["cleared"] = False
     return row
 
 
@@ -225,30 +282,51 @@ def execute(
     workers: int = 1,
     scheduler: str | None = None,
     progress: Callable[[int, int], None] | None = None,
+    on_result: Callable[[int, object], None] | None = None,
+    on_lost: Callable[[int, str], object] | None = None,
 ) -> list:
-    """``[fn(t) for t in tasks]`` on the chosen executor, results in task order."""
+    """``[fn(t) for t in tasks]`` on the chosen executor, results in task order.
+
+    ``on_result(i, result)`` is called as each task completes; a task whose worker died gets
+    ``on_lost(i, reason)`` as its result (default: the exception is raised)."""
     n = len(tasks)
+    out: list = [None] * n
+    done = 0
+
+    def finish(i, r):
+        nonlocal done
+        out[i] = r
+        done += 1
+        if on_result:
+            on_result(i, r)
+        if progress:
+            progress(done, n)
+
     if kind == "serial":
-        out = []
-        for i, t in enumerate(tasks, 1):
-            out.append(fn(t))
-            if progress:
-                progress(i, n)
+        for i, t in enumerate(tasks):
+            finish(i, fn(t))
         return out
     if kind == "process":
         import multiprocessing
+        from concurrent.futures.process import BrokenProcessPool
 
         ctx = multiprocessing.get_context("fork" if os.name == "posix" else "spawn")
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_limit_threads) as pool:
-            futs = [pool.submit(fn, t) for t in tasks]
-            for i, f in enumerate(futs, 1):
-                f.result()
-                if progress:
-                    progress(i, n)
-            return [f.result() for f in futs]
+            futs = {pool.submit(fn, t): i for i, t in enumerate(tasks)}
+            for f in as_completed(futs):
+                i = futs[f]
+                try:
+                    r = f.result()
+                except BrokenProcessPool as exc:
+                    if on_lost is None:
+                        raise
+                    r = on_lost(i, f"worker process died ({type(exc).__name__})")
+                finish(i, r)
+        return out
     if kind == "dask":
         try:
-            from dask.distributed import Client, LocalCluster, as_completed
+            from dask.distributed import Client, LocalCluster
+            from dask.distributed import as_completed as dask_completed
         except ImportError:
             raise CaseError("executor", "kind", "dask needs dask.distributed (pip install 'omase[dask]')") from None
         cluster = None
@@ -257,10 +335,17 @@ def execute(
         client = Client(scheduler or cluster)
         try:
             futs = client.map(fn, tasks, pure=False)
-            for i, _ in enumerate(as_completed(futs), 1):
-                if progress:
-                    progress(i, n)
-            return client.gather(futs)
+            index = {f.key: i for i, f in enumerate(futs)}
+            for f in dask_completed(futs):
+                i = index[f.key]
+                try:
+                    r = f.result()
+                except Exception as exc:
+                    if on_lost is None:
+                        raise
+                    r = on_lost(i, f"worker lost ({type(exc).__name__}: {exc})")
+                finish(i, r)
+            return out
         finally:
             client.close()
             if cluster is not None:
@@ -274,9 +359,17 @@ def _rel(path: str) -> str:
     return path if rel.startswith("..") else rel
 
 
+def _cell(v):
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v)
+    return v
+
+
 def write_table(rows: list[dict], path: Path) -> None:
-    """All rows, one table: CSV (atomic) or Parquet (pyarrow)."""
-    from .case import write_atomic_text
+    """All rows, one table: CSV or Parquet (pyarrow), published atomically."""
+    from .outputs import write_atomic, write_atomic_text
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -286,16 +379,26 @@ def write_table(rows: list[dict], path: Path) -> None:
             import pyarrow.parquet as pq
         except ImportError:
             raise CaseError(str(path), "output", "Parquet needs pyarrow (pip install pyarrow), or use .csv") from None
-        tmp = path.with_suffix(".parquet.tmp")
-        pq.write_table(pa.Table.from_pylist([r | {"case": _rel(r["case"])} for r in rows]), tmp)
-        os.replace(tmp, path)
+        table = pa.Table.from_pylist([{k: r.get(k) for k in COLUMNS} | {"case": _rel(r["case"])} for r in rows])
+        write_atomic(path, lambda fh: pq.write_table(table, fh))
         return
     buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=COLUMNS)
+    w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
     w.writeheader()
     for r in rows:
-        w.writerow({k: ("" if r[k] is None else r[k]) for k in COLUMNS} | {"case": _rel(r["case"])})
+        w.writerow({k: _cell(r.get(k)) for k in COLUMNS} | {"case": _rel(r["case"])})
     write_atomic_text(path, buf.getvalue())
+
+
+def read_table(path: Path) -> list[dict]:
+    """Rows of an existing CSV or Parquet table (for ``--resume``)."""
+    path = Path(path)
+    if path.suffix == ".parquet":
+        import pyarrow.parquet as pq
+
+        return pq.read_table(path).to_pylist()
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
 
 
 def clearance_plot(rows: list[dict], path: Path, fm_req: float = 0.44) -> None:
@@ -305,10 +408,12 @@ def clearance_plot(rows: list[dict], path: Path, fm_req: float = 0.44) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .outputs import write_atomic
+
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
     groups: dict[tuple[str, str], list[dict]] = {}
     for r in rows:
-        if not r["error"]:
+        if not r["error"] and r["q_f"] is not None:
             groups.setdefault((Path(r["case"]).stem, r["gains"]), []).append(r)
     qd_all = [r["q_design"] for r in rows if r["q_design"]]
     for k, ((case, gains), rs) in enumerate(sorted(groups.items())):
@@ -324,20 +429,94 @@ def clearance_plot(rows: list[dict], path: Path, fm_req: float = 0.44) -> None:
         ax.plot(q, (1 + fm_req) * q, "k--", lw=1, label=f"q_f = (1 + {fm_req}) q_d (required)")
     ax.set_xlabel("design dynamic pressure q_d")
     ax.set_ylabel("flutter dynamic pressure q_f")
-    ax.set_title("Flutter clearance (filled: FM, GM and PM requirements met)")
+    ax.set_title("Flutter clearance (filled: FM, GM and PM requirements met, verified)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=120))
     plt.close(fig)
 
 
-def run_sweep(spec: SweepSpec, progress: Callable[[int, int], None] | None = None) -> list[dict]:
-    """Every task of the spec on its executor; writes the table and the plot when the spec names them."""
-    rows = execute(run_task, spec.tasks, spec.executor, spec.workers, spec.scheduler, progress)
+def _partial_path(output: Path) -> Path:
+    return output.with_name(output.name + ".partial.jsonl")
+
+
+def _resumed(spec: SweepSpec) -> dict[tuple, dict]:
+    """Rows of a previous run of this spec that completed without error (the table, then the partial log)."""
+    if spec.output is None:
+        return {}
+    rows: list[dict] = []
+    if spec.output.is_file():
+        for r in read_table(spec.output):
+            rows.append(_typed(r))
+    part = _partial_path(spec.output)
+    if part.is_file():
+        for line in part.read_text().splitlines():
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue  # the last line of a killed run may be cut short
+    out = {}
+    for r in rows:
+        if r.get("error"):
+            continue
+        case = str(Path(r["case"]).resolve())
+        out[(case, None if r["q_design"] in (None, "") else float(r["q_design"]), str(r["gains"]))] = r | {"case": case}
+    return out
+
+
+def _typed(r: dict) -> dict:
+    """A CSV row back to numbers and booleans."""
+    out = {}
+    for k, v in r.items():
+        if v == "":
+            out[k] = None if k not in ("error", "reasons") else ""
+        elif v in ("True", "False"):
+            out[k] = v == "True"
+        elif k in ("q_design", "q_f", "omega_f", "FM", "q_f_exact", "gm_min_db", "pm_min_deg"):
+            out[k] = float(v)
+        else:
+            out[k] = v
+    return out
+
+
+def run_sweep(spec: SweepSpec, progress: Callable[[int, int], None] | None = None, resume: bool = False) -> list[dict]:
+    """Every task of the spec on its executor (with ``resume``, only those a previous run did not finish);
+    rows are logged as they complete; the table and the plot are written when the spec names them."""
+    from .outputs import write_atomic_text
+
+    done = _resumed(spec) if resume else {}
+    rows: list[dict | None] = []
+    todo: list[tuple[int, Task]] = []
+    for i, t in enumerate(spec.tasks):
+        prev = done.get((t.case, t.q_design, t.gains))
+        if prev is None and t.q_design is None:
+            prev = next((r for k, r in done.items() if k[0] == t.case and k[2] == t.gains), None)
+        rows.append(prev)
+        if prev is None:
+            todo.append((i, t))
+    part = _partial_path(spec.output) if spec.output is not None else None
+    log: list[str] = []
+    if part is not None and part.is_file() and resume:
+        log = [ln for ln in part.read_text().splitlines() if ln.strip()]
+
+    def on_result(j, r):
+        rows[todo[j][0]] = r
+        if part is not None:
+            log.append(json.dumps(r, default=float))
+            write_atomic_text(part, "\n".join(log) + "\n")
+
+    def on_lost(j, reason):
+        t = todo[j][1]
+        row = dict.fromkeys(COLUMNS, None) | {"case": t.case, "q_design": t.q_design, "gains": t.gains}
+        return row | {"error": reason + " (rerun with --resume)", "cleared": False, "reasons": ""}
+
+    execute(run_task, [t for _, t in todo], spec.executor, spec.workers, spec.scheduler, progress, on_result, on_lost)
+    final = [r for r in rows if r is not None]
     if spec.output is not None:
-        write_table(rows, spec.output)
+        write_table(final, spec.output)
+        if part is not None and part.exists():
+            part.unlink()
     if spec.plot is not None:
-        clearance_plot(rows, spec.plot, spec.requirements["FM"])
-    return rows
+        clearance_plot(final, spec.plot, spec.requirements["FM"])
+    return final

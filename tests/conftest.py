@@ -46,7 +46,7 @@ def ase_model_two_sensors(ase_model):
 def ase_exact(generator, ase_case):
     """Frequency-domain reference system of the ASE section with exact Theodorsen Q(ik)."""
     from omase.aero.theodorsen import section_gaf
-    from omase.stability.frequency_domain import FDSystem
+    from omase.stability.frequency_domain import GAF, FDSystem
 
     p = generator.KARPEL
     c = ase_case
@@ -54,4 +54,5 @@ def ase_exact(generator, ase_case):
     def Q(k):
         return section_gaf([k], p["b"], p["a"], p["c"])[0][:2, :]
 
-    return FDSystem(c.Ms, c.Ks, c.Bs, c.Mc, Q, c.b, c.V, c.actuators, [0], c.sensors, c.G)
+    # Theodorsen's Q is known for every k; the range searched is k <= 5 (omega <= 1500 rad/s at V = 300 m/s).
+    return FDSystem(c.Ms, c.Ks, c.Bs, c.Mc, GAF(fun=Q, k_max=5.0), c.b, c.V, c.actuators, [0], c.sensors, c.G)

@@ -110,7 +110,7 @@ def test_missing_file_and_bad_yaml(tmp_path, capsys):
 def test_bad_command_line_values_exit_2(tmp_path, capsys):
     path = _copy_case(tmp_path)
     line = _run_expect_2(capsys, ["flutter", str(path), "--q-max", "-1"])
-    assert "analysis.q_max" in line
+    assert line.startswith("omase: error: --q-max:")  # the option that is wrong, not the case field
     line = _run_expect_2(capsys, ["flutter", str(path), "--density", "0"])
     assert "--density" in line
     hp1 = _copy_case(tmp_path, "hp1")

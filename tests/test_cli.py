@@ -27,11 +27,22 @@ def run(capsys, args):
     return code, out.out, out.err
 
 
-def test_flutter_json_contract(workdir, capsys):
+def test_flutter_json_contract(workdir, capsys, ase_exact):
+    from omase.stability.frequency_domain import exact_flutter
+
     code, out, err = run(capsys, ["flutter", str(workdir / "ase.yaml"), "--json"])
     assert code == 0 and err == ""
     js = json.loads(out)
-    assert set(js) == {"q_f", "omega_f", "k_f", "mode", "divergence_q", "crossings"}
+    keys = {"q_f", "omega_f", "k_f", "mode", "divergence_q", "crossings", "unstable_at_start", "verification"}
+    assert set(js) == keys
+    v = js["verification"]
+    spec = {"method", "ok", "tolerance", "q_f_exact", "omega_f_exact", "V_f_exact"}
+    spec |= {"q_f_error", "omega_f_error"}
+    assert spec | {"missed", "loops"} <= set(v) and v["ok"] and v["missed"] == []
+    assert v["tolerance"] == {"q_f": 0.01, "omega_f": 0.01, "gm_db": 0.5, "pm_deg": 2.0}  # CONVENTIONS defaults
+    # The tabulated Q(ik) of the case is Theodorsen's at the table's k: its exact answer is the analytic one's.
+    assert v["q_f_exact"] == pytest.approx(exact_flutter(ase_exact, 3e5).q_f, rel=1e-4)
+    assert v["q_f_error"] == pytest.approx(js["q_f"] / v["q_f_exact"] - 1, rel=1e-12)
     assert isinstance(js["q_f"], float) and isinstance(js["mode"], int)
     assert js["k_f"] == pytest.approx(js["omega_f"] * 1.0 / 300.0)
     assert all(set(c) == {"q", "omega", "direction"} for c in js["crossings"])
@@ -41,7 +52,10 @@ def test_flutter_json_contract(workdir, capsys):
 def test_flutter_matched_point_adds_V_f(workdir, capsys):
     code, out, _ = run(capsys, ["flutter", str(workdir / "hp1.yaml"), "--density", "1.225", "--json"])
     js = json.loads(out)
-    assert code == 0 and set(js) == {"q_f", "omega_f", "k_f", "mode", "divergence_q", "crossings", "V_f"}
+    keys = {"q_f", "omega_f", "k_f", "mode", "divergence_q", "crossings", "V_f", "unstable_at_start", "verification"}
+    assert code == 0 and set(js) == keys
+    # docs/benchmarks.md section 1: U_F / (b w_theta) = 2.1839 (b = 1 m, w_theta = 100 rad/s).
+    assert js["verification"]["ok"] and js["verification"]["V_f_exact"] == pytest.approx(218.39, abs=0.01)
     assert js["q_f"] == pytest.approx(0.5 * 1.225 * js["V_f"] ** 2, rel=1e-9)
     assert js["k_f"] == pytest.approx(js["omega_f"] * 1.0 / js["V_f"], rel=1e-12)
 
@@ -117,8 +131,9 @@ def test_console_script_exit_statuses(workdir):
 def test_analyse_summarises_clearance_and_writes_a_report(workdir, capsys):
     rep = workdir / "report"
     code, out, _ = run(capsys, ["analyse", str(workdir / "ase.yaml"), "--report", str(rep)])
-    assert code == 0
-    assert "flutter margin FM" in out and "GM+" in out and "margin requirements" in out
+    # The ASE section misses the 6 dB gain margin (exact broken loop: 5.41 dB): not cleared, exit 3.
+    assert code == 3
+    assert "flutter margin FM" in out and "GM+" in out and "NOT cleared: GM+ of flap <- pitch_rate" in out
     md = (rep / "ase.md").read_text()
     assert "| q_f |" in md and "![root loci](ase-rootlocus.png)" in md
     assert (rep / "ase-rootlocus.png").stat().st_size > 20_000 and (rep / "ase-damping.png").stat().st_size > 20_000

@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 
 from omase.stability.damping import damping_ks
-from omase.stability.frequency_domain import flutter_boundary
+from omase.stability.frequency_domain import exact_flutter
 from omase_test_support import ROOT
 
 
 @pytest.fixture(scope="module")
 def q_exact(ase_model, ase_exact):
     """Exact frequency-domain flutter dynamic pressure of the ASE section (no RFA)."""
-    return flutter_boundary(ase_exact, 1500.0, q_max=3e5)[0][0]
+    return exact_flutter(ase_exact, 3e5).q_f
 
 
 def test_sign_changes_at_the_exact_flutter_boundary(ase_model, q_exact):
@@ -53,8 +53,9 @@ def test_derivatives_match_central_differences(ase_model_two_sensors):
 
 
 def test_smooth_where_q_f_has_a_kink():
-    """AFW-like wing, G4 through the change of flutter mechanism (G2 from the roll requirement): the slope
-    of q_f changes sign across it, the slope of the KS damping (analytic) stays close to itself."""
+    """AFW-like wing, G4 through the change of flutter mechanism (G2 from the roll requirement): q_f has a kink
+    there (its one-sided slopes have opposite signs), the KS damping is differentiable there (its analytic slope
+    is the limit of central differences from both sides)."""
     pytest.importorskip("yaml")
     from omase.analysis import model_of
     from omase.case import load_case
@@ -80,8 +81,16 @@ def test_smooth_where_q_f_has_a_kink():
     def qf(g4):
         return flutter(m, case.q_max, G=gains(g4)).q_f
 
-    a, b, h = -0.0209, -0.0216, 5e-5  # just either side of the change (between -0.0212 and -0.0213)
+    # The kink: where q_f peaks along G4 (the change of flutter mechanism of the flutter-only path).
+    g4 = np.linspace(-0.024, -0.018, 61)
+    peak = g4[int(np.argmax([qf(g) for g in g4]))]
+    a, b, h = peak + 4e-4, peak - 4e-4, 5e-5  # either side of it
     s_a, s_b = (qf(a + h) - qf(a - h)) / (2 * h), (qf(b + h) - qf(b - h)) / (2 * h)
     assert s_a < 0 < s_b  # q_f rises as G4 goes negative, then falls: a kink between
-    k_a, k_b = ks_slope(a), ks_slope(b)
-    assert k_a > 0 and k_b > 0 and abs(k_a - k_b) < 0.1 * max(k_a, k_b)
+    def ks(g4):
+        return damping_ks(m.pencil(), case.q_design, gains(g4), derivatives=False).value
+
+    hk = 1e-6
+    fd = (ks(peak + hk) - ks(peak - hk)) / (2 * hk)
+    # Central differences of a smooth function: error O(h^2), round-off ~1e-12/h; seen 2e-7 relative.
+    assert ks_slope(peak) == pytest.approx(fd, rel=1e-5)

@@ -8,7 +8,7 @@ import pytest
 from omase.aero.theodorsen import section_gaf
 from omase.stability.eigen import EIG_COUNT, eig_lr
 from omase.stability.flutter import flutter, matched_flutter
-from omase.stability.frequency_domain import FDSystem, flutter_boundary
+from omase.stability.frequency_domain import GAF, FDSystem, exact_flutter, exact_matched
 from omase_test_support import HP1_FREQ_RATIO, HP1_SPEED_RATIO, KARPEL_U_F, KARPEL_W_F, model_of_case
 
 RHO = 1.225
@@ -32,37 +32,49 @@ def test_karpel_three_dof_matched_point_within_0p3_percent(generator):
     assert res.omega_f == pytest.approx(KARPEL_W_F, rel=3e-3)
 
 
-def test_frequency_domain_reference_reproduces_the_benchmark(generator):
-    """The reference solver itself: at V = U_F (matched), its fixed-V flutter q is rho U_F^2 / 2."""
+def test_frequency_domain_reference_reproduces_the_benchmarks(generator):
+    """The verifier itself, on exact Theodorsen aerodynamics: HP-1 U_F/(b w_theta) = 2.1839, w_F/w_theta = 0.6490
+    (docs/benchmarks.md section 1) and Karpel's section U_F = 301.67 m/s, w_F = 70.57 rad/s (section 2), to the
+    digits given; at fixed V = U_F its flutter q is rho U_F^2 / 2 (the two exact formulations agree)."""
+    hp = generator.hp1()
+    sys_hp = FDSystem(
+        hp.Ms,
+        hp.Ks,
+        hp.Bs,
+        hp.Mc,
+        GAF(fun=lambda k: section_gaf([k], 1.0, -0.2)[0], k_max=2.0),
+        1.0,
+        hp.V,
+        [],
+        [],
+        [],
+        [],
+    )
+    ex = exact_matched(sys_hp, RHO, hp.q_max)
+    assert ex.V_f / 100.0 == pytest.approx(HP1_SPEED_RATIO, abs=5e-5) and ex.omega_f / 100.0 == pytest.approx(
+        HP1_FREQ_RATIO, abs=5e-5
+    )
     case = generator.karpel3()
     p = generator.KARPEL
-    sysfd = FDSystem(
-        case.Ms,
-        case.Ks,
-        case.Bs,
-        case.Mc,
-        lambda k: section_gaf([k], p["b"], p["a"], p["c"])[0],
-        case.b,
-        KARPEL_U_F,
-        [],
-        [],
-        [],
-        np.zeros((0, 0)),
-    )
-    q, w = flutter_boundary(sysfd, 400.0, n_omega=800)[0]
-    assert q == pytest.approx(0.5 * RHO * KARPEL_U_F**2, rel=5e-4)
-    assert w == pytest.approx(KARPEL_W_F, rel=5e-4)
+    gaf = GAF(fun=lambda k: section_gaf([k], p["b"], p["a"], p["c"])[0], k_max=2.0)
+    sysfd = FDSystem(case.Ms, case.Ks, case.Bs, case.Mc, gaf, case.b, KARPEL_U_F, [], [], [], np.zeros((0, 0)))
+    ex = exact_matched(sysfd, RHO, case.q_max)
+    assert ex.V_f == pytest.approx(KARPEL_U_F, abs=0.005) and ex.omega_f == pytest.approx(KARPEL_W_F, abs=0.005)
+    fixed = exact_flutter(sysfd, 1e5)
+    assert fixed.q_f == pytest.approx(0.5 * RHO * KARPEL_U_F**2, rel=5e-5)
+    assert fixed.omega_f == pytest.approx(KARPEL_W_F, abs=0.005)
 
 
 def test_ase_closed_loop_flutter_matches_exact_frequency_domain(ase_model, ase_exact):
     """Every crossing of the closed loop agrees with det Z(i omega, q) = 0 within 0.3 % in q."""
     res = flutter(ase_model, 3e5)
-    exact = flutter_boundary(ase_exact, 1500.0, q_max=3e5)
+    exact = exact_flutter(ase_exact, 3e5).crossings
     assert len(res.crossings) == len(exact) >= 1
-    for c, (q, w) in zip(res.crossings, exact):
-        assert c.t == pytest.approx(q, rel=3e-3)
-        assert c.omega == pytest.approx(w, rel=3e-3)
-    assert res.q_f == pytest.approx(exact[0][0], rel=3e-3)
+    for c, e in zip(res.crossings, exact):
+        assert c.t == pytest.approx(e.q, rel=3e-3)
+        assert c.omega == pytest.approx(e.omega, rel=3e-3)
+        assert c.direction == e.direction
+    assert res.q_f == pytest.approx(exact[0].q, rel=3e-3)
     assert res.crossings[0].direction == "unstable"
 
 
@@ -84,12 +96,11 @@ def test_hump_mode_between_sweep_points_is_caught(ase_model, ase_exact, n_q):
     grid has only a few points, and in agreement with the exact frequency-domain boundary."""
     G = np.array([[0.04]])
     res = flutter(ase_model, 3e5, G=G, n_q=n_q)
-    sysfd = FDSystem(**{**ase_exact.__dict__, "G": G})
-    exact = flutter_boundary(sysfd, 1500.0, q_max=3e5)
+    exact = exact_flutter(ase_exact.with_gains(G), 3e5).crossings
     assert [c.direction for c in res.crossings] == ["unstable", "stable", "unstable"]
-    assert len(exact) == 3
-    for c, (q, _) in zip(res.crossings, exact):
-        assert c.t == pytest.approx(q, rel=3e-3)
+    assert [e.direction for e in exact] == ["unstable", "stable", "unstable"]
+    for c, e in zip(res.crossings, exact):
+        assert c.t == pytest.approx(e.q, rel=3e-3)
 
 
 def test_divergence_reported_as_such(generator):
@@ -113,21 +124,10 @@ def test_rigid_body_mode_is_neutral_not_flutter(generator):
     case.Ks[0, 0] = 0.0
     res = flutter(model_of_case(case), case.q_max)
     assert res.sweep.neutral.sum() >= 1
-    sysfd = FDSystem(
-        case.Ms,
-        case.Ks,
-        case.Bs,
-        case.Mc,
-        lambda k: section_gaf([k], case.b, -0.2)[0],
-        case.b,
-        case.V,
-        [],
-        [],
-        [],
-        np.zeros((0, 0)),
-    )
-    exact = flutter_boundary(sysfd, 300.0, n_omega=600, q_max=case.q_max)
-    assert res.q_f == pytest.approx(exact[0][0], rel=3e-3)
+    gaf = GAF(fun=lambda k: section_gaf([k], case.b, -0.2)[0], k_max=1.5)
+    sysfd = FDSystem(case.Ms, case.Ks, case.Bs, case.Mc, gaf, case.b, case.V, [], [], [], np.zeros((0, 0)))
+    exact = exact_flutter(sysfd, case.q_max)
+    assert res.q_f == pytest.approx(exact.q_f, rel=3e-3)
     assert all(c.t > 0.01 * case.q_max for c in res.crossings)
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from omase.stability.frequency_domain import FDSystem, margins_exact
+from omase.stability.frequency_domain import exact_margins
 from omase.stability.margins import margins
 
 KEYS = ("gm_pos", "gm_neg", "pm_pos", "pm_neg")
@@ -16,7 +16,7 @@ def _compare(model, exact_sys, q_d):
     assert res.stable
     checked = 0
     for lp in res.loops:
-        ex = margins_exact(exact_sys, q_d, lp.i, lp.j, 1500.0)
+        ex = exact_margins(exact_sys, q_d, lp.i, lp.j)
         for key in KEYS:
             m, e = getattr(lp, key), ex[key]
             if e is None:
@@ -38,7 +38,9 @@ def test_ase_section_margins_match_exact(ase_model, ase_exact, ase_case):
 
 def test_two_loop_margins_break_one_gain_only(ase_model_two_sensors, ase_exact):
     m = ase_model_two_sensors
-    sysfd = FDSystem(**{**ase_exact.__dict__, "sensors": m.sensors, "G": m.G})
+    from dataclasses import replace
+
+    sysfd = replace(ase_exact, sensors=m.sensors, G=m.G)
     res, checked = _compare(m, sysfd, 40000.0)
     assert len(res.loops) == 2 and checked >= 4
 

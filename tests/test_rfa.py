@@ -152,7 +152,9 @@ def test_stored_fit_is_used_and_a_stale_one_refused(tmp_path):
 
 
 def test_error_per_term_reported(generator):
+    """A manual fit as the case fixes it (4 lags, exact at k = 0.25) reports its error per term."""
     case = generator.karpel3()
+    case.rfa = {"method": "minimum-state", "auto": False, "n_lags": 4, "exact_k": [0.25]}
     fit = fit_case(case)
     assert fit.error.shape == (3, 3)
     assert np.all(fit.error >= 0) and fit.error.max() < 0.05

@@ -8,6 +8,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from omase.cli import main
@@ -81,11 +82,26 @@ def test_bad_spec_is_one_line_naming_file_and_field(tmp_path, capsys, edit, fiel
     assert len(err) == 1 and str(p) in err[0] and field in err[0], err
 
 
-def test_cli_json(tmp_path):
+def test_cli_json(tmp_path, ase_exact):
     p = _spec(tmp_path)
     r = subprocess.run(
         [sys.executable, "-m", "omase.cli", "sweep", str(p), "--json"], capture_output=True, text=True, cwd=ROOT
     )
-    assert r.returncode == 0, r.stderr
+    # Some conditions are not cleared (q_d = 50 kPa leaves FM < 0.44; the open loop has no margins to show):
+    # a clearance command that ran to the end exits 3 then (CONVENTIONS.md).
+    assert r.returncode == 3, r.stderr
     rows = json.loads(r.stdout)["rows"]
-    assert len(rows) == 4 and "conditions" in r.stderr
+    assert len(rows) == 4 and "conditions" in r.stderr and not any(r["error"] for r in rows)
+    # Each verdict against the exact frequency-domain answers of the section (Theodorsen): FM >= 0.44 from the
+    # exact q_f, and for the closed loop every exact broken-loop margin beyond 6 dB / 60 deg.
+    from omase.stability.frequency_domain import exact_flutter, exact_margins
+
+    for row in rows:
+        G = np.zeros((1, 1)) if row["gains"] == "open loop" else ase_exact.G
+        s = ase_exact.with_gains(G)
+        fm_ok = (exact_flutter(s, 3e5).q_f - row["q_design"]) / row["q_design"] >= 0.44
+        ok = fm_ok
+        if G.any():
+            m = exact_margins(s, row["q_design"], 0, 0)
+            ok = ok and all(abs(v[0]) >= (6.0 if k.startswith("gm") else 60.0) for k, v in m.items() if v is not None)
+        assert row["cleared"] == ok and row["verified"], row

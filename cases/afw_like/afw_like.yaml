@@ -8,7 +8,7 @@ structure:
   design: afw_like.design.npz
 aerodynamics:
   npz: afw_like.npz
-  rfa: {method: minimum-state, n_lags: 4}
+  rfa: {method: minimum-state, auto: true}
 control:
   surfaces: [LE_in, TE_in, LE_out, TE_out]
   actuators:

@@ -72,7 +72,8 @@ def _study(name: str, argv: list[str], out: Path) -> int:
         from omase.cli import main as cli
 
         rel = os.path.relpath  # the report names the command as typed from the repository
-        return cli(["analyse", rel(HERE / "afw_like.yaml"), "--report", rel(out), "--max-omega", "400"])
+        rc = cli(["analyse", rel(HERE / "afw_like.yaml"), "--report", rel(out), "--max-omega", "400"])
+        return 0 if rc == 3 else rc  # 3: the start law is not cleared (it flutters below q_d): the report says so
     spec = importlib.util.spec_from_file_location(f"afw_like_{name}", HERE / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
@@ -89,19 +90,58 @@ def _anchor(title: str) -> str:
     return re.sub(r"[^a-z0-9 _-]", "", title.lower()).replace(" ", "-")
 
 
-def readme(out: Path, seconds: float, quick: bool) -> Path:
-    """``out/README.md``: every study's report in the paper's order."""
+MARKER = ".omase-report"  # written into a report folder omase owns; another non-empty folder needs --force
+
+
+def designs_json(out: Path) -> tuple[Path, list[dict]]:
+    """``out/designs.json``: every study's final designs (state-space and exact values side by side)."""
+    import json
+
     from omase.case import write_atomic_text
 
+    order = [name.removeprefix("study_") for name, _, _ in STUDIES[::-1]]
+    records = []
+    for name in order:
+        f = out / "designs" / f"{name}.json"
+        if f.is_file():
+            records += json.loads(f.read_text())
+    path = out / "designs.json"
+    write_atomic_text(path, json.dumps(records, indent=1) + "\n")
+    return path, records
+
+
+def readme(out: Path, quick: bool, records: list[dict]) -> Path:
+    """``out/README.md``: every study's report in the paper's order, and the verified final designs."""
+    from omase.case import write_atomic_text
+
+    ok = sum(1 for r in records if r["verified"])
     lines = [
         "# AFW-like wing: the paper's design study, and beyond",
         "",
-        "Regenerated end to end by `omase design cases/afw_like` "
-        f"({seconds:.0f} s on this machine{', --quick: shortened runs, not the report numbers' if quick else ''}).",
-        "Not the AFW data: every table carries the paper's number for the same quantity in brackets where it",
-        "has one, so the trends can be compared; the wing differs, the method does not.",
+        "Regenerated end to end by `omase design cases/afw_like`"
+        f"{' (--quick: shortened runs, not the report numbers)' if quick else ''}. Not the AFW data: the wing has",
+        "the paper's layout, its numbers differ; the paper's values are given beside ours for the trends.",
         "",
+        "Every number below comes from the state-space model and is checked against the exact frequency-domain",
+        "solution of the tabulated doublet-lattice Q(ik) (`omase.verification`); the exact value stands beside",
+        "it in brackets. Every optimisation is an optimise - verify - refit loop (`omase.om.optimise_verified`):",
+        "where the fit no longer holds at a design the optimiser reached, it is refitted at that design's",
+        f"critical reduced frequencies and the run goes on from there. Verified final designs: {ok} of {len(records)}",
+        "(all listed, with the state-space and exact values, in [`designs.json`](designs.json)).",
+        "",
+        "| study | design | q_f [psi] | exact q_f | omega_f [rad/s] | exact omega_f | verified |",
+        "|---|---|---|---|---|---|---|",
     ]
+
+    def f(v, sp=".3f"):
+        return "none" if v is None else format(v, sp)
+
+    for r in records:
+        lines.append(
+            f"| {r['study']} | {r['design']} | {f(r['q_f'])} | {f(r['q_f_exact'])} | {f(r['omega_f'], '.1f')} | "
+            f"{f(r['omega_f_exact'], '.1f')} | {'yes' if r['verified'] else 'NO: ' + '; '.join(r['problems'][:2])} |"
+        )
+    lines.append("")
     lines += [f"- [{title}](#{_anchor(title)})" for title, _ in REPORTS]
     for title, name in REPORTS:
         body = (out / name).read_text().splitlines() if (out / name).is_file() else ["(not run)"]
@@ -118,9 +158,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="a few iterations per optimisation (tests)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
+    ap.add_argument("--force", action="store_true", help="write into a non-empty folder omase did not write")
+    ap.add_argument("--no-verify", action="store_true", help="(not supported: every final design is verified)")
     args = ap.parse_args(argv)
     out = args.out.resolve()
+    if args.no_verify:
+        print("omase design: every final design of this study is verified; --no-verify does not apply", file=sys.stderr)
+        return 2
+    if out.is_dir() and any(out.iterdir()) and not (out / MARKER).is_file() and not args.force:
+        print(
+            f"omase: error: --out: {out} is not empty and was not written by omase design (no {MARKER}); "
+            "choose an empty folder or pass --force",
+            file=sys.stderr,
+        )
+        return 2
     out.mkdir(parents=True, exist_ok=True)
+    (out / MARKER).write_text("written by omase design; its files are regenerated on every run\n")
     t0 = time.perf_counter()
     failed = []
     print(f"omase design: {len(STUDIES)} studies of the AFW-like wing on {args.jobs} processes -> {out}", flush=True)
@@ -132,9 +185,21 @@ def main(argv: list[str] | None = None) -> int:
                 failed.append(name)
             state = "done" if rc == 0 else f"FAILED (exit {rc}: {_last_line(out, name)}; see histories/{name}.log)"
             print(f"  [{k}/{len(STUDIES)}] {name:20s} {state} in {dt:5.1f} s", flush=True)
-    path = readme(out, time.perf_counter() - t0, args.quick)
-    print(f"wrote {path} ({time.perf_counter() - t0:.0f} s)", flush=True)
-    return 1 if failed else 0
+    dpath, records = designs_json(out)
+    path = readme(out, args.quick, records)
+    n_ok = sum(1 for r in records if r["verified"])
+    print(f"wrote {path} and {dpath.name} ({time.perf_counter() - t0:.0f} s)", flush=True)
+    print(f"summary: {len(records)} final designs, {n_ok} verified against the exact solution", flush=True)
+    for r in records:
+        q = "none" if r["q_f"] is None else f"{r['q_f']:.3f}"
+        qx = "none" if r["q_f_exact"] is None else f"{r['q_f_exact']:.3f}"
+        print(
+            f"  {r['study']:13s} {r['design']:40s} q_f {q:>6} psi (exact {qx:>6})  "
+            + ("verified" if r["verified"] else "NOT verified")
+        )
+    if failed:
+        return 1
+    return 0 if n_ok == len(records) else 3
 
 
 if __name__ == "__main__":

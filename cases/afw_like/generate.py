@@ -200,7 +200,7 @@ def afw_like(cache_dir: Path | None = HERE / ".dlm-cache", bm: Beam | None = Non
         Qs=Q[:, :n, :n],
         Qc=Q[:, :n, n:],
         modes=["roll"] + [f"elastic {i}" for i in range(1, n)],
-        rfa={"method": "minimum-state", "n_lags": 4},
+        rfa={"method": "minimum-state", "auto": True},
         surfaces=[s[0] for s in SURFACES],
         actuators=[Actuator(s[0], **ACTUATOR) for s in SURFACES],
         sensors=[Sensor("roll_rate", "rate", roll_slope, {"y": SENSOR_Y}, {"y": dslope})],

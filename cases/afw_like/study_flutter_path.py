@@ -22,11 +22,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from omase.analysis import model_of, sensitivities  # noqa: E402
+from omase.analysis import sensitivities  # noqa: E402
 from omase.case import load_case, write_atomic_text  # noqa: E402
 from omase.rfa import load_or_fit  # noqa: E402
-from omase.stability.flutter import flutter  # noqa: E402
-from omase.stability.margins import margins  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -39,15 +37,21 @@ def _generator():
     return mod
 
 
-def evaluate(model, case, G: np.ndarray, L: np.ndarray) -> dict:
-    """q_f, omega_f, the flutter root's starting frequency, constrained derivatives, margins of loops 2 and 4."""
-    m = model.with_(G=G)
-    fr = flutter(m, case.q_max)
+def _check():
+    spec = importlib.util.spec_from_file_location("afw_like_exact_check", HERE / "exact_check.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def evaluate(cm, case, G: np.ndarray, L: np.ndarray, label: str = "") -> dict:
+    """q_f, omega_f (state space and exact), the flutter root's starting frequency, constrained derivatives and
+    the margins of loops 2 and 4, on a fit checked against the exact solution at this point (refitted if not)."""
+    m, fr, mr, v = cm.analyse(G, loops=[(1, 0), (3, 0)], label=label)
     s = sensitivities(m, case.q_max, None)["d"]
     dq = np.array([s["q_f"][f"G[{i},0]"] for i in range(4)])
     dw = np.array([s["omega_f"][f"G[{i},0]"] for i in range(4)])
     dq_c, dw_c = dq - (L / L[1]) * dq[1], dw - (L / L[1]) * dw[1]  # Eq. 41
-    mr = margins(m, case.q_design)
     by = {lp.i: lp for lp in mr.loops}
     mg = {}
     for i in (1, 3):
@@ -59,17 +63,21 @@ def evaluate(model, case, G: np.ndarray, L: np.ndarray) -> dict:
         "G": G.copy(),
         "q_f": fr.q_f,
         "omega_f": fr.omega_f,
+        "q_f_exact": v.q_f_exact,
+        "omega_f_exact": v.omega_f_exact,
+        "verified": v.ok,
         "branch_start": branch_start,
         "dq_c": dq_c,
         "dw_c": dw_c,
         "stable_at_qd": mr.stable,
+        "analysis": (m, fr, mr, v),
         **mg,
     }
 
 
 def flutter_path(case, dq_step: float = 0.1, max_steps: int = 20, bound: float = 0.16) -> dict:
     gen = _generator()
-    model = model_of(case)
+    cm = _check().CheckedModel(case)
     L = np.array([row[3] for row in gen.table1(case, load_or_fit(case))])
     L_req = float(case.G[:, 0] @ L)
 
@@ -79,7 +87,7 @@ def flutter_path(case, dq_step: float = 0.1, max_steps: int = 20, bound: float =
         G[1, 0] = (L_req - g4 * L[3]) / L[1]  # dependent G2
         return G
 
-    path = [evaluate(model, case, gains(0.0), L)]
+    path = [evaluate(cm, case, gains(0.0), L, "step 0")]
     expected = [(path[0]["q_f"], path[0]["omega_f"])]
     change = None
     misses = []  # steps whose result the previous point's derivatives did not predict
@@ -90,7 +98,7 @@ def flutter_path(case, dq_step: float = 0.1, max_steps: int = 20, bound: float =
         G = gains(g4)
         if np.any(np.abs(G) > bound):
             break
-        nxt = evaluate(model, case, G, L)
+        nxt = evaluate(cm, case, G, L, f"step {len(path)}")
         exp_q, exp_w = p["q_f"] + p["dq_c"][3] * d4, p["omega_f"] + p["dw_c"][3] * d4
         path.append(nxt)
         expected.append((exp_q, exp_w))
@@ -117,6 +125,7 @@ def flutter_path(case, dq_step: float = 0.1, max_steps: int = 20, bound: float =
         "L": L,
         "L_req": L_req,
         "misses": misses,
+        "refits": cm.refits,
     }
 
 
@@ -129,6 +138,9 @@ def main(argv=None) -> int:
     path, exp, change, best = res["path"], res["expected"], res["change"], res["best"]
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
+    chk = _check()
+    bp = path[best]
+    chk.write_designs(out, "flutter_path", [chk.record("flutter_path", f"best point (step {best})", *bp["analysis"])])
     g4 = np.array([p["G"][3, 0] for p in path])
     fig, ax = plt.subplots(3, 2, figsize=(11, 11))
     ax[0, 0].plot(g4, [p["q_f"] for p in path], "o-", label="calculated")
@@ -163,9 +175,12 @@ def main(argv=None) -> int:
         "Written by `python cases/afw_like/study_flutter_path.py`. Not the AFW data. Each step changes G4 by",
         "0.1 psi / (dq_f/dG~4) of the previous point (Eq. 41), G2 = (L_req - G4 L4)/L2, G1 = G3 = 0.",
         "",
-        "| step | G2 | G4 | q_f [psi] | expected q_f | omega_f [rad/s] | expected omega_f | dq/dG~4 | "
-        "GM+_2 [dB] | GM+_4 [dB] |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "State-space values beside the exact frequency-domain solution of the tabulated Q(ik) [in brackets]; each",
+        "point is checked, and the fit refitted where the check fails (listed below the table).",
+        "",
+        "| step | G2 | G4 | q_f [psi] [exact] | expected q_f | omega_f [rad/s] [exact] | expected omega_f | dq/dG~4 | "
+        "GM+_2 [dB] | GM+_4 [dB] | verified |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
 
     def f(v, spec):
@@ -173,11 +188,15 @@ def main(argv=None) -> int:
 
     for i, (p, e) in enumerate(zip(path, exp)):
         lines.append(
-            f"| {i} | {p['G'][1, 0]:.4f} | {p['G'][3, 0]:.4f} | {p['q_f']:.4f} | {e[0]:.4f} | "
-            f"{p['omega_f']:.2f} | {e[1]:.2f} | {p['dq_c'][3]:.3f} | {f(p['gm_pos_2'], '.2f')} | "
-            f"{f(p['gm_pos_4'], '.2f')} |"
+            f"| {i} | {p['G'][1, 0]:.4f} | {p['G'][3, 0]:.4f} | {p['q_f']:.4f} [{f(p['q_f_exact'], '.4f')}] | "
+            f"{e[0]:.4f} | {p['omega_f']:.2f} [{f(p['omega_f_exact'], '.2f')}] | {e[1]:.2f} | {p['dq_c'][3]:.3f} | "
+            f"{f(p['gm_pos_2'], '.2f')} | {f(p['gm_pos_4'], '.2f')} | {'yes' if p['verified'] else 'NO'} |"
         )
     lines.append("")
+    if res["refits"]:
+        lines += ["Refits along the path:", ""] + [f"- {r}" for r in res["refits"]] + [""]
+    else:
+        lines += ["The case's fit holds at every point of the path (no refit).", ""]
     if change is not None:
         a, b = change["from"], change["to"]
         what = (

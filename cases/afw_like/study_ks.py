@@ -7,7 +7,7 @@ smallest gain margin (J with the 1/FM term off: J = 1/GM_m) from the start law (
 below q_d) subject to the flutter requirement posed two ways:
 
 - ``FM >= 0.44`` with q_f from root finding (Eq. 10, 18): exact, but q_f has a kink where the critical
-  branch changes (the flutter-only path found it between G4 = -0.0212 and -0.0213);
+  branch changes (the change of mechanism of the flutter-only path, study_flutter_path.py);
 - ``ks_damping <= 0``: KS of Re(lambda)/|lambda| of every oscillatory root at 24 dynamic pressures up to
   q_d (1 + 0.44): no root finding, smooth through the change.
 
@@ -31,9 +31,11 @@ import openmdao.api as om  # noqa: E402
 
 from omase.analysis import model_of  # noqa: E402
 from omase.case import load_case, write_atomic_text  # noqa: E402
-from omase.om import problem_from_case  # noqa: E402
+from omase.om import optimise_verified  # noqa: E402
+from omase.om.verified import design_record  # noqa: E402
 from omase.stability.damping import damping_ks  # noqa: E402
 from omase.stability.flutter import flutter  # noqa: E402
+from omase.stability.frequency_domain import FDSystem, exact_flutter  # noqa: E402
 from omase.static_aeroelastic import control_effectiveness  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -51,15 +53,15 @@ def _load(name: str):
 
 
 def run(case, constraint: str, maxiter: int, recorder: Path) -> dict:
-    """SLSQP with the flutter requirement as ``FM`` (q_f) or ``ks`` (KS damping)."""
+    """SLSQP with the flutter requirement as ``FM`` (q_f) or ``ks`` (KS damping), verified and refitted as needed."""
     os.environ.setdefault("OPENMDAO_REPORTS", "0")
     gen = _load("generate")
     cons = {"FM": {"lower": FM_REQ}} if constraint == "FM" else {"ks_damping": {"upper": 0.0}}
-    drv = om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=maxiter, tol=SLSQP_TOL, disp=False)
-    p = problem_from_case(
+    t0 = time.perf_counter()
+    res = optimise_verified(
         case,
-        driver=drv,
-        recorder=str(recorder),
+        lambda: om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=maxiter, tol=SLSQP_TOL, disp=False),
+        recorder=recorder,
         constraints=cons,
         gains=[("TE_in", "roll_rate"), ("TE_out", "roll_rate")],
         dependent="TE_in",
@@ -69,24 +71,31 @@ def run(case, constraint: str, maxiter: int, recorder: Path) -> dict:
         fm_weight=0.0,
         ks_damping={"fm_req": FM_REQ},
     )
-    t0 = time.perf_counter()
-    p.run_driver()
+    p = res.problem
     seconds = time.perf_counter() - t0
     out = {k: np.array(p.get_val(k)).ravel().copy() for k in KEYS}
     out |= dict(
         seconds=seconds,
-        success=bool(drv.result.success),
-        message=str(drv._scipy_optimize_result.message),
-        iterations=int(drv._scipy_optimize_result.nit),
-        n_eval=drv.result.model_evals,
-        n_grad=drv.result.deriv_evals,
+        success=bool(res.driver.result.success),
+        message=res.message,
+        iterations=sum(int(d._scipy_optimize_result.nit) for d in res.drivers),
+        n_eval=sum(d.result.model_evals for d in res.drivers),
+        n_grad=sum(d.result.deriv_evals for d in res.drivers),
+        verified=res.verified,
+        rounds=res.history_lines(),
+        record=design_record(
+            p, "ks", "FM >= 0.44 (q_f)" if constraint == "FM" else "KS damping <= 0", res.verification
+        ),
     )
     p.cleanup()
-    cr = om.CaseReader(str(recorder))
-    out["path"] = [
-        {k: np.array(c.get_val(k)).ravel().copy() for k in KEYS}
-        for c in (cr.get_case(i) for i in cr.list_cases("driver", out_stream=None))
-    ]
+    out["path"] = []
+    for r in range(len(res.rounds)):
+        f = recorder if r == 0 else recorder.with_name(f"{recorder.stem}.round{r}{recorder.suffix}")
+        cr = om.CaseReader(str(f))
+        out["path"] += [
+            {k: np.array(c.get_val(k)).ravel().copy() for k in KEYS}
+            for c in (cr.get_case(i) for i in cr.list_cases("driver", out_stream=None))
+        ]
     return out
 
 
@@ -98,14 +107,16 @@ def scan(case, g4: np.ndarray) -> dict:
     L = control_effectiveness(m.Ks, m.rfa.A0, case.q_design, np.array(spec["r"]), spec["rigid"]).elastic
     L = L[list(m.surface_of)]
     L_req = float(case.G[:, 0] @ L)
-    qf, ks = [], []
+    qf, qx, ks = [], [], []
+    sysx = FDSystem.from_case(case)
     for g in g4:
         G = np.zeros_like(case.G)
         G[3, 0] = g
         G[1, 0] = (L_req - g * L[3]) / L[1]  # Eq. 40
         qf.append(flutter(m, case.q_max, G=G).q_f or case.q_max)
+        qx.append(exact_flutter(sysx.with_gains(G), case.q_max).q_f or case.q_max)
         ks.append(damping_ks(m.pencil(), case.q_design, G, fm_req=FM_REQ, derivatives=False).value)
-    return {"g4": g4, "q_f": np.array(qf), "ks": np.array(ks)}
+    return {"g4": g4, "q_f": np.array(qf), "q_f_exact": np.array(qx), "ks": np.array(ks)}
 
 
 def main(argv=None) -> int:
@@ -124,7 +135,8 @@ def main(argv=None) -> int:
 
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
     a = ax[0]
-    a.plot(sc["g4"], sc["q_f"], "k-", label="q_f (root finding)")
+    a.plot(sc["g4"], sc["q_f"], "k-", label="q_f (state space, root finding)")
+    a.plot(sc["g4"], sc["q_f_exact"], "k:", lw=2, label="q_f (exact, tabulated Q)")
     a.axhline(q_top, color="0.5", ls="--", label="q_d (1 + 0.44)")
     a.set_xlabel("G4 [rad/(rad/s)]")
     a.set_ylabel("q_f [psi]")
@@ -156,25 +168,47 @@ def main(argv=None) -> int:
         "# AFW-like wing: q_f-based flutter constraint versus a KS damping constraint",
         "",
         "Written by `python cases/afw_like/study_ks.py`. G1 = G3 = 0; SLSQP maximises GM_m (J = 1/GM_m) over G4",
-        "with G2 held to the roll requirement, from the start law (G4 = 0, flutter at 0.815 psi < q_d), subject",
+        "with G2 held to the roll requirement, from the start law (G4 = 0, which flutters below q_d), subject",
         f"to the flutter requirement as FM >= {FM_REQ} (q_f by root finding) or as KS damping <= 0 (KS, rho = 1000,",
-        f"of Re(lambda)/|lambda| of every oscillatory root at 24 points up to q_d (1 + {FM_REQ}) = {q_top:.2f} psi).",
+        f"of Re(lambda)/|lambda| of every oscillatory root at 24 points up to q_d (1 + {FM_REQ}) = {q_top:.2f} psi),",
+        "each run an optimise - verify - refit loop. The KS damping is a state-space quantity (damping off the",
+        "imaginary axis is not tabulated, so it has no exact counterpart); q_f and the margins of the final",
+        "designs are verified [exact values in brackets]:",
         "",
-        "| constraint | G2 | G4 | q_f [psi] | FM | KS damping | GM_2 [dB] | GM_4 [dB] | SLSQP it. / f / grad | "
-        "exit | time |",
+        "| constraint | G2 | G4 | q_f [psi] | FM | KS damping | GM_2 [dB] | GM_4 [dB] | verified | "
+        "SLSQP it. / f / grad | "
+        "exit |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+
+    def mex(rec, loop):
+        for lp in rec["margins"]:
+            if lp["actuator"] == loop:
+
+                def f(v):
+                    return "none" if v is None else f"{v:.2f}"
+
+                return f"{f(lp['gm_pos_db'])} [{f(lp['gm_pos_db_exact'])}]"
+        return "-"
+
     for c, r in runs.items():
-        g = r["G_closed"]
+        g, rec = r["G_closed"], r["record"]
+        qf = "none" if rec["q_f"] is None else f"{rec['q_f']:.3f}"
+        qx = "none" if rec["q_f_exact"] is None else f"{rec['q_f_exact']:.3f}"
         lines.append(
             f"| {'FM >= 0.44 (q_f)' if c == 'FM' else 'KS damping <= 0'} | {g[1]:.4f} | {g[3]:.4f} | "
-            f"{r['q_f'][0]:.3f} | {r['FM'][0]:.3f} | {r['ks_damping'][0]:.4f} | {r['gm_pos_db'][0]:.2f} | "
-            f"{r['gm_pos_db'][1]:.2f} | {r['iterations']} / {r['n_eval']} / {r['n_grad']} | {r['message']} | "
-            f"{r['seconds']:.0f} s |"
+            f"{qf} [{qx}] | {r['FM'][0]:.3f} | {r['ks_damping'][0]:.4f} | {mex(rec, 'TE_in')} | "
+            f"{mex(rec, 'TE_out')} | {'yes' if r['verified'] else 'NO'} | {r['iterations']} / {r['n_eval']} / "
+            f"{r['n_grad']} | {r['message']} |"
         )
+    lines += ["", "Verification rounds:", ""]
+    for c, r in runs.items():
+        lines.append(f"- {'FM >= 0.44 (q_f)' if c == 'FM' else 'KS damping <= 0'}:")
+        lines += [f"  - {x}" for x in r["rounds"]]
     lines += [
         "",
-        f"Along G4 (left), q_f peaks at {sc['q_f'][i_kink]:.3f} psi near G4 = {sc['g4'][i_kink]:.4f}: the change of",
+        f"Along G4 (left), q_f peaks at {sc['q_f'][i_kink]:.3f} psi (exact {sc['q_f_exact'][i_kink]:.3f}) near G4 = "
+        f"{sc['g4'][i_kink]:.4f}: the change of",
         "flutter mechanism, where q_f has a kink and dq_f/dG4 changes sign abruptly. The KS damping has no kink",
         "there; it is conservative by design (it bounds the largest Re(lambda)/|lambda| from above, and the",
         "1 % structural damping keeps it near -0.01 at low q, so KS <= 0 asks for a little more than FM >= 0.44).",
@@ -185,6 +219,7 @@ def main(argv=None) -> int:
         "![q_f and KS along G4, and the two optimisation paths](ks.png)",
         "",
     ]
+    _load("exact_check").write_designs(out, "ks", [r["record"] for r in runs.values()])
     write_atomic_text(out / "ks.md", "\n".join(lines))
     print("\n".join(lines[7:11]))
     return 0

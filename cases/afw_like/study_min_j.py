@@ -24,12 +24,12 @@ import numpy as np  # noqa: E402
 import openmdao.api as om  # noqa: E402
 
 from omase.case import load_case, write_atomic_text  # noqa: E402
-from omase.om import SteepestDescentDriver, problem_from_case  # noqa: E402
+from omase.om import SteepestDescentDriver, optimise_verified  # noqa: E402
+from omase.om.verified import design_record  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 SLSQP_TOL = 1e-4  # J and the margins to about four digits; tighter only creeps along a flat, non-smooth optimum
 ROOT = HERE.parents[1]
-START_STEP = 7  # first point of the flutter-only path (study_flutter_path.py) stable at q_d
 PAPER_TABLE3 = {
     "flutter only": [0, -0.150, 0, 0.070, 2.005, 0.336, 3.54, 1.27, 1.090],
     "min J, G1 = G3 = 0": [0, -0.145, 0, 0.057, 1.896, 0.264, 2.89, 2.90, 0.727],
@@ -55,27 +55,64 @@ def spec_for(case, free: list[str], constraint: bool) -> dict:
 KEYS = ("G_closed", "q_f", "omega_f", "FM", "gm_pos_db", "pm_pos_deg", "pm_neg_deg", "J", "roll_moment")
 
 
-def run(case, G0: np.ndarray, free: list[str], driver, constraint: bool = False, recorder: Path | None = None) -> dict:
-    """One design run; with ``recorder`` every driver evaluation is kept there (and returned as ``cases``)."""
+def _joined_history(drivers, cases_by_round) -> tuple[list, list]:
+    """The steepest-descent history across verification rounds (each round starts where the previous one ended)
+    and the recorded evaluations aligned with it (each round records its start, its trials and a final
+    re-evaluation at the point it keeps)."""
+    hist, cases = [], []
+    for d, cs in zip(drivers, cases_by_round):
+        first = 0 if not hist else 1
+        base = hist[-1][0] if hist else 0
+        hist += [(base + e[0], *e[1:]) for e in d.history[first:]]
+        cases += cs[first : len(d.history)]
+    return hist, cases
+
+
+def start_step(path: list[dict]) -> int:
+    """The first point of the flutter-only path that is stable at q_d (Eq. 42 needs it)."""
+    return next(i for i, p in enumerate(path) if p["stable_at_qd"] and p["q_f"] is not None)
+
+
+def run(
+    case,
+    G0: np.ndarray,
+    free: list[str],
+    make_driver,
+    constraint: bool = False,
+    recorder: Path | None = None,
+    label: str = "",
+) -> dict:
+    """One verified design run (optimise - check - refit, :func:`omase.om.optimise_verified`); with ``recorder``
+    every driver evaluation of every round is kept there (and returned as ``cases``)."""
     os.environ.setdefault("OPENMDAO_REPORTS", "0")
-    p = problem_from_case(
-        case, driver=driver, recorder=None if recorder is None else str(recorder), **spec_for(case, free, constraint)
-    )
-    p.set_val("G", G0)
     t0 = time.perf_counter()
-    p.run_driver()
+    log: list[str] = []
+    res = optimise_verified(
+        case, make_driver, start={"G": G0}, recorder=recorder, log=log.append, **spec_for(case, free, constraint)
+    )
+    p = res.problem
     out = {k: np.array(p.get_val(k)).ravel().copy() for k in KEYS}
     out["seconds"] = time.perf_counter() - t0
     out["L_req"] = p.model.ase.gains.options["L_req"]
-    out["n_eval"] = driver.result.model_evals
-    out["n_grad"] = driver.result.deriv_evals
+    out["n_eval"] = sum(d.result.model_evals for d in res.drivers)
+    out["n_grad"] = sum(d.result.deriv_evals for d in res.drivers)
+    out["verified"], out["rounds"], out["verification"] = res.verified, res.history_lines(), res.verification
+    out["record"] = design_record(p, "min_j", label, res.verification)
+    out["drivers"] = res.drivers
+    out["message"] = res.message
     p.cleanup()
     if recorder is not None:
-        cr = om.CaseReader(str(recorder))
-        out["cases"] = [
-            {k: np.array(c.get_val(k)).ravel().copy() for k in KEYS}
-            for c in (cr.get_case(i) for i in cr.list_cases("driver", out_stream=None))
-        ]
+        out["cases_by_round"] = []
+        for r in range(len(res.rounds)):
+            rp = Path(recorder)
+            f = rp if r == 0 else rp.with_name(f"{rp.stem}.round{r}{rp.suffix}")
+            cr = om.CaseReader(str(f))
+            out["cases_by_round"].append(
+                [
+                    {k: np.array(c.get_val(k)).ravel().copy() for k in KEYS}
+                    for c in (cr.get_case(i) for i in cr.list_cases("driver", out_stream=None))
+                ]
+            )
     return out
 
 
@@ -146,78 +183,150 @@ def main(argv=None) -> int:
     case = load_case(HERE / "afw_like.yaml")
     fp = _load("study_flutter_path").flutter_path(case)  # the whole flutter-only path: start and best point
     path = fp["path"]
-    G0 = path[START_STEP]["G"]
+    start = start_step(path)
+    G0 = path[start]["G"]
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     results, histories = {}, {}
     rec = out / "histories"
     rec.mkdir(exist_ok=True)
     for label, free, tag in (("min J, G1 = G3 = 0", ["TE_out"], "g4"), ("min J", ["LE_in", "LE_out", "TE_out"], "all")):
-        sd = SteepestDescentDriver(maxiter=args.maxiter, step=0.01, disp=False)
-        results[f"{label} (steepest descent)"] = r = run(case, G0, free, sd, recorder=rec / f"min_j_{tag}_sd.sql")
-        r["iterations"] = len([e for e in sd.history if e[4]]) - 1
-        r["message"] = "step below tolerance" if sd.result.success else "iteration limit"
-        histories[label] = (sd.history, r["cases"])
-        slsqp = om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=args.slsqp_maxiter, tol=SLSQP_TOL, disp=False)
-        results[f"{label} (SLSQP)"] = r = run(
-            case, G0, free, slsqp, constraint=True, recorder=rec / f"min_j_{tag}_slsqp.sql"
+
+        def sd():
+            return SteepestDescentDriver(maxiter=args.maxiter, step=0.01, disp=False)
+
+        def slsqp():
+            return om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=args.slsqp_maxiter, tol=SLSQP_TOL, disp=False)
+
+        name = f"{label} (steepest descent)"
+        results[name] = r = run(case, G0, free, sd, recorder=rec / f"min_j_{tag}_sd.sql", label=name)
+        hist, cases = _joined_history(r["drivers"], r["cases_by_round"])
+        r["iterations"] = len([e for e in hist if e[4]]) - 1
+        histories[label] = (hist, cases)
+        name = f"{label} (SLSQP)"
+        results[name] = r = run(
+            case, G0, free, slsqp, constraint=True, recorder=rec / f"min_j_{tag}_slsqp.sql", label=name
         )
-        r["iterations"] = slsqp._scipy_optimize_result.nit
-        r["message"] = str(slsqp._scipy_optimize_result.message)
+        r["iterations"] = sum(int(d._scipy_optimize_result.nit) for d in r["drivers"])
 
     figures(*histories["min J, G1 = G3 = 0"], out)
+    chk = _load("exact_check")
+    chk.write_designs(out, "min_j", [r["record"] for r in results.values()])
+    write_atomic_text(out / "min_j.md", "\n".join(report(case, fp, start, G0, results)))
+    print("\n".join(report(case, fp, start, G0, results)[5:]))
+    return 0
 
+
+def _m(rec: dict, loop: int, name: str) -> tuple:
+    """(state space, exact) of one margin of loop ``loop`` (actuator index) in a design record."""
+    for lp in rec["margins"]:
+        if lp["actuator"] == ("LE_in", "TE_in", "LE_out", "TE_out")[loop]:
+            return lp[name], lp[f"{name}_exact"]
+    return None, None
+
+
+def _pair(a, b, spec=".2f") -> str:
+    def f(v):
+        return "none" if v is None else format(v, spec)
+
+    return f"{f(a)} [{f(b)}]"
+
+
+def report(case, fp: dict, start: int, G0: np.ndarray, results: dict) -> list[str]:
+    """min_j.md from the verified results: state space beside the exact values, the paper's Table 3 apart."""
+    path = fp["path"]
     best = path[fp["best"]]
     lines = [
-        "# AFW-like wing: minimise J (the paper's Figs. 8-9 and Table 3), both drivers",
+        "# AFW-like wing: minimise J (the paper's Figs. 8-9 and Table 3), both drivers, every final design verified",
         "",
-        "Written by `python cases/afw_like/study_min_j.py`. Not the AFW data: the numbers differ from the paper's",
-        f"(in brackets); the method is the same. Start: step {START_STEP} of the flutter-only path (G2 = "
-        f"{G0[1, 0]:.4f}, G4 = {G0[3, 0]:.4f}), the first point stable at q_d = {case.q_design} psi.",
+        "Written by `python cases/afw_like/study_min_j.py`. Not the AFW data. Start: step "
+        f"{start} of the flutter-only path (G2 = {G0[1, 0]:.4f}, G4 = {G0[3, 0]:.4f}), its first point stable at",
+        f"q_d = {case.q_design} psi. Every run is an optimise - verify - refit loop (`omase.om.optimise_verified`):",
+        "the steepest descent checks every accepted design against the exact frequency-domain solution of the",
+        "tabulated doublet-lattice Q(ik), SLSQP its final design; where a check fails the fit is refitted at that",
+        "design and the run continues from it. State-space values with the exact ones [in brackets]:",
         "",
-        "| design | G1 | G2 | G3 | G4 | q_f [psi] | FM | GM_2 [dB] | GM_4 [dB] | PM+_2 | PM-_4 | J |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
-        f"| flutter only, best point [paper] | 0 | {best['G'][1, 0]:.4f} | 0 | {best['G'][3, 0]:.4f} | "
-        f"{best['q_f']:.3f} [2.005] | {(best['q_f'] - case.q_design) / case.q_design:.3f} [0.336] | "
-        f"{best['gm_pos_2']:.2f} [3.54] | {best['gm_pos_4']:.2f} [1.27] | - | - | - |",
+        "| design | G1 | G2 | G3 | G4 | q_f [psi] | omega_f [rad/s] | FM | GM_2 [dB] | GM_4 [dB] | PM+_2 [deg] | "
+        "PM-_4 [deg] | J | verified |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        f"| flutter only, best point | 0 | {best['G'][1, 0]:.4f} | 0 | {best['G'][3, 0]:.4f} | "
+        f"{_pair(best['q_f'], best['q_f_exact'], '.3f')} | {_pair(best['omega_f'], best['omega_f_exact'], '.1f')} | "
+        f"{(best['q_f'] - case.q_design) / case.q_design:.3f} | {best['gm_pos_2']:.2f} | {best['gm_pos_4']:.2f} | "
+        "- | - | - | "
+        f"{'yes' if best['verified'] else 'NO'} |",
     ]
     for label, r in results.items():
-        key = label.split(" (")[0]
-        pp = PAPER_TABLE3[key]
-        g = r["G_closed"]
+        g, rec = r["G_closed"], r["record"]
         lines.append(
-            f"| {label} [paper] | {g[0]:.4f} [{pp[0]}] | {g[1]:.4f} [{pp[1]}] | {g[2]:.4f} [{pp[2]}] | "
-            f"{g[3]:.4f} [{pp[3]}] | {r['q_f'][0]:.3f} [{pp[4]}] | {r['FM'][0]:.3f} [{pp[5]}] | "
-            f"{r['gm_pos_db'][0]:.2f} [{pp[6]}] | {r['gm_pos_db'][1]:.2f} [{pp[7]}] | "
-            f"{r['pm_pos_deg'][0]:.1f} | {r['pm_neg_deg'][1]:.1f} | {r['J'][0]:.3f} [{pp[8]}] |"
+            f"| {label} | {g[0]:.4f} | {g[1]:.4f} | {g[2]:.4f} | {g[3]:.4f} | "
+            f"{_pair(rec['q_f'], rec['q_f_exact'], '.3f')} | {_pair(rec['omega_f'], rec['omega_f_exact'], '.1f')} | "
+            f"{r['FM'][0]:.3f} | {_pair(*_m(rec, 1, 'gm_pos_db'))} | {_pair(*_m(rec, 3, 'gm_pos_db'))} | "
+            f"{_pair(*_m(rec, 1, 'pm_pos_deg'), '.1f')} | {_pair(*_m(rec, 3, 'pm_neg_deg'), '.1f')} | "
+            f"{r['J'][0]:.3f} | "
+            f"{'yes' if r['verified'] else 'NO'} |"
         )
+    lines += [
+        "",
+        "The paper's Table 3 (the AFW, for the trends only):",
+        "",
+        "| design | G1 | G2 | G3 | G4 | q_f [psi] | FM | GM_2 [dB] | GM_4 [dB] | J |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {key} | {pp[0]} | {pp[1]} | {pp[2]} | {pp[3]} | {pp[4]} | {pp[5]} | {pp[6]} | {pp[7]} | {pp[8]} |"
+        for key, pp in PAPER_TABLE3.items()
+    ]
+    lines += [
+        "",
+        "Verification rounds of each run (fit, why the driver stopped, the check of its last design, refits):",
+        "",
+    ]
+    for label, r in results.items():
+        lines.append(f"- {label}:")
+        lines += [f"  - {x}" for x in r["rounds"]]
+        if not r["verified"]:
+            lines.append(f"  - **{r['message']}**: " + "; ".join(r["record"]["problems"][:3]))
     L_req = results["min J (SLSQP)"]["L_req"]
     lines += [
         "",
-        "Cost of each run (analytic gradients throughout; histories in `reports/afw_like/histories/*.sql`,",
-        "OpenMDAO recorders):",
+        "Cost of each run, all rounds (analytic gradients throughout; histories in `reports/afw_like/histories/*.sql`,",
+        "OpenMDAO recorders, one file per round):",
         "",
-        "| design | driver | iterations | function evaluations | gradient evaluations | final J | exit | time [s] |",
+        "| design | driver | rounds | iterations | function evaluations | gradient evaluations | final J | exit |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for label, r in results.items():
         key, drv = label.split(" (")
         lines.append(
-            f"| {key} | {drv[:-1]} | {r['iterations']} | {r['n_eval']} | {r['n_grad']} | {r['J'][0]:.4f} | "
-            f"{r['message']} | {r['seconds']:.0f} |"
+            f"| {key} | {drv[:-1]} | {len(r['rounds'])} | {r['iterations']} | {r['n_eval']} | {r['n_grad']} | "
+            f"{r['J'][0]:.4f} | {r['message']} |"
         )
+    sd4, sdall = results["min J, G1 = G3 = 0 (steepest descent)"], results["min J (steepest descent)"]
+    sl4, slall = results["min J, G1 = G3 = 0 (SLSQP)"], results["min J (SLSQP)"]
+    gm2, gm4 = sd4["gm_pos_db"]
+    j_all, j_4 = min(sdall["J"][0], slall["J"][0]), min(sd4["J"][0], sl4["J"][0])
+    verified = [k for k, r in results.items() if r["verified"]]
     lines += [
         "",
-        f"Every design meets the roll requirement L_req = {L_req:.2f} lb in s/rad "
-        "(the dependent G2 for steepest descent, an equality constraint for SLSQP). J is not smooth (the",
-        "smallest of the margins, a margin appearing or vanishing): the paper's steepest descent with step",
-        "halving copes in a few iterations; SLSQP's line search steps into unstable designs (J at its floor",
-        "value) and creeps, so its iteration limit (25, to keep `omase design` under 3 minutes) can end it.",
+        f"Every design meets the roll requirement L_req = {L_req:.2f} lb in s/rad (the dependent G2 for steepest",
+        "descent, an equality constraint for SLSQP). What the verified numbers say, beside the paper:",
         "",
-        "As in the paper, minimising J trades part of the flutter-only q_f for the gain margins (the",
-        "flutter-only best point has a poor GM_2), GM_2 and GM_4 end equal (the paper: 2.89 / 2.90 dB), and",
-        "freeing the leading-edge surfaces lowers J further. Our G4 has the opposite sign to the paper's",
-        "(sign conventions of the surface and the sensor) and our margins are larger: the wing is not the AFW.",
+        f"- Minimising J {'lowers' if sd4['q_f'][0] < best['q_f'] else 'raises'} q_f from the flutter-only best point "
+        f"({best['q_f']:.3f} psi) to {sd4['q_f'][0]:.3f} psi (steepest descent, G1 = G3 = 0) while GM_2 rises from "
+        f"{best['gm_pos_2']:.2f} to {gm2:.2f} dB: the trade the paper shows (2.005 -> 1.896 psi, 3.54 -> 2.89 dB).",
+        f"- At the steepest-descent minimum GM_2 and GM_4 are {gm2:.2f} and {gm4:.2f} dB: "
+        + (
+            "equal to 0.1 dB, as in the paper (2.89 / 2.90)."
+            if abs(gm2 - gm4) < 0.1
+            else "not equal (the paper: 2.89 / 2.90 dB); here another margin or the flutter term is active."
+        ),
+        f"- Freeing the leading-edge gains {'lowers' if j_all < j_4 else 'does not lower'} J "
+        f"(best {j_all:.3f} against {j_4:.3f}); the paper: 0.656 against 0.727.",
+        f"- Verified final designs: {len(verified)} of {len(results)}"
+        + ("" if len(verified) == len(results) else " (the others are listed with the disagreement that remained)")
+        + ". The previous version of this study, on a 4-lag fit that nothing checked, reported 5.41 and",
+        "  5.86 psi for the two free-gain minimum-J designs; on the tabulated aerodynamics those designs flutter at",
+        "  2.65 psi on another mode.",
         "",
         "Fig. 8 (this wing): J, q_f, GM_2 and GM_4 at every steepest-descent evaluation, G1 = G3 = 0.",
         "",
@@ -229,9 +338,7 @@ def main(argv=None) -> int:
         "![J versus G4 with expected segments](min-j-g4.png)",
         "",
     ]
-    write_atomic_text(out / "min_j.md", "\n".join(lines))
-    print("\n".join(lines[5:]))
-    return 0
+    return lines
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from omase.analysis import model_of, sensitivities
+from omase.analysis import sensitivities
 from omase.case import load_case, write_atomic_text
 from omase.plots import root_locus
 from omase.rfa import load_or_fit
@@ -34,13 +34,24 @@ def _generator():
     return mod
 
 
+def _check():
+    spec = importlib.util.spec_from_file_location("afw_like_exact_check", HERE / "exact_check.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def table2(case, h: float = 1e-5) -> dict:
-    """Analytic and finite-difference dq_f/dG_i and constrained dq_f/dG~_i at the case's gains."""
+    """Analytic and finite-difference dq_f/dG_i and constrained dq_f/dG~_i at the case's gains, on the case's
+    fit checked against the exact solution there (refitted if it fails); the open loop beside it."""
     gen = _generator()
-    model = model_of(case)
+    chk = _check()
+    cm = chk.CheckedModel(case)
     L = np.array([row[3] for row in gen.table1(case, load_or_fit(case))])
     L_req = float(case.G[:, 0] @ L)
-    res = flutter(model, case.q_max)
+    G0 = np.zeros_like(case.G)
+    open_loop = cm.analyse(G0, label="open loop")
+    model, res, mr, v = cm.analyse(case.G, label="start law")
     d = sensitivities(model, case.q_max, None)["d"]["q_f"]
     dq = np.array([d[f"G[{i},0]"] for i in range(4)])
     dq_c = dq - (L / L[1]) * dq[1]  # Eq. 41
@@ -60,6 +71,13 @@ def table2(case, h: float = 1e-5) -> dict:
     return {
         "q_f": res.q_f,
         "omega_f": res.omega_f,
+        "verification": v,
+        "open_loop": open_loop,
+        "refits": cm.refits,
+        "records": [
+            chk.record("start", "open loop", *open_loop),
+            chk.record("start", "start law (G2 = -0.124)", model, res, mr, v),
+        ],
         "L": L,
         "L_req": L_req,
         "dq": dq,
@@ -78,6 +96,8 @@ def main(argv=None) -> int:
     t = table2(case)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
+    _check().write_designs(out, "start", t["records"])
+    v, (_, ol, _, vo) = t["verification"], t["open_loop"]
     root_locus(
         t["result"],
         out / "start-rootlocus.png",
@@ -90,8 +110,19 @@ def main(argv=None) -> int:
         "",
         "Written by `python cases/afw_like/study_start.py`. Not the AFW data (see `cases/afw_like/README.md`).",
         f"Start law: surface 2 alone, G2 = {case.G[1, 0]}, roll requirement L_req = {t['L_req']:.2f} lb in s/rad",
-        f"(Eq. 40, scaled like the paper's -3000). Closed-loop flutter at the case's V: q_f = {t['q_f']:.4f} psi at",
-        f"{t['omega_f']:.2f} rad/s (the paper's start law: 1.382 psi); q_d = {case.q_design} psi.",
+        f"(Eq. 40, scaled like the paper's -3000); q_d = {case.q_design} psi. Flutter at the case's V, state space",
+        "beside the exact frequency-domain solution of the tabulated doublet-lattice Q(ik) [in brackets]:",
+        "",
+        "| law | q_f [psi] | omega_f [rad/s] | verified | the paper's AFW |",
+        "|---|---|---|---|---|",
+        f"| open loop | {ol.q_f:.4f} [{vo.q_f_exact:.4f}] | {ol.omega_f:.2f} [{vo.omega_f_exact:.2f}] | "
+        f"{'yes' if vo.ok else 'NO'} | 1.943 psi |",
+        f"| start law | {t['q_f']:.4f} [{v.q_f_exact:.4f}] | {t['omega_f']:.2f} [{v.omega_f_exact:.2f}] | "
+        f"{'yes' if v.ok else 'NO'} | 1.382 psi |",
+        "",
+        f"The fit: {_fit_line(case)}." + (" Refitted at: " + "; ".join(t["refits"]) + "." if t["refits"] else ""),
+        "",
+        "Table 2 (flutter derivatives of the start law):",
         "",
         "| surface | G_i [rad s/rad] | dq_f/dG_i analytic | FD | paper "
         "| dq_f/dG~_i analytic (Eq. 41) | FD (G2 re-solved) | paper |",
@@ -118,8 +149,21 @@ def main(argv=None) -> int:
         "",
     ]
     write_atomic_text(out / "start.md", "\n".join(lines))
-    print("\n".join(lines[6 : 6 + 2 + len(case.surfaces)]))
+    print("\n".join(lines[4:]))
     return 0
+
+
+def _fit_line(case) -> str:
+    import json
+
+    rfa = load_or_fit(case)
+    prov = json.loads(rfa.provenance) if rfa.provenance else {}
+    if not prov:
+        return f"{rfa.lags.size}-lag minimum-state fit as the case fixes it"
+    return (
+        f"the case's automatic minimum-state fit ({rfa.lags.size} lags, k <= {prov['chosen']['k_max']:.3g}, "
+        "verified at " + "; ".join(c["label"] for c in prov["conditions"]) + ")"
+    )
 
 
 if __name__ == "__main__":

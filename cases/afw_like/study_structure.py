@@ -28,19 +28,19 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import openmdao.api as om  # noqa: E402
 
-from omase.analysis import model_of  # noqa: E402
 from omase.case import load_case, write_atomic_text  # noqa: E402
-from omase.om import problem_from_case  # noqa: E402
+from omase.om import optimise_verified  # noqa: E402
+from omase.om.verified import design_record  # noqa: E402
 from omase.rfa import fit_case  # noqa: E402
 from omase.stability.flutter import flutter  # noqa: E402
 from omase.stability.margins import margins  # noqa: E402
 from omase.statespace import ASEModel  # noqa: E402
 from omase.structure.beam import modal_analysis  # noqa: E402
+from omase.verification import tolerance_of, verify  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 SLSQP_TOL = 1e-4  # J and the margins to about four digits; tighter only creeps along a flat, non-smooth optimum
 ROOT = HERE.parents[1]
-START_G = (-0.0620, -0.0323)  # G2, G4: the J-minimum with G1 = G3 = 0 (study_min_j.py)
 REQUIREMENTS = {
     "FM": {"lower": 0.44},
     "gm_pos_db": {"lower": 6.0},
@@ -58,7 +58,15 @@ def _load(name: str):
     return mod
 
 
-def design(case, weight: float | None, maxiter: int, recorder: Path | None = None) -> dict:
+def start_gains(case) -> np.ndarray:
+    """The start: the flutter-only path's first point stable at q_d (as study_min_j.py starts)."""
+    fp = _load("study_flutter_path").flutter_path(case)
+    return next(p["G"] for p in fp["path"] if p["stable_at_qd"] and p["q_f"] is not None)
+
+
+def design(
+    case, weight: float | None, maxiter: int, recorder: Path | None = None, G0: np.ndarray | None = None
+) -> dict:
     """One SLSQP run: ``weight`` None = control only (structure fixed), else the mass-penalty weight w."""
     os.environ.setdefault("OPENMDAO_REPORTS", "0")
     gen = _load("generate")
@@ -72,37 +80,41 @@ def design(case, weight: float | None, maxiter: int, recorder: Path | None = Non
     )
     if weight is not None:
         spec |= dict(basis=basis, struct_bounds=(lo, hi), mass_penalty=float(weight))
-    drv = om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=maxiter, tol=SLSQP_TOL, disp=False)
-    p = problem_from_case(
+    G = (start_gains(case) if G0 is None else G0).copy()
+    start = {"G": G} | ({"p_struct": p0} if weight is not None else {})
+    t0 = time.perf_counter()
+    res = optimise_verified(
         case,
-        driver=drv,
-        recorder=None if recorder is None else str(recorder),
+        lambda: om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=maxiter, tol=SLSQP_TOL, disp=False),
+        start=start,
+        recorder=recorder,
         objective="J" if weight is None else "J_mass",
         constraints=REQUIREMENTS,
         **spec,
     )
-    G = case.G.copy()
-    G[1, 0], G[3, 0] = START_G
-    p.set_val("G", G)
-    if weight is not None:
-        p.set_val("p_struct", p0)
-    t0 = time.perf_counter()
-    p.run_driver()
+    p = res.problem
     out = {k: np.array(p.get_val(k)).ravel().copy() for k in OUT_KEYS}
     out["p"] = np.array(p.get_val("p_struct")).ravel().copy() if weight is not None else p0.copy()
     out["mass"] = basis.mass(out["p"])
     out["mass0"] = basis.mass(p0)
     out["Ms"], out["Ks"] = (np.array(p.get_val(k)).copy() for k in ("Ms", "Ks"))
+    label = "control only" if weight is None else f"structure + control, w = {weight:g}"
     out |= dict(
         weight=weight,
         seconds=time.perf_counter() - t0,
-        success=bool(drv.result.success),
-        iterations=int(drv._scipy_optimize_result.nit),
-        n_eval=drv.result.model_evals,
-        n_grad=drv.result.deriv_evals,
+        success=bool(res.driver.result.success),
+        iterations=sum(int(d._scipy_optimize_result.nit) for d in res.drivers),
+        n_eval=sum(d.result.model_evals for d in res.drivers),
+        n_grad=sum(d.result.deriv_evals for d in res.drivers),
         names=basis.names,
         L_req=float(p.model.ase.gains.options["L_req"]),
         roll=float(p.get_val("roll_moment")[0]),
+        verified=res.verified,
+        rounds=res.history_lines(),
+        record=design_record(
+            p, "structure", label, res.verification, added_mass=float(basis.mass(out["p"]) / basis.mass(p0) - 1)
+        ),
+        rfa=res.rfa,
     )
     out["met"] = _met(out)
     p.cleanup()
@@ -125,22 +137,32 @@ def fresh_check(case, r: dict) -> dict:
     bm = gen.fe_beam(r["p"])
     fresh = gen.afw_like(bm=bm)
     fresh.G = r["G_closed"].reshape(case.G.shape)
-    m_new = ASEModel.from_case(fresh, fit_case(fresh))
-    m_old = model_of(case).with_(Ms=r["Ms"], Ks=r["Ks"], G=fresh.G)
+    fresh.q_design, fresh.q_max = case.q_design, case.q_max
+    m_new = ASEModel.from_case(fresh, fit_case(fresh))  # the automatic fit, verified at the fresh design's gains
+    m_old = ASEModel.from_case(case, r["rfa"]).with_(Ms=r["Ms"], Ks=r["Ks"], G=fresh.G)
     res = {}
     for label, m in (("fixed basis", m_old), ("fresh modes", m_new)):
         f = flutter(m, case.q_max)
         mg = margins(m, case.q_design, loops=[(1, 0), (3, 0)])
+        v = verify(m, f, mg, tolerance_of(case), q_unit="psi")
+        ex = {(x["actuator"]): x for x in v.loops}
         lp = {x.i: x for x in mg.loops}
         w2 = np.linalg.eigvals(np.linalg.solve(m.Ms, m.Ks)).real
         res[label] = {
             "q_f": f.q_f,
             "omega_f": f.omega_f,
+            "q_f_exact": v.q_f_exact,
+            "omega_f_exact": v.omega_f_exact,
+            "verified": v.ok,
             "freq_hz": np.sqrt(np.sort(np.abs(w2)))[1:] / (2 * np.pi),
             "gm2": lp[1].gm_pos.value,
             "gm4": lp[3].gm_pos.value,
             "pm2": lp[1].pm_pos.value,
             "pm4": lp[3].pm_neg.value,
+            "gm2_exact": ex.get("TE_in", {}).get("gm_pos_db_exact"),
+            "gm4_exact": ex.get("TE_out", {}).get("gm_pos_db_exact"),
+            "pm2_exact": ex.get("TE_in", {}).get("pm_pos_deg_exact"),
+            "pm4_exact": ex.get("TE_out", {}).get("pm_neg_deg_exact"),
         }
     res["fe_hz"] = modal_analysis(bm, gen.N_MODES).omega[1:] / (2 * np.pi)
     return res
@@ -160,9 +182,10 @@ def main(argv=None) -> int:
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     (out / "histories").mkdir(parents=True, exist_ok=True)
-    runs = [design(case, None, args.maxiter, out / "histories" / "structure_control_only.sql")]
+    G0 = start_gains(case)
+    runs = [design(case, None, args.maxiter, out / "histories" / "structure_control_only.sql", G0)]
     for w in args.weights:
-        runs.append(design(case, w, args.maxiter, out / "histories" / f"structure_w{w:g}.sql"))
+        runs.append(design(case, w, args.maxiter, out / "histories" / f"structure_w{w:g}.sql", G0))
     best = min((r for r in runs[1:] if all(r["met"].values())), key=lambda r: r["J"][0], default=runs[-1])
     chk = fresh_check(case, best)
 
@@ -187,6 +210,8 @@ def main(argv=None) -> int:
     fig.savefig(out / "structure-trade.png", dpi=130)
     plt.close(fig)
 
+    chk_mod = _load("exact_check")
+    chk_mod.write_designs(out, "structure", [r["record"] for r in runs])
     lines = [
         "# AFW-like wing: simultaneous structure/control design (beyond the paper)",
         "",
@@ -194,60 +219,99 @@ def main(argv=None) -> int:
         "requirement as an equality constraint (elastic L_delta of the current structure); skin gauges of four",
         "spanwise zones (EI, GJ and 30 % of the mass scale with the gauge, 0.5..2) and a leading-edge tip balance",
         "mass (0..5 % of the wing mass) in the fixed modal basis of the baseline wing (Eq. 25-26). SLSQP",
-        "minimises J + w (m - m0)/m0 subject to FM >= 0.44, GM >= 6 dB and |PM| >= 60 deg on loops 2 and 4.",
-        "Start: the J-minimum of `study_min_j.py` with G1 = G3 = 0 (baseline structure).",
+        "minimises J + w (m - m0)/m0 subject to FM >= 0.44, GM >= 6 dB and |PM| >= 60 deg on loops 2 and 4,",
+        "each run an optimise - verify - refit loop (`omase.om.optimise_verified`). Start: the flutter-only path's",
+        f"first point stable at q_d (G2 = {G0[1, 0]:.4f}, G4 = {G0[3, 0]:.4f}, baseline structure). State-space values",
+        "with the exact frequency-domain ones of the tabulated Q(ik) at the same design [in brackets]:",
         "",
         "| design | G2 | G4 | " + " | ".join(runs[-1]["names"]) + " | added mass | q_f [psi] | FM | GM_2 | GM_4 | "
-        "PM+_2 | PM-_2 | PM+_4 | PM-_4 | J | requirements | SLSQP it. / f / grad | time |",
+        "PM+_2 | PM-_2 | PM+_4 | PM-_4 | J | requirements | verified | SLSQP it. / f / grad |",
         "|---|---|---|" + "---|" * len(runs[-1]["names"]) + "---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+
+    def mex(r, loop, name):
+        for lp in r["record"]["margins"]:
+            if lp["actuator"] == loop:
+                sp = ".1f" if "pm" in name else ".2f"
+                return f"{_fmt(lp[name], sp)} [{_fmt(lp[name + '_exact'], sp)}]"
+        return "-"
+
     for r in runs:
         lab = "control only" if r["weight"] is None else f"structure + control, w = {r['weight']:g}"
         g = r["G_closed"]
         met = ", ".join(f"{k} {'met' if v else 'NOT met'}" for k, v in r["met"].items())
+        rec = r["record"]
         lines.append(
             f"| {lab} | {g[1]:.4f} | {g[3]:.4f} | " + " | ".join(f"{v:.3f}" for v in r["p"]) + " | "
-            f"{100 * (r['mass'] - r['mass0']) / r['mass0']:+.2f} % | {r['q_f'][0]:.3f} | {r['FM'][0]:.3f} | "
-            f"{r['gm_pos_db'][0]:.2f} | {r['gm_pos_db'][1]:.2f} | {r['pm_pos_deg'][0]:.1f} | "
-            f"{r['pm_neg_deg'][0]:.1f} | {r['pm_pos_deg'][1]:.1f} | {r['pm_neg_deg'][1]:.1f} | "
-            f"{r['J'][0]:.3f} | {met} | {r['iterations']} / {r['n_eval']} / {r['n_grad']} | {r['seconds']:.0f} s |"
+            f"{100 * (r['mass'] - r['mass0']) / r['mass0']:+.2f} % | "
+            f"{_fmt(rec['q_f'], '.3f')} [{_fmt(rec['q_f_exact'], '.3f')}] | "
+            f"{r['FM'][0]:.3f} | {mex(r, 'TE_in', 'gm_pos_db')} | {mex(r, 'TE_out', 'gm_pos_db')} | "
+            f"{mex(r, 'TE_in', 'pm_pos_deg')} | {mex(r, 'TE_in', 'pm_neg_deg')} | {mex(r, 'TE_out', 'pm_pos_deg')} | "
+            f"{mex(r, 'TE_out', 'pm_neg_deg')} | {r['J'][0]:.3f} | {met} | {'yes' if r['verified'] else 'NO'} | "
+            f"{r['iterations']} / {r['n_eval']} / {r['n_grad']} |"
         )
     fb, fr = chk["fixed basis"], chk["fresh modes"]
+    control_only = runs[0]
+    structural = [r for r in runs[1:] if all(r["met"].values())]
     lines += [
         "",
         "Roll requirement held in every run: L = "
         + ", ".join(f"{r['roll']:.2f}" for r in runs)
-        + f" lb in s/rad (L_req = {runs[0]['L_req']:.2f}, SLSQP's tolerance). Margins of +-40 dB and +-180 deg",
-        "mean no crossing in the searched range. Control alone (G1 = G3 = 0) cannot reach |PM| >= 60 deg on",
-        "loop 4: SLSQP stops infeasible where listed. With the structural variables the optimiser stiffens the",
-        "root zone and trades added mass for margins; the requirement column says which are met at its end",
-        "(SLSQP's iteration limit bounds the run time of `omase design`).",
+        + f" lb in s/rad (L_req = {runs[0]['L_req']:.2f}, SLSQP's tolerance).",
+        "Control alone (G1 = G3 = 0) "
+        + (
+            "meets every requirement."
+            if all(control_only["met"].values())
+            else "does not meet every requirement ("
+            + ", ".join(k for k, v in control_only["met"].items() if not v)
+            + " not met at SLSQP's end)."
+        )
+        + (
+            f" With the structural variables {len(structural)} of {len(runs) - 1} runs meet them all, trading added "
+            "mass "
+            "for margins (the trade plot)."
+            if structural
+            else " With the structural variables no run meets them all within SLSQP's iteration limit."
+        ),
+        "",
+        "Verification rounds of each run:",
+        "",
+    ]
+    for r in runs:
+        lab = "control only" if r["weight"] is None else f"structure + control, w = {r['weight']:g}"
+        lines.append(f"- {lab}:")
+        lines += [f"  - {x}" for x in r["rounds"]]
+    lines += [
         "",
         "![trade](structure-trade.png)",
         "",
         "## Check by a fresh modal analysis (the paper's recommendation)",
         "",
-        f"The final design (the lowest-J run meeting every requirement: w = {best['weight']:g}): its FE model (gauges",
-        "and balance mass applied to the beam), new vibration modes, new",
-        "doublet-lattice GAFs and a new minimum-state fit, at the same gains, beside the fixed-modal-basis",
-        "prediction used by the optimiser:",
+        f"The final design ({'the lowest-J run meeting every requirement' if structural else 'the last run'}: "
+        f"w = {best['weight']:g}): its FE model (gauges and balance mass applied to the beam), new vibration modes,",
+        "new doublet-lattice GAFs and a new automatic fit, at the same gains, beside the fixed-modal-basis prediction",
+        "used by the optimiser (each with its exact frequency-domain value [in brackets]):",
         "",
-        "| | elastic frequencies [Hz] | q_f [psi] | omega_f [rad/s] | GM_2 [dB] | GM_4 [dB] | PM+_2 | PM-_4 |",
-        "|---|---|---|---|---|---|---|---|",
+        "| | elastic frequencies [Hz] | q_f [psi] | omega_f [rad/s] | GM_2 [dB] | GM_4 [dB] | PM+_2 | PM-_4 | "
+        "verified |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for label, v in (("fixed basis (optimiser)", fb), ("fresh modes (FE, DLM, fit)", fr)):
         lines.append(
-            f"| {label} | {', '.join(f'{x:.2f}' for x in v['freq_hz'])} | {_fmt(v['q_f'], '.3f')} | "
-            f"{_fmt(v['omega_f'], '.1f')} | {_fmt(v['gm2'])} | {_fmt(v['gm4'])} | {_fmt(v['pm2'], '.1f')} | "
-            f"{_fmt(v['pm4'], '.1f')} |"
+            f"| {label} | {', '.join(f'{x:.2f}' for x in v['freq_hz'])} | "
+            f"{_fmt(v['q_f'], '.3f')} [{_fmt(v['q_f_exact'], '.3f')}] | "
+            f"{_fmt(v['omega_f'], '.1f')} [{_fmt(v['omega_f_exact'], '.1f')}] | "
+            f"{_fmt(v['gm2'])} [{_fmt(v['gm2_exact'])}] | "
+            f"{_fmt(v['gm4'])} [{_fmt(v['gm4_exact'])}] | {_fmt(v['pm2'], '.1f')} [{_fmt(v['pm2_exact'], '.1f')}] | "
+            f"{_fmt(v['pm4'], '.1f')} [{_fmt(v['pm4_exact'], '.1f')}] | {'yes' if v['verified'] else 'NO'} |"
         )
     lines += [
-        f"| FE modal analysis | {', '.join(f'{x:.2f}' for x in chk['fe_hz'])} | | | | | | |",
+        f"| FE modal analysis | {', '.join(f'{x:.2f}' for x in chk['fe_hz'])} | | | | | | | |",
         "",
-        "Six modes span the baseline wing's deformations well but not every modified one: the differences above",
-        'are the fixed-basis error the paper warns about ("none": no crossing in the searched range, the margin',
-        "exceeds it), and the reason to close a design loop with a fresh",
-        "modal analysis (and to restart the optimiser from it when they matter).",
+        "Six modes span the baseline wing's deformations well but not every modified one: the differences between",
+        "the two rows are the fixed-basis error the paper warns about (the exact values in brackets are the same",
+        "check for each row on its own aerodynamics), and the reason to close a design loop with a fresh modal",
+        "analysis (and to restart the optimiser from it when they matter).",
         "",
     ]
     write_atomic_text(out / "structure.md", "\n".join(lines))

@@ -9,9 +9,5 @@ structure:
       9 (41.23 Hz), mode 10 (56.56 Hz)]
 aerodynamics:
   npz: bah.npz
-  rfa:
-    method: minimum-state
-    n_lags: 6
-    k_max: 2.0
-    exact_k: [0.1]
+  rfa: {method: minimum-state, auto: true}
 analysis: {q_max: 279070.3125, density: 1.225}

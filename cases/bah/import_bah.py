@@ -1,9 +1,9 @@
-"""Import the BAH wing SOL 145 run (../shared/data/nastran/bah_plane, public pyNastran example) as a case.
+"""Import the BAH wing SOL 145 run (cases/bah/nastran, pyNastran's public example) as a case.
 
     python cases/bah/import_bah.py [DATA_DIR]
 
-Writes ``bah.yaml`` (+ ``bah.npz``, ``bah.rfa.npz``) here with ``omase import-nastran`` at Mach 0.2,
-a 6-lag minimum-state fit up to k = 2, exact at k = 0.1 (the flutter region). The imported case is
+Writes ``bah.yaml`` (+ ``bah.npz``, ``bah.rfa.npz``) here with ``omase import-nastran`` at Mach 0.2 and
+its default, automatic fit (verified against the exact solution of the QHH). The imported case is
 committed, so analyses run without the NASTRAN files.
 """
 
@@ -15,13 +15,13 @@ from pathlib import Path
 from omase.cli import main as omase
 
 HERE = Path(__file__).resolve().parent
-DEFAULT = HERE.parents[2] / "shared" / "data" / "nastran" / "bah_plane"
+DEFAULT = HERE / "nastran"
 
 
 def main(argv: list[str]) -> int:
     data = Path(argv[0]) if argv else DEFAULT
     if not (data / "bah_plane_qhh.op4").is_file():
-        print(f"no BAH run in {data} (the committed bah.yaml stays as it is)", file=sys.stderr)
+        print(f"no BAH run in {data} (bah_plane_qhh.op4 missing)", file=sys.stderr)
         return 2
     return omase(
         [
@@ -33,8 +33,6 @@ def main(argv: list[str]) -> int:
             str(data / "bah_plane_qhh.f06"),
             "--mach",
             "0.2",
-            "--exact-k",
-            "0.1",
             "-o",
             str(HERE / "bah.yaml"),
         ]

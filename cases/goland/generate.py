@@ -69,7 +69,7 @@ def goland() -> Case:
         Qs=Q,
         Qc=np.zeros((K_TABLE.size, N_MODES, 0), complex),
         modes=[f"mode {i + 1}" for i in range(N_MODES)],
-        rfa={"method": "minimum-state", "n_lags": 4, "exact_k": [0.45]},
+        rfa={"method": "minimum-state", "auto": True},
         q_max=30000.0,
         density=1.225,
         design=design,
@@ -107,7 +107,7 @@ def goland_dlm(mesh: tuple[int, int] = DLM_MESH, cache_dir: Path | None = HERE /
     grid = trapezoid_grid(SPAN, CHORD, CHORD, 0.0, mesh[0], mesh[1])
     case.Qs = dlm_gaf(grid, dlm_modes(bm, phi), K_TABLE, B, 0.0, symmetric=True, cache_dir=cache_dir)
     case.name = f"Goland wing (beam FE, doublet lattice {mesh[0]} x {mesh[1]} panels, Mach 0)"
-    case.rfa = {"method": "minimum-state", "n_lags": 4, "exact_k": [0.4]}
+    case.rfa = {"method": "minimum-state", "auto": True}
     case.V, case.density = 170.0, 1.02
     return case
 

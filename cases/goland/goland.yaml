@@ -8,8 +8,5 @@ structure:
   design: goland.design.npz
 aerodynamics:
   npz: goland.npz
-  rfa:
-    method: minimum-state
-    n_lags: 4
-    exact_k: [0.45]
+  rfa: {method: minimum-state, auto: true}
 analysis: {q_max: 30000.0, density: 1.225}

@@ -8,8 +8,5 @@ structure:
   design: goland_dlm.design.npz
 aerodynamics:
   npz: goland_dlm.npz
-  rfa:
-    method: minimum-state
-    n_lags: 4
-    exact_k: [0.4]
+  rfa: {method: minimum-state, auto: true}
 analysis: {q_max: 30000.0, density: 1.02}

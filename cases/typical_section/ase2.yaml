@@ -7,10 +7,7 @@ structure:
   modes: [plunge, pitch]
 aerodynamics:
   npz: ase2.npz
-  rfa:
-    method: minimum-state
-    n_lags: 4
-    exact_k: [0.25]
+  rfa: {method: minimum-state, auto: true}
 control:
   surfaces: [flap_in, flap_out]
   actuators:

@@ -5,8 +5,8 @@
 (a) ``hp1``: Hodges & Pierce HP-1, 2 DOF (plunge h/b, pitch), open loop (BENCHMARKS.md section 1).
 (b) ``karpel3``: Karpel's 3-DOF section, the flap a third, spring-restrained structural mode
     (BENCHMARKS.md section 2).
-The minimum-state fits use 4 lags (default roots) and are exact at k = 0 and at one k in the
-flutter region (0.3 for HP-1, 0.25 for Karpel's section), as Karpel recommends.
+The minimum-state fits are the automatic ones (omase.autofit): verified against the exact solution
+of the tabulated Theodorsen aerodynamics at every analysis condition of the case.
 Each case is written with its stored RFA fit (``<name>.rfa.npz``), so analyses never refit.
 
 (c) ``ase``: the same section with the flap driven by a third-order actuator instead of a spring,
@@ -61,7 +61,7 @@ def hp1() -> Case:
         Qs=Q,
         Qc=np.zeros((K_TABLE.size, 2, 0), complex),
         modes=["plunge", "pitch"],
-        rfa={"method": "minimum-state", "n_lags": 4, "exact_k": [0.3]},
+        rfa={"method": "minimum-state", "auto": True},
         q_max=60000.0,
         density=RHO,
     )
@@ -105,7 +105,7 @@ def karpel3() -> Case:
         Qs=Q,
         Qc=np.zeros((K_TABLE.size, 3, 0), complex),
         modes=["plunge", "pitch", "flap"],
-        rfa={"method": "minimum-state", "n_lags": 4, "exact_k": [0.25]},
+        rfa={"method": "minimum-state", "auto": True},
         q_max=100000.0,
         density=RHO,
     )
@@ -127,7 +127,7 @@ def ase(gain: float = ASE_GAIN, q_design: float = ASE_Q_DESIGN) -> Case:
         Qs=Q3[:, :2, :2].copy(),
         Qc=Q3[:, :2, 2:].copy(),
         modes=["plunge", "pitch"],
-        rfa={"method": "minimum-state", "n_lags": 4, "exact_k": [0.25]},
+        rfa={"method": "minimum-state", "auto": True},
         surfaces=["flap"],
         actuators=[Actuator("flap", **ASE_ACTUATOR)],
         sensors=[Sensor("pitch_rate", "rate", np.array([0.0, 1.0]))],

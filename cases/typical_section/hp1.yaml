@@ -7,8 +7,5 @@ structure:
   modes: [plunge, pitch]
 aerodynamics:
   npz: hp1.npz
-  rfa:
-    method: minimum-state
-    n_lags: 4
-    exact_k: [0.3]
+  rfa: {method: minimum-state, auto: true}
 analysis: {q_max: 60000.0, density: 1.225}

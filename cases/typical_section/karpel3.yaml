@@ -7,8 +7,5 @@ structure:
   modes: [plunge, pitch, flap]
 aerodynamics:
   npz: karpel3.npz
-  rfa:
-    method: minimum-state
-    n_lags: 4
-    exact_k: [0.25]
+  rfa: {method: minimum-state, auto: true}
 analysis: {q_max: 100000.0, density: 1.225}

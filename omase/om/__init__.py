@@ -14,6 +14,7 @@ from .margins import MarginsComp
 from .objective import ObjectiveComp
 from .statespace import StateSpaceComp
 from .structure import GeneralizedStructureComp, StructuralModificationComp
+from .verified import VerifiedOptimisation, optimise_verified, verify_design
 
 __all__ = [
     "DampingKSComp",
@@ -29,4 +30,7 @@ __all__ = [
     "StructuralModificationComp",
     "SteepestDescentDriver",
     "problem_from_case",
+    "optimise_verified",
+    "verify_design",
+    "VerifiedOptimisation",
 ]

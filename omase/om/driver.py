@@ -17,6 +17,11 @@ class SteepestDescentDriver(Driver):
     iterations. Every evaluated point is recorded through the driver's recorders; ``history``
     holds (iteration, x, objective, step, accepted, expected), ``expected`` being the first-order
     prediction of the objective from the gradient at the point stepped from (the paper's Fig. 9).
+
+    ``message`` says why it stopped; ``result.success`` is True only for a converged descent (a step or
+    a projected gradient below its tolerance after the design moved), never for a start it could not
+    leave. With option ``check`` every accepted design is checked (the exact frequency-domain check of
+    :mod:`omase.om.verified`) and a failed check stops the driver, so the caller can refit and go on.
     """
 
     def __init__(self, **kwargs):
@@ -40,6 +45,13 @@ class SteepestDescentDriver(Driver):
         self.options.declare("grad_tol", types=float, default=1e-10, lower=0.0, desc="stop on a smaller gradient")
         self.options.declare("maxiter", types=int, default=50, lower=0, desc="maximum iterations")
         self.options.declare("disp", types=bool, default=True, desc="print one line per iteration")
+        self.options.declare(
+            "check",
+            default=None,
+            allow_none=True,
+            desc="callable(problem) -> (ok, message) run on every accepted design (e.g. the exact check of "
+            "omase.om.verified); a failed check stops the driver with that message",
+        )
 
     def _flat(self):
         vals = self.get_design_var_values()
@@ -76,28 +88,44 @@ class SteepestDescentDriver(Driver):
         self.result.reset()
         self.iter_count = 0
         self.history = []
+        self.message = ""
+        self.stopped_by_check = False
         self._check_for_missing_objective()
         lo, hi = self._bounds()
         x = np.clip(self._flat(), lo, hi)
         self._set(x)
         J = self._evaluate()
         step = self.options["step"]
+        self.last_step = step
         self.history.append((0, x.copy(), J, step, True, J))
+        check = self.options["check"]
+        if check is not None:
+            ok, why = check(self._problem())
+            if not ok:
+                return self._stop(x, False, f"the start design fails the check: {why}", by_check=True)
         g = self._gradient()
-        fail = True
+        moved = False
         for it in range(1, self.options["maxiter"] + 1):
             # Projected gradient: components pushing out of an active bound do not count.
             gp = g.copy()
             gp[(x <= lo) & (g > 0)] = 0.0
             gp[(x >= hi) & (g < 0)] = 0.0
             gnorm = np.linalg.norm(gp)
+            if not np.isfinite(gnorm):
+                return self._stop(x, False, "the gradient of the objective is not finite")
             if gnorm <= self.options["grad_tol"]:
-                fail = False
-                break
+                if moved:
+                    return self._stop(x, True, "projected gradient below grad_tol (a stationary point)")
+                return self._stop(
+                    x,
+                    False,
+                    "the objective has no slope at the start design (zero projected gradient): nothing to descend; "
+                    "an objective held at a floor (e.g. an unstable design) or every variable at a bound",
+                )
             x_new = np.clip(x - step * gp / gnorm, lo, hi)
             self._set(x_new)
             J_new = self._evaluate()
-            accepted = J_new <= J
+            accepted = bool(np.isfinite(J_new) and J_new <= J)
             self.history.append((it, x_new.copy(), J_new, step, accepted, float(J + g @ (x_new - x))))
             if self.options["disp"]:
                 print(
@@ -106,15 +134,28 @@ class SteepestDescentDriver(Driver):
                 )
             if accepted:
                 x, J = x_new, J_new
-                g = self._gradient()
+                moved = True
+                if check is not None:
+                    ok, why = check(self._problem())
+                    if not ok:
+                        return self._stop(x, False, f"accepted design fails the check: {why}", by_check=True)
+                        g = self._gradient()
             else:
                 step *= 0.5
+                self.last_step = step
                 self._set(x)
                 if step < self.options["step_tol"]:
-                    fail = False
-                    break
-        # Leave the model at the best point.
+                    if moved:
+                        return self._stop(x, True, "step below step_tol (no smaller step lowers the objective)")
+                    return self._stop(x, False, "no step lowered the objective from the start design")
+        return self._stop(x, False, f"iteration limit ({self.options['maxiter']}) reached")
+
+    def _stop(self, x, success: bool, message: str, by_check: bool = False) -> bool:
+        """Leave the model at the best point and report: the failure flag OpenMDAO expects, the message."""
         self._set(x)
         self._evaluate()
-        self.result.success = not fail
-        return fail
+        self.result.success = bool(success)
+        self.result.exit_status = "SUCCESS" if success else "FAIL"
+        self.message = message
+        self.stopped_by_check = by_check
+        return not success

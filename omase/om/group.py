@@ -192,6 +192,7 @@ def problem_from_case(
     reports=None,
     objective: str = "J",
     constraints: dict | None = None,
+    rfa=None,
     **spec,
 ) -> om.Problem:
     """An ``om.Problem`` for a case, set up and ready; with no spec, the analysis of the case as it is.
@@ -204,9 +205,11 @@ def problem_from_case(
     True: OpenMDAO's reports plus the omase root-locus and margins report of each run).
     ``objective`` names the output minimised (``J``, ``J_mass``, ...); ``constraints`` maps outputs
     to ``add_constraint`` keywords (``{"FM": {"lower": 0.44}, "gm_pos_db": {"lower": 6.0}}``).
+    ``rfa`` replaces the case's stored fit (a refit of :func:`omase.om.verified.optimise_verified`).
+    The problem keeps the case and the spec (``prob.omase_case``, ``prob.omase_spec``) for the exact check.
     """
     case = path if isinstance(path, Case) else load_case(path)
-    model = model_of(case)
+    model = model_of(case) if rfa is None else ASEModel.from_case(case, rfa)
     s = DesignSpec(**spec)
     file = case.file
     if s.struct == "case":  # the case's own structural design variables (structure.design)
@@ -246,7 +249,8 @@ def problem_from_case(
         for name, kw in (constraints or {}).items():
             prob.model.add_constraint(name, **kw)
         if recorder is not None:
-            rec = om.SqliteRecorder(recorder)
+            # An absolute path: OpenMDAO would put a relative one in the problem's output folder.
+            rec = om.SqliteRecorder(str(Path(recorder).resolve()))
             prob.driver.add_recorder(rec)
             prob.driver.recording_options["includes"] = ["*"]
             prob.driver.recording_options["record_desvars"] = True
@@ -264,6 +268,7 @@ def problem_from_case(
     if q_d is not None:
         prob.set_val("q_design", q_d)
     prob.model_path = Path(case.path) if case.path is not None else None
+    prob.omase_case, prob.omase_spec, prob.omase_q_max = case, s, float(q_max)
     return prob
 
 

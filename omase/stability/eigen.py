@@ -292,7 +292,11 @@ def _find_crossings(family: Family, sw: Sweep, first_unstable_only: bool = False
             c = refine_crossing(family, sw.points[j], sw.points[j + 1], r)
             if family.real and c.lam.imag < -tol_im:
                 continue
-            if family.real and abs(c.lam.imag) <= tol_im:
+            # A real root crossing at the origin (divergence): real at both ends of the bracket. Beside a
+            # neutral root at the origin the pair is numerically double there and the refined root may carry
+            # a tiny imaginary part; it is still a real crossing.
+            real_ends = abs(a.imag) <= tol_im and abs(b.imag) <= tol_im
+            if family.real and (abs(c.lam.imag) <= tol_im or real_ends):
                 c.lam = complex(c.lam.real, 0.0)
             found_here.append(c)
         found_here.sort(key=lambda c: abs(c.t - sw.t[0]))

@@ -161,16 +161,19 @@ def _rigid_branches(sw: Sweep, pencil: Pencil) -> set[int]:
 
 
 def _classify(res: FlutterResult, sw: Sweep, pencil: Pencil, crossings: list[Crossing], q_of) -> None:
-    """Fill q_f (lowest destabilising crossing of an elastic root with omega > 0), divergence (omega = 0) and the roots
-    unstable from the start. Roots already unstable at the smallest q analysed do not cross: they
-    are reported, not flutter (rigid-body flight mechanics, or a loop unstable without airflow)."""
+    """Fill q_f (lowest destabilising crossing with omega > 0), divergence (the lowest with omega = 0) and
+    the roots unstable from the start.
+
+    Every crossing at q > 0 is an instability, whatever branch it is on (an elastic mode, a rigid-body
+    root, a lag or actuator root): only roots already unstable at the smallest q analysed do not cross,
+    and those are listed apart (flight mechanics, or a loop unstable without airflow)."""
     rigid = _rigid_branches(sw, pencil)
     res.rigid_branches = sorted(rigid)
     # Upper half-plane (or real) roots only: one of each conjugate pair; (root, rigid-body?).
     start = [(complex(sw.lam[0, r]), r in rigid) for r in sw.unstable_at_start if sw.lam[0, r].imag >= 0]
     res.unstable_roots_at_start = start
     res.unstable_at_start = any(not is_rigid for _, is_rigid in start)
-    unstable = [c for c in crossings if c.direction == "unstable" and c.branch not in rigid]
+    unstable = [c for c in crossings if c.direction == "unstable"]
     flut = [c for c in unstable if c.lam.imag != 0.0]
     div = [c for c in unstable if c.lam.imag == 0.0]
     if flut:

@@ -100,6 +100,7 @@ class MarginsResult:
     loops: list[LoopMargins]
     stable: bool
     pencil: Pencil
+    G: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
     def to_json(self) -> dict:
         return {"q_design": self.q_design, "loops": [lp.to_json() for lp in self.loops]}
@@ -176,7 +177,7 @@ def margins(
                 c = refine(c, fam)
             value = DB * c.t if kind == "gain" else -DEG * c.t
             setattr(lp, key, Margin(float(value), c.omega, float(c.t), c, fam.gains(c.t)))
-    return MarginsResult(float(q_design), loops, stable, pencil)
+    return MarginsResult(float(q_design), loops, stable, pencil, G)
 
 
 def _margin_map(loop: LoopMargins, key: str):

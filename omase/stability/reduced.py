@@ -92,6 +92,7 @@ def reduced_model(model: ASEModel, Phi: np.ndarray) -> ASEModel:
         sensors=sensors,
         modes=None,
         design=None,
+        gaf=None,  # the reduced model is internal: the full model is the one verified
     )
 
 

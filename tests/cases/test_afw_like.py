@@ -23,18 +23,29 @@ def case():
 
 def test_layout_matches_the_paper(case):
     m = model_of(case)
-    assert m.pencil().N == 28  # 12 structural + 4 aerodynamic + 12 actuator states
+    # 12 structural + the fit's aerodynamic states (the paper: 4) + 12 actuator states
+    assert m.pencil().N == 12 + m.rfa.n_states + 12 and case.rfa == {"method": "minimum-state", "auto": True}
     assert case.n == 6 and case.Ks[0, 0] == 0.0 and np.all(np.diag(case.Ks)[1:] > 0)  # roll + 5 elastic
     assert case.surfaces == ["LE_in", "TE_in", "LE_out", "TE_out"] and len(case.actuators) == 4
     assert [s.kind for s in case.sensors] == ["rate"] and case.units == "in-lb-s"
 
 
-def test_open_loop_flutter_near_two_psi_and_start_law_below_q_design(case):
+def test_open_loop_and_start_law_within_one_percent_of_the_exact_solution(case):
+    """The case's fit (the automatic one) against the exact frequency-domain solution of its tabulated DLM
+    Q(ik), computed here: open loop near 2 psi (the paper's AFW: 1.943 psi), the start law below q_d (the
+    paper's: 1.382 psi < 1.5 psi); the first version of this case, on a 4-lag fit nothing checked, was
+    17.6 % low on the open loop and 5.7 % low on the start law."""
+    from omase.stability.frequency_domain import FDSystem, exact_flutter
+
     m = model_of(case)
-    open_loop = flutter(m, case.q_max, G=np.zeros((4, 1)))
-    assert 1.5 < open_loop.q_f < 2.5  # the paper's AFW: 1.943 psi
-    start = flutter(m, case.q_max)  # surface 2 alone, G2 = -0.124
-    assert start.q_f < case.q_design  # the paper's start law: 1.382 psi < q_d = 1.5 psi
+    for G in (np.zeros((4, 1)), case.G):
+        ss = flutter(m, case.q_max, G=G)
+        ex = exact_flutter(FDSystem.from_case(case, G), case.q_max)
+        assert ss.q_f == pytest.approx(ex.q_f, rel=1e-2) and ss.omega_f == pytest.approx(ex.omega_f, rel=1e-2)
+        if not G.any():
+            assert 1.5 < ex.q_f < 2.5
+        else:
+            assert ex.q_f < case.q_design
 
 
 def test_table1_and_roll_requirement(case):
@@ -111,14 +122,15 @@ def test_minimise_J_steepest_descent_short(case):
 
     study = load_script(ROOT / "cases" / "afw_like" / "study_min_j.py", "afw_like_min_j")
     path = load_script(ROOT / "cases" / "afw_like" / "study_flutter_path.py", "afw_like_flutter_path").flutter_path(
-        case, max_steps=study.START_STEP
+        case, max_steps=8
     )["path"]
-    G0 = path[study.START_STEP]["G"]
-    drv = SteepestDescentDriver(maxiter=2, step=0.01, disp=False)
-    r = study.run(case, G0, ["TE_out"], drv)
-    J0 = drv.history[0][2]
+    G0 = path[study.start_step(path)]["G"]
+    r = study.run(case, G0, ["TE_out"], lambda: SteepestDescentDriver(maxiter=2, step=0.01, disp=False))
+    J0 = r["drivers"][0].history[0][2]
     assert r["J"][0] < J0 and r["FM"][0] > 0
     assert r["roll_moment"][0] == pytest.approx(r["L_req"], rel=1e-10)
+    # Every accepted design was checked; the final one is verified against the exact solution.
+    assert r["verified"] and r["record"]["q_f_exact"] == pytest.approx(r["q_f"][0], rel=1e-2)
 
 
 def test_structural_basis_reproduces_the_case_and_the_fe_model(case):
@@ -196,8 +208,8 @@ def test_design_quick_runs_every_study_and_writes_the_readme(tmp_path):
         cwd=ROOT,
         timeout=600,
     )
-    assert r.returncode == 0, r.stdout + r.stderr
-    assert "[6/6]" in r.stdout
+    assert r.returncode in (0, 3), r.stdout + r.stderr  # 3: a final design of the shortened runs not verified
+    assert "[6/6]" in r.stdout and "summary:" in r.stdout
     text = (tmp_path / "README.md").read_text()
     for name in ("afw_like.md", "start.md", "flutter_path.md", "min_j.md", "structure.md", "ks.md"):
         assert (tmp_path / name).is_file(), name
@@ -205,3 +217,10 @@ def test_design_quick_runs_every_study_and_writes_the_readme(tmp_path):
         assert section in text, section
     for png in ("min-j-steps.png", "min-j-g4.png", "structure-trade.png", "ks.png", "flutter-path.png"):
         assert (tmp_path / png).stat().st_size > 10000, png
+    import json
+
+    designs = json.loads((tmp_path / "designs.json").read_text())
+    keys = {"study", "design", "G", "q_f", "omega_f", "q_f_exact", "omega_f_exact", "margins"}
+    assert designs and all(keys <= set(d) for d in designs)
+    assert {d["study"] for d in designs} == {"start", "flutter_path", "min_j", "structure", "ks"}
+    assert all(np.shape(d["G"]) == (4, 1) for d in designs)

@@ -1,6 +1,9 @@
-"""NASTRAN import of the BAH wing SOL 145 run (BENCHMARKS.md section 4); skipped without the data."""
+"""NASTRAN import of the BAH wing SOL 145 run (docs/benchmarks.md section 4), from the vendored run in
+cases/bah/nastran."""
 
 from __future__ import annotations
+
+import json
 
 import numpy as np
 import pytest
@@ -8,12 +11,12 @@ import pytest
 from omase.case import load_case
 from omase.cli import main
 from omase.stability.flutter import matched_flutter
-from omase.stability.frequency_domain import matched_flutter_exact, tabulated_gaf
-from omase_test_support import SHARED
+from omase.stability.frequency_domain import FDSystem, exact_matched
+from omase_test_support import ROOT
 
-BAH = SHARED / "data" / "nastran" / "bah_plane"
-pytestmark = pytest.mark.skipif(not (BAH / "bah_plane_qhh.op4").is_file(), reason="../shared/data is absent")
-pytest.importorskip("pyNastran")
+BAH = ROOT / "cases" / "bah" / "nastran"
+# docs/benchmarks.md section 4: the exact g = 0 points of these QHH at rho = 1.225 (cubic spline in k, no damping).
+EXACT = {"0.2": (394.14, 3.178), "0.0": (394.73, None)}
 
 
 def _import(mach: str, out, *extra: str) -> int:
@@ -23,9 +26,9 @@ def _import(mach: str, out, *extra: str) -> int:
 
 @pytest.fixture(scope="module")
 def bah(tmp_path_factory):
+    """The default import (the automatic fit): no setting given by hand."""
     out = tmp_path_factory.mktemp("bah") / "bah.yaml"
-    code = _import("0.2", out, "--exact-k", "0.1")
-    assert code == 0
+    assert _import("0.2", out) == 0
     return load_case(out)
 
 
@@ -41,21 +44,39 @@ def test_import_reads_the_run_as_nastran_wrote_it(bah):
     assert np.array_equal(bah.k, [0.0, 0.001, 0.05, 0.1, 0.2, 0.5, 1.0, 1.2, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 10.0])
     assert np.array_equal(bah.Qs[1], -mats[8]) and np.array_equal(bah.Qs[9], -mats[23])  # Qs = -QHH
     assert np.array_equal(bah.Qs[0], -mats[8].real)  # Q(0) from the lowest k
+    assert bah.rfa == {"method": "minimum-state", "auto": True}
 
 
-def test_matched_flutter_within_one_percent_of_nastran(bah):
-    """NASTRAN PK: V_F ~ 394 m/s, f_F ~ 3.18 Hz; the exact g = 0 point of these QHH is 394.15 m/s, 3.178 Hz."""
-    from omase.analysis import model_of
+def test_exact_solution_of_the_qhh_is_the_reference(bah):
+    """The verifier itself against docs/benchmarks.md: 394.14 m/s at 3.178 Hz (Mach 0.2, spline in k)."""
+    ex = exact_matched(FDSystem.from_case(bah), 1.225, bah.q_max)
+    V, f = EXACT["0.2"]
+    assert ex.V_f == pytest.approx(V, abs=0.005) and ex.omega_f / (2 * np.pi) == pytest.approx(f, abs=5e-4)
 
-    res = matched_flutter(model_of(bah), 1.225, bah.q_max)
-    assert res.V_f == pytest.approx(394.0, rel=1e-2)
-    assert res.omega_f / (2 * np.pi) == pytest.approx(3.18, rel=1e-2)
-    exact = matched_flutter_exact(bah.Ms, bah.Ks, tabulated_gaf(bah.k[1:], bah.Qs[1:]), bah.b, 1.225, 0.02, 1.5)
-    V, w, _ = exact[0]
-    assert V == pytest.approx(394.15, rel=1e-3) and w / (2 * np.pi) == pytest.approx(3.178, rel=1e-3)
-    assert res.V_f == pytest.approx(V, rel=3e-3)
-    # The rigid-body roots are there (and unstable at the lowest speeds), reported but not taken as flutter.
-    assert res.rigid_branches and all(rigid for _, rigid in res.unstable_roots_at_start)
+
+@pytest.mark.parametrize("mach", ["0.2", "0.0"])
+def test_default_import_flutters_within_one_percent_of_the_exact_point(tmp_path, capsys, mach):
+    """docs/benchmarks.md section 4: Mach 0.2 394.14 m/s at 3.178 Hz, Mach 0 394.73 m/s (the first version of the
+    importer's default fit jumped to the 9.9 Hz hump mode at 534 m/s); the JSON carries its verification."""
+    out = tmp_path / "bah.yaml"
+    assert _import(mach, out) == 0
+    capsys.readouterr()
+    assert main(["flutter", str(out), "--density", "1.225", "--json"]) == 0
+    js = json.loads(capsys.readouterr().out)
+    V, f = EXACT[mach]
+    assert js["V_f"] == pytest.approx(V, rel=1e-2)
+    if f is not None:
+        assert js["omega_f"] / (2 * np.pi) == pytest.approx(f, rel=1e-2)
+    v = js["verification"]
+    assert v["ok"] and v["V_f_exact"] == pytest.approx(V, abs=0.005) and abs(v["q_f_error"]) <= 0.01
+    # The rigid-body roots are there (and unstable at the lowest speeds): listed with the flag, not flutter.
+    assert js["unstable_at_start"] and all(r["rigid_body"] for r in js["unstable_at_start"])
+
+
+def test_committed_case_is_the_default_import(bah):
+    """cases/bah/bah.yaml is what the default import writes (import_bah.py passes nothing by hand)."""
+    committed = load_case(ROOT / "cases" / "bah" / "bah.yaml")
+    assert committed.rfa == bah.rfa and np.array_equal(committed.Qs, bah.Qs) and np.array_equal(committed.Ks, bah.Ks)
 
 
 def test_bad_import_inputs_exit_2(tmp_path, capsys):
@@ -86,8 +107,6 @@ def test_tabdmp1_damping_applies_when_sdamp_selects_it(tmp_path):
             str(tmp_path / "bah_plane_qhh.f06"),
             "--mach",
             "0.2",
-            "--exact-k",
-            "0.1",
             "-o",
             str(out),
         ]
@@ -98,7 +117,10 @@ def test_tabdmp1_damping_applies_when_sdamp_selects_it(tmp_path):
     g = np.interp(w / (2 * np.pi), [0.0, 100.0], [0.01, 0.005])  # TABDMP1 2001
     assert np.allclose(np.diag(case.Bs), g * w * np.diag(case.Ms))  # B = g omega m per mode
     res = matched_flutter(model_of(case), 1.225, case.q_max)
+    # docs/benchmarks.md section 4: with the TABDMP1 damping the exact g = 0 point is 408.7 m/s at 3.153 Hz.
     assert res.V_f == pytest.approx(408.7, rel=1e-2) and res.omega_f / (2 * np.pi) == pytest.approx(3.153, rel=1e-2)
+    ex = exact_matched(FDSystem.from_case(case), 1.225, case.q_max)
+    assert ex.V_f == pytest.approx(408.7, abs=0.05) and ex.omega_f / (2 * np.pi) == pytest.approx(3.153, abs=5e-4)
 
 
 def test_op4_reader_handles_both_pynastran_apis(monkeypatch, tmp_path):

@@ -118,10 +118,14 @@ def _fd_check(p, comp_name, rtol):
     assert worst < rtol, worst
 
 
-def test_flutter_comp_partials_central_fd(ase_model):
+def test_flutter_comp_partials_central_fd(ase_model, ase_exact):
+    from omase.stability.frequency_domain import exact_flutter
+
     vals = {**_pencil_values(ase_model), "G": ase_model.G, "q_design": 40000.0}
     p = _prob(FlutterComp(model=ase_model, q_max=3e5, q_units="Pa"), vals)
-    assert p.get_val("q_f")[0] == pytest.approx(62749.7, rel=1e-6)
+    # The exact frequency-domain q_f of the same section (Theodorsen): the automatic fit holds it to half the
+    # verification tolerance (0.5 %); seen: +0.04 %.
+    assert p.get_val("q_f")[0] == pytest.approx(exact_flutter(ase_exact, 3e5).q_f, rel=5e-3)
     _fd_check(p, "c", 1e-5)
 
 

@@ -1,0 +1,261 @@
+"""Designs that stay real: the optimise - verify - refit loop for any :func:`problem_from_case` problem.
+
+An optimiser follows the state-space model, and so it follows any error of the rational approximation
+to wherever that error pays most (measured: a 4-lag fit reported 5.4 psi for a design that flutters at
+2.65 psi on the tabulated aerodynamics). :func:`optimise_verified` therefore
+
+1. runs the driver on the state-space model (analytic partials as usual); with the paper's
+   :class:`SteepestDescentDriver` every accepted design is checked against the exact frequency-domain
+   solution as it is accepted (its ``check`` option), with any other driver the design it ends at;
+2. when a design fails the check (its critical root moved to a reduced frequency the fit does not
+   hold), refits the approximation with that design among the fit's conditions (its critical reduced
+   frequencies get weighted points: :func:`omase.autofit.auto_fit`) and continues from that design;
+3. stops when the final design is verified, or after ``max_refits`` refits (and says so).
+
+Every round is recorded in ``rounds``; the numerics are the core's (:mod:`omase.verification`,
+:mod:`omase.autofit`): this module only reads the problem's values and calls them.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..autofit import Condition, auto_fit
+from ..rfa import fit_settings, stamp
+from ..statespace import ASEModel, model_inputs, model_with_inputs
+from ..verification import Verification, tolerance_of, verify
+
+
+def design_model(prob) -> ASEModel:
+    """The ASE model at the problem's current design: the case's model with the problem's structure,
+    actuators, sensor rows and closed-loop gains ``G_closed``."""
+    group = prob.model.ase
+    m = group.options["model"]
+    vals = {k: np.array(prob.get_val(k), float) for k in model_inputs(m)}
+    return model_with_inputs(m, vals).with_(G=np.array(prob.get_val("G_closed"), float))
+
+
+def _results(prob):
+    """The state-space flutter and margins results the optimiser saw at the current point."""
+    group = prob.model.ase
+    fr = group.flutter._cache[1] if getattr(group.flutter, "_cache", None) else None
+    mr = None
+    if hasattr(group, "margins") and getattr(group.margins, "_cache", None):
+        mr = group.margins._cache[1]
+    return fr, mr
+
+
+def verify_design(prob, tolerance: dict | None = None) -> Verification:
+    """The exact check of the problem's current design: its state-space q_f, omega_f and margins (the values
+    the optimiser saw) against the frequency-domain solution of the case's tabulated Q(ik) at that design."""
+    case = prob.omase_case
+    fr, mr = _results(prob)
+    model = design_model(prob)
+    if fr is None:
+        from ..stability.flutter import flutter
+
+        fr = flutter(model, prob.omase_q_max)
+    from ..analysis import Q_UNITS
+
+    return verify(model, fr, mr, tolerance_of(case, tolerance), q_unit=Q_UNITS.get(case.units, ""))
+
+
+def design_record(prob, study: str, design: str, v: Verification | None = None, **extra) -> dict:
+    """The problem's current design as a ``designs.json`` entry (state-space and exact values side by side),
+    with the structural variables when the problem has them."""
+    from ..verification import design_record as record
+
+    v = verify_design(prob) if v is None else v
+    fr, mr = _results(prob)
+    vals = design_values(prob)
+    if "p_struct" in vals:
+        extra = {"p_struct": vals["p_struct"].tolist(), **extra}
+        comp = getattr(prob.model.ase, "structure", None)
+        if comp is not None and "basis" in comp.options:
+            extra["struct_names"] = list(comp.options["basis"].names)
+    return record(study, design, design_model(prob), fr, mr, v, **extra)
+
+
+def design_condition(prob, label: str) -> Condition:
+    """The problem's current design as a condition of the automatic fit (gains, structure, loops, q_d)."""
+    m = design_model(prob)
+    q_d = float(prob.get_val("q_design")[0])
+    return Condition(
+        label,
+        np.array(m.G, float),
+        prob.omase_q_max,
+        None,
+        q_d,
+        np.array(m.Ms, float),
+        np.array(m.Ks, float),
+        np.array(m.Mc, float),
+        [tuple(map(int, ij)) for ij in prob.model.ase.loops],
+    )
+
+
+def design_values(prob) -> dict[str, np.ndarray]:
+    """The design-variable inputs at the current point (to start the next round from)."""
+    out = {"G": np.array(prob.get_val("G"), float)}
+    try:
+        out["p_struct"] = np.array(prob.get_val("p_struct"), float)
+    except KeyError:
+        pass
+    return out
+
+
+@dataclass
+class Round:
+    """One optimisation on one fit: the fit used, why the round ended, the check of its last design."""
+
+    index: int
+    n_lags: int
+    k_max: float | None
+    start: dict
+    end: dict
+    message: str
+    verified: bool
+    problems: list[str]
+    refit: str | None = None  # why the next round refits
+
+
+@dataclass
+class VerifiedOptimisation:
+    """The outcome: the last round's problem (at its final design), every round, the final check."""
+
+    problem: object
+    driver: object
+    rounds: list[Round]
+    verification: Verification
+    rfa: object
+    verified: bool
+    message: str
+    drivers: list = field(default_factory=list)
+
+    def history_lines(self) -> list[str]:
+        """One line per round, for reports and logs."""
+        out = []
+        for r in self.rounds:
+            state = "verified" if r.verified else f"NOT verified ({len(r.problems)} disagreement(s))"
+            kmax = "" if r.k_max is None else f", k <= {r.k_max:.3g}"
+            line = f"round {r.index}: fit with {r.n_lags} lags{kmax}; driver: {r.message}; final design {state}"
+            if r.refit:
+                line += f"; refit: {r.refit}"
+            out.append(line)
+        return out
+
+
+def _fit_summary(rfa) -> tuple[int, float | None]:
+    import json
+
+    k_max = None
+    if rfa.provenance:
+        ch = json.loads(rfa.provenance).get("chosen") or {}
+        k_max = ch.get("k_max")
+    return int(rfa.lags.size), k_max
+
+
+def optimise_verified(
+    case,
+    make_driver: Callable[[], object],
+    start: dict | None = None,
+    max_refits: int = 3,
+    recorder: str | os.PathLike | None = None,
+    tolerance: dict | None = None,
+    check_accepted: bool = True,
+    log: Callable[[str], None] | None = None,
+    **problem_kwargs,
+) -> VerifiedOptimisation:
+    """Optimise ``case`` with drivers from ``make_driver`` until the final design is verified (see the module).
+
+    ``start`` sets design inputs before the first round (``{"G": ..., "p_struct": ...}``); ``problem_kwargs``
+    go to :func:`problem_from_case` (spec fields, ``objective``, ``constraints``). ``recorder`` names the
+    SqliteRecorder of the first round; round r > 0 records to ``<stem>.round<r><suffix>``. ``log`` receives
+    one line per event (refits, checks).
+    """
+    from ..rfa import load_or_fit
+    from .driver import SteepestDescentDriver
+    from .group import problem_from_case
+
+    say = log or (lambda _msg: None)
+    rfa = load_or_fit(case)
+    values = dict(start or {})
+    rounds: list[Round] = []
+    drivers = []
+    step = None
+    for r in range(max_refits + 1):
+        drv = make_driver()
+        if step is not None and isinstance(drv, SteepestDescentDriver):
+            drv.options["step"] = float(step)  # continue the descent with the step it had reached
+        last_ok: dict = {}
+        if check_accepted and isinstance(drv, SteepestDescentDriver):
+
+            def check(p, tol=tolerance, keep=last_ok):
+                v = verify_design(p, tol)
+                if v.ok:
+                    keep.clear()
+                    keep.update(design_values(p))
+                return v.ok, (v.problems[0] if v.problems else "")
+
+            drv.options["check"] = check
+        rec = None
+        if recorder is not None:
+            rp = Path(recorder)
+            rec = str(rp if r == 0 else rp.with_name(f"{rp.stem}.round{r}{rp.suffix}"))
+        prob = problem_from_case(case, driver=drv, recorder=rec, rfa=rfa, **problem_kwargs)
+        for k, v in values.items():
+            prob.set_val(k, v)
+        begin = design_values(prob)
+        prob.run_driver()
+        drivers.append(drv)
+        msg = getattr(drv, "message", "") or _driver_message(drv)
+        v = verify_design(prob, tolerance)
+        n_lags, k_max = _fit_summary(rfa)
+        rd = Round(r, n_lags, k_max, begin, design_values(prob), msg, bool(v.ok), list(v.problems))
+        rounds.append(rd)
+        say(f"round {r}: {msg}; final design {'verified' if v.ok else 'NOT verified: ' + '; '.join(v.problems[:2])}")
+        if v.ok:
+            return VerifiedOptimisation(prob, drv, rounds, v, rfa, True, msg, drivers)
+        if r == max_refits:
+            break
+        # The new fit serves the design reached (where the optimiser goes on from), not the case's start.
+        designs = [design_condition(prob, f"design of round {r}")]
+        new, report = auto_fit(case, tolerance=tolerance, extra=designs, own=False)
+        rd.refit = (
+            f"the fit does not hold at this design ({v.problems[0]}); refitted with {new.lags.size} lags at the "
+            f"critical reduced frequencies {', '.join(f'{k:.3g}' for k in report.critical_k)}"
+            + ("" if report.met else " (the new fit does not meet the tolerance there either)")
+        )
+        say(rd.refit)
+        if not report.met and last_ok:
+            # No fit within max_lags holds at the design the descent reached: keep the last design it accepted
+            # that passed the check (with the fit it passed on), and say why the descent ends there.
+            prob.cleanup()
+            back = problem_from_case(case, rfa=rfa, **problem_kwargs)
+            for k, val in last_ok.items():
+                back.set_val(k, val)
+            back.run_model()
+            vb = verify_design(back, tolerance)
+            msg = (
+                "stopped at the last design that passed the exact check: at the next accepted design no fit "
+                f"with up to the maximum number of lags holds ({v.problems[0]})"
+            )
+            rd.refit += "; kept the last verified design"
+            return VerifiedOptimisation(back, drv, rounds, vb, rfa, bool(vb.ok), msg, drivers)
+        rfa = stamp(case, new, fit_settings(case, True))
+        values = design_values(prob)
+        step = getattr(drv, "last_step", None)
+        prob.cleanup()
+    message = f"the final design is not verified after {max_refits} refit(s)"
+    return VerifiedOptimisation(prob, drv, rounds, v, rfa, False, message, drivers)
+
+
+def _driver_message(drv) -> str:
+    res = getattr(drv, "_scipy_optimize_result", None)
+    if res is not None:
+        return str(res.message)
+    return "done" if drv.result.success else "failed"

@@ -1,0 +1,436 @@
+"""Every state-space answer checked against the exact frequency-domain solution (CONVENTIONS "Verification").
+
+The state space rests on a rational approximation of Q(ik); an optimiser or a clearance exploits any
+error in it. :func:`verify` solves the same question on the tabulated Q(ik) itself
+(:mod:`omase.stability.frequency_domain`): the flutter crossings at fixed V or at a matched density,
+divergence, and the gain and phase margins at q_d, and compares:
+
+- ``q_f``, ``omega_f`` (and ``V_f``) and the divergence dynamic pressure within the tolerance;
+- every state-space crossing against the exact ones (``spurious``: a state-space crossing the exact
+  solution does not have) and every exact destabilising crossing below the state-space q_f that the
+  state space did not find (``missed``); two crossings are the same crossing when q and omega agree
+  within 10 % and the direction is the same;
+- each margin of each loop within ``gm_db`` / ``pm_deg``; a margin that exists in one solution only fails;
+- roots unstable at the smallest q analysed that appear in the state space only (a fit artefact).
+
+Large models (``full=False``) check the critical points only: the exact root nearest the state-space
+flutter point and margin crossovers, a few exact eigen-solutions instead of a sweep.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .stability.frequency_domain import (
+    ExactFlutter,
+    FDSystem,
+    exact_flutter,
+    exact_margins,
+    exact_matched,
+    refine_exact,
+)
+
+METHOD = "frequency-domain, tabulated Q(ik), cubic spline in k"
+TOLERANCE = {"q_f": 0.01, "omega_f": 0.01, "gm_db": 0.5, "pm_deg": 2.0}  # CONVENTIONS.md defaults
+SAME = 0.1  # crossings agreeing within 10 % in q and omega (and in direction) are the same crossing
+FULL_LIMIT = 400  # states; above, only the critical points are checked (the large-model path)
+MARGIN_KEYS = (("gm_pos", "gm_pos_db", "gm_db"), ("gm_neg", "gm_neg_db", "gm_db"))
+MARGIN_KEYS += (("pm_pos", "pm_pos_deg", "pm_deg"), ("pm_neg", "pm_neg_deg", "pm_deg"))
+
+
+@dataclass
+class Verification:
+    """Outcome of the exact check; ``to_json`` is the ``verification`` object of the CLI contract.
+
+    ``problems`` are one-line messages in the engineer's terms (quantity, both values, the tolerance);
+    ``reason`` says why nothing could be checked.
+    """
+
+    ok: bool
+    tolerance: dict
+    q_f_exact: float | None = None
+    omega_f_exact: float | None = None
+    V_f_exact: float | None = None
+    q_f_error: float | None = None
+    omega_f_error: float | None = None
+    divergence_q_exact: float | None = None
+    missed: list[dict] = field(default_factory=list)
+    spurious: list[dict] = field(default_factory=list)
+    loops: list[dict] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    reason: str | None = None
+    scope: str = "full"
+    omega_max: float | None = None
+    exact: ExactFlutter | None = None
+    checked: bool = True
+
+    def to_json(self) -> dict:
+        out = {
+            "method": METHOD,
+            "ok": bool(self.ok),
+            "tolerance": dict(self.tolerance),
+            "q_f_exact": self.q_f_exact,
+            "omega_f_exact": self.omega_f_exact,
+            "V_f_exact": self.V_f_exact,
+            "q_f_error": self.q_f_error,
+            "omega_f_error": self.omega_f_error,
+            "missed": list(self.missed),
+            "loops": list(self.loops),
+            "divergence_q_exact": self.divergence_q_exact,
+            "spurious": list(self.spurious),
+            "scope": self.scope,
+            "omega_max": self.omega_max,
+            "problems": list(self.problems),
+            "notes": list(self.notes),
+        }
+        if self.reason is not None:
+            out["reason"] = self.reason
+        return out
+
+
+def tolerance_of(case=None, override: dict | None = None) -> dict:
+    """Tolerances: CONVENTIONS.md defaults, the case's ``analysis.tolerance``, then ``override``."""
+    tol = dict(TOLERANCE)
+    if case is not None and getattr(case, "tolerance", None):
+        tol.update(case.tolerance)
+    if override:
+        tol.update(override)
+    return tol
+
+
+def exact_system(model, G: np.ndarray | None = None) -> FDSystem | None:
+    """The exact frequency-domain system of a model, or None when it carries no tabulated Q(ik)."""
+    gaf = getattr(model, "gaf", None)
+    if gaf is None:
+        return None
+    try:
+        shape = gaf(0.0).shape
+    except Exception:
+        return None
+    if shape != (model.n, model.n + model.Mc.shape[1]):
+        return None
+    return FDSystem.from_model(model, G)
+
+
+def unverified(reason: str, tol: dict | None = None) -> Verification:
+    """A verification that could not be made (``ok: false`` with the reason)."""
+    return Verification(ok=False, tolerance=dict(tol or TOLERANCE), reason=reason, checked=False, problems=[reason])
+
+
+def _rel(a: float | None, b: float | None) -> float | None:
+    if a is None or b is None or b == 0:
+        return None
+    return float(a / b - 1.0)
+
+
+def _same(s_q: float, s_w: float, e_q: float, e_w: float) -> float | None:
+    """Distance of two crossings, or None when they are not the same crossing."""
+    dq = abs(s_q / e_q - 1.0)
+    if (s_w == 0.0) != (e_w == 0.0):
+        return None
+    dw = 0.0 if e_w == 0.0 else abs(s_w / e_w - 1.0)
+    return dq + dw if dq <= SAME and dw <= SAME else None
+
+
+def _match(ss: list[tuple[float, float, str]], ex: list) -> tuple[list[int | None], set[int]]:
+    """Greedy nearest matching of state-space crossings ``(q, omega, direction)`` to exact ones."""
+    pairs = []
+    for i, (q, w, d) in enumerate(ss):
+        for j, e in enumerate(ex):
+            if e.direction != d:
+                continue
+            dist = _same(q, w, e.q, e.omega)
+            if dist is not None:
+                pairs.append((dist, i, j))
+    match: list[int | None] = [None] * len(ss)
+    used: set[int] = set()
+    for _, i, j in sorted(pairs):
+        if match[i] is None and j not in used:
+            match[i] = j
+            used.add(j)
+    return match, used
+
+
+def _qfmt(q: float | None, unit: str) -> str:
+    return "none" if q is None else f"{q:.6g} {unit}"
+
+
+def check_flutter(
+    model,
+    result,
+    tol: dict,
+    q_unit: str = "",
+    full: bool | None = None,
+    system: FDSystem | None = None,
+) -> Verification:
+    """Check a :class:`~omase.stability.flutter.FlutterResult` (fixed V, or matched when it has a density)."""
+    sysx = system if system is not None else exact_system(model, result.G)
+    if sysx is None:
+        return unverified("no tabulated or analytic Q(ik) to check against (the model was built without a case)", tol)
+    sysx = sysx.with_gains(result.G)
+    full = (result.pencil.N <= FULL_LIMIT) if full is None else full
+    matched = result.density is not None
+    v = Verification(ok=True, tolerance=dict(tol), scope="full" if full else "critical points")
+    # The state-space crossings in the range the exact solution covers.
+    if matched:
+        V_max = float(np.sqrt(2.0 * result.q_max / result.density))
+        v.omega_max = sysx.Q.k_max * V_max / sysx.b
+    else:
+        v.omega_max = sysx.omega_max
+    ss = []
+    outside = []
+    for c in result.crossings:
+        w = c.omega
+        k = w * sysx.b / (float(np.sqrt(2 * c.t / result.density)) if matched else sysx.V)
+        (ss if k <= sysx.Q.k_max * (1 + 1e-9) else outside).append((float(c.t), w, c.direction))
+    for q, w, _ in outside:
+        if result.q_f is not None and q == result.q_f:
+            v.problems.append(
+                f"q_f = {_qfmt(q, q_unit)} at {w:.5g} rad/s lies above the tabulated reduced frequencies "
+                f"(k > {sysx.Q.k_max:g}): it cannot be verified"
+            )
+    if not full:
+        return _critical_only(v, result, sysx, q_unit)
+    ex = exact_matched(sysx, result.density, result.q_max) if matched else exact_flutter(sysx, result.q_max)
+    v.exact = ex
+    v.q_f_exact, v.omega_f_exact, v.divergence_q_exact = ex.q_f, ex.omega_f, ex.divergence_q
+    if matched:
+        v.V_f_exact = ex.V_f
+    v.q_f_error, v.omega_f_error = _rel(result.q_f, ex.q_f), _rel(result.omega_f, ex.omega_f)
+    match, used = _match(ss, ex.crossings)
+    limit = result.q_f if result.q_f is not None else result.q_max
+    for j, e in enumerate(ex.crossings):
+        if j not in used and e.direction == "unstable" and e.q < limit:
+            v.missed.append({"q": e.q, "omega": e.omega})
+    for (q, w, d), m in zip(ss, match):
+        if m is None:
+            v.spurious.append({"q": q, "omega": w, "direction": d})
+    _flutter_problems(v, result, q_unit, tol)
+    _start_check(v, result, sysx, q_unit)
+    v.ok = not v.problems
+    return v
+
+
+def _flutter_problems(v: Verification, result, unit: str, tol: dict) -> None:
+    matched = result.density is not None
+    if (result.q_f is None) != (v.q_f_exact is None):
+        v.problems.append(
+            f"q_f = {_qfmt(result.q_f, unit)} (state space) but {_qfmt(v.q_f_exact, unit)} (exact, tabulated Q)"
+        )
+    elif result.q_f is not None:
+        if abs(v.q_f_error) > tol["q_f"]:
+            what = f"V_f = {result.V_f:.6g} vs {v.V_f_exact:.6g}, " if matched else ""
+            v.problems.append(
+                f"q_f = {_qfmt(result.q_f, unit)} (state space) vs {_qfmt(v.q_f_exact, unit)} (exact): "
+                f"{what}{100 * v.q_f_error:+.2f} % (tolerance {100 * tol['q_f']:g} %)"
+            )
+        if abs(v.omega_f_error) > tol["omega_f"]:
+            v.problems.append(
+                f"omega_f = {result.omega_f:.6g} rad/s (state space) vs {v.omega_f_exact:.6g} rad/s (exact): "
+                f"{100 * v.omega_f_error:+.2f} % (tolerance {100 * tol['omega_f']:g} %)"
+            )
+    dq, de = result.divergence_q, v.divergence_q_exact
+    if (dq is None) != (de is None) or (dq is not None and abs(dq / de - 1) > tol["q_f"]):
+        v.problems.append(f"divergence q = {_qfmt(dq, unit)} (state space) vs {_qfmt(de, unit)} (exact)")
+    for m in v.missed:
+        v.problems.append(
+            f"missed: the exact solution goes unstable at q = {_qfmt(m['q'], unit)}, {m['omega']:.5g} rad/s, "
+            "below the state-space q_f"
+        )
+    # A spurious crossing above the state-space q_f is listed, not an answer: only those below it fail.
+    limit = result.q_f if result.q_f is not None else result.q_max
+    for s in v.spurious:
+        if s["q"] > limit:
+            continue
+        v.problems.append(
+            f"spurious: the state space crosses ({s['direction']}) at q = {_qfmt(s['q'], unit)}, "
+            f"{s['omega']:.5g} rad/s; the exact solution does not"
+        )
+
+
+def start_roots(result, k_max: float) -> list[tuple[complex, bool, float]]:
+    """Roots unstable at the smallest q (or V) analysed: ``(root, rigid_body, k)`` with the reduced frequency
+    ``k`` of the root there (beyond ``k_max`` the aerodynamics are the fit's extrapolation)."""
+    V0 = float(result.sweep.t[0]) if result.density is not None else result.V
+    b = result.b
+    return [(lam, rigid, abs(lam.imag) * b / V0) for lam, rigid in result.unstable_roots_at_start]
+
+
+def _start_check(v: Verification, result, sysx: FDSystem, unit: str) -> None:
+    """Roots unstable at the smallest q analysed: rigid-body ones (flight mechanics) are listed apart; a root
+    beyond the tabulated reduced frequencies sits in the fit's extrapolation (noted, not an answer);
+    elastic ones must cross in the exact solution below the smallest q (or be unstable without airflow,
+    where the state space is exact)."""
+    roots = start_roots(result, sysx.Q.k_max)
+    for lam, rigid, k in roots:
+        where = f"{lam.real:.4g}{lam.imag:+.4g}i 1/s"
+        if k > sysx.Q.k_max:
+            v.notes.append(
+                f"root {where} unstable at the smallest {'V' if result.density is not None else 'q'} analysed has "
+                f"k = {k:.3g}, beyond the tabulated reduced frequencies (k <= {sysx.Q.k_max:g}): the fit's "
+                "extrapolation, not verified"
+            )
+        elif rigid:
+            v.notes.append(
+                f"rigid-body (flight-mechanics) root {where} unstable at the smallest q analysed: listed apart"
+            )
+    elastic = [lam for lam, rigid, k in roots if not rigid and k <= sysx.Q.k_max]
+    if not elastic or result.density is not None:
+        return
+    from .stability.eigen import eig_lr
+
+    lam0, _, _ = eig_lr(*result.pencil.closed(0.0, result.G))
+    scale = max(np.max(np.abs(lam0)), 1e-300)
+    n0 = int(np.sum((lam0.real > 1e-9 * np.abs(lam0)) & (np.abs(lam0) > 1e-8 * scale) & (lam0.imag >= 0)))
+    if len(elastic) <= n0:
+        return
+    q_lo = float(result.sweep.t[0])
+    ex = exact_flutter(sysx, q_lo, q_min=1e-6 * q_lo)
+    net = sum(1 if c.direction == "unstable" else -1 for c in ex.crossings)
+    if n0 + net < len(elastic):
+        v.problems.append(
+            f"the state space has {len(elastic)} root(s) unstable at q = {q_lo:.4g} {unit} (the smallest q analysed); "
+            f"the exact solution has {n0 + max(net, 0)}: an artefact of the rational approximation"
+        )
+
+
+def _critical_only(v: Verification, result, sysx: FDSystem, unit: str) -> Verification:
+    """Large models: the exact crossing nearest the state-space flutter point only."""
+    v.reason = "large model: the critical points only (no exact sweep, so missed crossings are not searched)"
+    if result.q_f is None or result.density is not None:
+        v.problems.append("large model without a state-space flutter point (or matched): nothing checked")
+        v.ok = False
+        return v
+    e = refine_exact(sysx, result.q_f, result.omega_f)
+    if e is None:
+        v.problems.append(f"no exact crossing near the state-space q_f = {_qfmt(result.q_f, unit)}")
+        v.ok = False
+        return v
+    v.q_f_exact, v.omega_f_exact = e.q, e.omega
+    v.q_f_error, v.omega_f_error = _rel(result.q_f, e.q), _rel(result.omega_f, e.omega)
+    _flutter_problems(v, result, unit, v.tolerance)
+    # Divergence is not checked on the critical-points path; drop that line (it compares against nothing).
+    v.problems = [p for p in v.problems if not p.startswith("divergence")]
+    v.ok = not v.problems
+    return v
+
+
+def _exact_stable_at(v: Verification, q: float) -> bool | None:
+    """Net destabilising exact crossings below q (None without an exact sweep)."""
+    if v.exact is None:
+        return None
+    net = sum(1 if c.direction == "unstable" else -1 for c in v.exact.crossings if c.q < q)
+    return net <= 0
+
+
+def check_margins(model, mres, tol: dict, flutter_check: Verification | None = None, system: FDSystem | None = None):
+    """Check a :class:`~omase.stability.margins.MarginsResult`: the exact broken-loop margins of every loop.
+
+    Returns ``(loops, problems)``: the ``loops`` list of the verification object and one line per failure.
+    """
+    sysx = system if system is not None else exact_system(model, mres.G)
+    loops, problems = [], []
+    if sysx is None:
+        return loops, ["margins: no tabulated or analytic Q(ik) to check against"]
+    q = mres.q_design
+    stable_exact = _exact_stable_at(flutter_check, q) if flutter_check is not None else None
+    if stable_exact is False and mres.stable:
+        problems.append(
+            f"the nominal loop is stable at q_d = {q:g} in the state space but unstable in the exact solution "
+            f"(exact q_f = {flutter_check.q_f_exact:.6g}): margins are not defined"
+        )
+    for lp in mres.loops:
+        item = {"actuator": lp.actuator, "sensor": lp.sensor}
+        ok = True
+        if not mres.stable or stable_exact is False:
+            for _, name, _ in MARGIN_KEYS:
+                item[f"{name}_exact"] = None
+            item["ok"] = bool(mres.stable == (stable_exact is not False))
+            loops.append(item)
+            continue
+        ex = exact_margins(sysx, q, lp.i, lp.j)
+        for key, name, tkey in MARGIN_KEYS:
+            m, e = getattr(lp, key), ex[key]
+            item[f"{name}_exact"] = None if e is None else e[0]
+            item[f"{key}_omega_exact"] = None if e is None else e[1]
+            unit = "dB" if tkey == "gm_db" else "deg"
+            label = f"{name[:2].upper()}{'+' if 'pos' in key else '-'} of {lp.actuator} <- {lp.sensor}"
+            if (m.value is None) != (e is None):
+                ok = False
+                a = "none" if m.value is None else f"{m.value:.3f} {unit} at {m.omega:.4g} rad/s"
+                b = "none" if e is None else f"{e[0]:.3f} {unit} at {e[1]:.4g} rad/s"
+                problems.append(f"{label}: {a} (state space) vs {b} (exact)")
+            elif m.value is not None and abs(m.value - e[0]) > tol[tkey]:
+                ok = False
+                problems.append(
+                    f"{label}: {m.value:.3f} {unit} (state space) vs {e[0]:.3f} {unit} (exact): "
+                    f"{m.value - e[0]:+.3f} {unit} (tolerance {tol[tkey]:g} {unit})"
+                )
+        item["ok"] = ok
+        loops.append(item)
+    return loops, problems
+
+
+def verify(
+    model,
+    flutter_result=None,
+    margins_result=None,
+    tolerance: dict | None = None,
+    q_unit: str = "",
+    full: bool | None = None,
+) -> Verification:
+    """The exact check of a flutter result and/or a margins result of ``model`` (one verification object)."""
+    tol = dict(TOLERANCE if tolerance is None else tolerance)
+    G = flutter_result.G if flutter_result is not None else margins_result.G
+    sysx = exact_system(model, G)
+    if sysx is None:
+        return unverified("no tabulated or analytic Q(ik) to check against (the model was built without a case)", tol)
+    if flutter_result is not None:
+        v = check_flutter(model, flutter_result, tol, q_unit, full, sysx)
+    else:
+        v = Verification(ok=True, tolerance=tol)
+    if margins_result is not None:
+        fcheck = v if (flutter_result is not None and flutter_result.density is None) else None
+        loops, problems = check_margins(model, margins_result, tol, fcheck, sysx.with_gains(margins_result.G))
+        v.loops = loops
+        v.problems += problems
+    v.ok = v.checked and not v.problems
+    return v
+
+
+def design_record(study: str, design: str, model, flutter_result, margins_result, v: Verification, **extra) -> dict:
+    """One final design as ``designs.json`` lists it: the gains, the state-space and the exact q_f and omega_f,
+    every margin beside its exact value, whether the exact check passed (and why not)."""
+    loops = []
+    by = {(x["actuator"], x["sensor"]): x for x in v.loops}
+    if margins_result is not None:
+        for lp in margins_result.loops:
+            item = {"actuator": lp.actuator, "sensor": lp.sensor, "gain": lp.gain}
+            ex = by.get((lp.actuator, lp.sensor), {})
+            for key, name, _ in MARGIN_KEYS:
+                m = getattr(lp, key)
+                item[name] = m.value
+                item[f"{key}_omega"] = m.omega
+                item[f"{name}_exact"] = ex.get(f"{name}_exact")
+            loops.append(item)
+    fr = flutter_result
+    out = {
+        "study": study,
+        "design": design,
+        "G": np.asarray(model.G, float).tolist(),
+        "q_f": fr.q_f,
+        "omega_f": fr.omega_f,
+        "q_f_exact": v.q_f_exact,
+        "omega_f_exact": v.omega_f_exact,
+        "divergence_q": fr.divergence_q,
+        "divergence_q_exact": v.divergence_q_exact,
+        "q_design": None if margins_result is None else margins_result.q_design,
+        "margins": loops,
+        "verified": bool(v.ok),
+        "problems": list(v.problems),
+    }
+    out.update(extra)
+    return out
