@@ -1,6 +1,6 @@
 """The questions a user asks of a case, answered from the core: flutter, margins, sensitivities, clearance.
 
-Each function returns the result objects behind the CLI contract (CONVENTIONS.md), so scripts, the CLI,
+Each function returns the result objects behind the CLI contract (docs/conventions.md), so scripts, the CLI,
 the sweeps and the OpenMDAO layer share one path. Every state-space answer comes with its exact check
 (:mod:`omase.verification`) unless the caller asks for none, and then it says so.
 """
@@ -21,7 +21,7 @@ from .stability.sensitivity import flutter_omega_derivatives, flutter_q_derivati
 from .statespace import ASEModel, eigen_derivatives
 from .verification import Verification, tolerance_of, unverified, verify
 
-REQUIREMENTS = {"FM": 0.44, "GM": 6.0, "PM": 60.0}  # paper / BENCHMARKS.md section 6: FM, |GM| [dB], |PM| [deg]
+REQUIREMENTS = {"FM": 0.44, "GM": 6.0, "PM": 60.0}  # paper / docs/benchmarks.md section 6: FM, |GM| [dB], |PM| [deg]
 MARGIN_KEYS = (("gm_pos", "gm_pos_db"), ("gm_neg", "gm_neg_db"), ("pm_pos", "pm_pos_deg"), ("pm_neg", "pm_neg_deg"))
 Q_UNITS = {"SI": "Pa", "in-lb-s": "psi"}
 NOT_VERIFIED = "not verified (--no-verify): the answer rests on the rational approximation alone"
@@ -68,15 +68,38 @@ def checked(
     return verify(model, flutter_result, margins_result, tol, q_unit=unit)
 
 
-def advice(case: Case | None) -> str:
-    """What to do about a failed check, in the user's terms."""
+def advice(case: Case | None, model: ASEModel | None = None, **question) -> str:
+    """What to do about a failed check, in the user's terms. ``question`` holds the command's conditions
+    (``density``, ``q_max``, ``q_design``, ``G``): when the stored automatic fit was verified at other conditions,
+    the advice says to put this one into the case before refitting."""
     if case is None or case.path is None:
         return "refit the approximation (omase.rfa.fit_case with the automatic fit)"
+    import json
+
     from .rfa import is_auto
 
     cmd = f"omase fit {case.path}"
     if not is_auto(case):
         return f"let omase choose the fit (aerodynamics.rfa.auto: true) and run `{cmd}`"
+    prov = json.loads(model.rfa.provenance) if (model is not None and model.rfa.provenance) else {}
+    conds = prov.get("conditions") or []
+    other = []
+    dens = question.get("density")
+    if dens is not None and not any(c.get("density") == dens for c in conds):
+        other.append(f"analysis.density: {dens:g}")
+    for key in ("q_max", "q_design"):
+        val = question.get(key)
+        if val is not None and not any(c.get(key) == val for c in conds):
+            other.append(f"analysis.{key}: {val:g}")
+    G = question.get("G")
+    if G is not None and conds and not any(np.array_equal(np.asarray(c.get("G")), np.asarray(G)) for c in conds):
+        other.append("control.gains (the gains analysed)")
+    if other:
+        return (
+            "the stored fit was verified at the case's own conditions, not this one: set "
+            + ", ".join(other)
+            + f" in the case and run `{cmd}`"
+        )
     return f"run `{cmd}` (the automatic fit is verified at the case's conditions)"
 
 
@@ -92,7 +115,7 @@ def unstable_at_start_json(res: FlutterResult) -> list[dict]:
 
 
 def sensitivities(model: ASEModel, q_max: float, q_design: float | None) -> dict:
-    """Analytic derivatives of q_f, omega_f and every margin (CONVENTIONS.md ``sensitivities``).
+    """Analytic derivatives of q_f, omega_f and every margin (docs/conventions.md ``sensitivities``).
 
     One eigen-triplet per critical point (the flutter point, and each margin's critical root)
     gives the derivatives with respect to every variable at once.

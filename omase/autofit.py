@@ -100,10 +100,11 @@ def conditions_of(case) -> list[Condition]:
     if case.G.size and np.any(case.G):
         gains.append(("open loop", np.zeros_like(case.G, dtype=float)))
     out = []
+    densities = [d for d in [case.density, *getattr(case, "densities", [])] if d is not None]
     for label, G in gains:
         out.append(Condition(label, G, case.q_max, None, case.q_design if label == "case gains" else None))
-        if case.density is not None:
-            out.append(Condition(label + ", matched", G, case.q_max, case.density, None))
+        for d in dict.fromkeys(densities):
+            out.append(Condition(f"{label}, matched at density {d:g}", G, case.q_max, d, None))
     return out
 
 

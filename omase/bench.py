@@ -186,29 +186,25 @@ def grad_vs_fd(root: Path, Ns: list[int], repeat: int = 5, n_fd: int = 10, seed:
 
 
 def frequency_domain_comparison(root: Path, N: int = 100, repeat: int = 3) -> dict:
-    """What a p-k user compares: the AFW-like closed loop by omase (state space, minimum-state RFA) against
-    the exact frequency-domain flutter determinant on the tabulated doublet-lattice Q(ik) (no RFA: spline
-    in k, as a p-k code interpolates its tables), and the cost of q_f with N gradients each way (omase: one
-    solve and one eigen-triplet; frequency domain: N + 1 solves for forward differences)."""
+    """What a p-k user compares: the AFW-like closed loop by omase (state space, the case's automatic fit) against
+    the exact frequency-domain flutter determinant on the tabulated doublet-lattice Q(ik) (no RFA: spline in k, as
+    a p-k code interpolates its tables), and the cost of q_f with N gradients each way (omase: one solve and one
+    eigen-triplet; frequency domain: N + 1 solves for forward differences)."""
     from .analysis import model_of
     from .case import load_case
     from .stability.flutter import flutter
-    from .stability.frequency_domain import FDSystem, flutter_boundary, tabulated_gaf
+    from .stability.frequency_domain import FDSystem, exact_flutter
     from .statespace import eigen_derivatives
 
     c = load_case(root / "cases/afw_like/afw_like.yaml")
     m = model_of(c)
     G = np.array([[0.0], [-0.062], [0.0], [-0.0323]])
-    Q = np.concatenate([c.Qs, c.Qc], axis=2)
-    fd_sys = FDSystem(
-        c.Ms, c.Ks, c.Bs, c.Mc, tabulated_gaf(c.k, Q), c.b, c.V, c.actuators, list(m.surface_of), c.sensors, G
-    )
-    w_max = 500.0  # rad/s, above every elastic frequency in play
+    fd_sys = FDSystem.from_case(c, G)
 
     def exact():
-        return flutter_boundary(fd_sys, w_max, n_omega=1000, q_max=float(c.q_max))[0]
+        return exact_flutter(fd_sys, float(c.q_max))
 
-    q_exact, w_exact = exact()
+    ex = exact()
     f = flutter(m, float(c.q_max), G=G)
     t_fd_sys = _median_time(exact, repeat)
     t_ss = _median_time(lambda: flutter(m, float(c.q_max), G=G), repeat)
@@ -217,14 +213,65 @@ def frequency_domain_comparison(root: Path, N: int = 100, repeat: int = 3) -> di
     return {
         "q_f_state_space": f.q_f,
         "omega_f_state_space": f.omega_f,
-        "q_f_frequency_domain": q_exact,
-        "omega_f_frequency_domain": w_exact,
+        "q_f_frequency_domain": ex.q_f,
+        "omega_f_frequency_domain": ex.omega_f,
         "state_space_s": t_ss,
         "frequency_domain_s": t_fd_sys,
         "N": N,
         "omase_with_gradients_s": t_ss + t_grad,
         "frequency_domain_fd_s": (N + 1) * t_fd_sys,
+        "lags": int(m.rfa.lags.size),
     }
+
+
+def verification_cost(root: Path, repeat: int = 3) -> dict:
+    """What the exact check and the automatic fit cost beside one state-space flutter solve: the AFW-like start
+    law (flutter at the case's V; margins at q_d of the J-minimum gains) and the BAH wing (matched point)."""
+    from .analysis import model_of
+    from .autofit import auto_fit
+    from .case import load_case
+    from .stability.flutter import flutter, matched_flutter
+    from .stability.margins import margins
+    from .verification import verify
+
+    out = {}
+    c = load_case(root / "cases/afw_like/afw_like.yaml")
+    m = model_of(c)
+    t_solve = _median_time(lambda: flutter(m, c.q_max), repeat)
+    fr = flutter(m, c.q_max)
+    t_verify = _median_time(lambda: verify(m, fr), repeat)
+    G = np.array([[0.0], [-0.062], [0.0], [-0.0323]])
+    mg = m.with_(G=G)
+    t_margins = _median_time(lambda: margins(mg, c.q_design, loops=[(1, 0), (3, 0)]), repeat)
+    mr = margins(mg, c.q_design, loops=[(1, 0), (3, 0)])
+    t_verify_m = _median_time(lambda: verify(mg, None, mr), repeat)
+    t0 = time.perf_counter()
+    _, rep = auto_fit(c)
+    t_fit = time.perf_counter() - t0
+    out["afw_like"] = {
+        "flutter_s": t_solve,
+        "verify_flutter_s": t_verify,
+        "margins_s": t_margins,
+        "verify_margins_s": t_verify_m,
+        "autofit_s": t_fit,
+        "autofit_tried": len(rep.tried),
+    }
+    b = load_case(root / "cases/bah/bah.yaml")
+    mb = model_of(b)
+    t_solve_b = _median_time(lambda: matched_flutter(mb, b.density, b.q_max), repeat)
+    fb = matched_flutter(mb, b.density, b.q_max)
+    t_verify_b = _median_time(lambda: verify(mb, fb), repeat)
+    t0 = time.perf_counter()
+    _, rep_b = auto_fit(b)
+    out["bah"] = {
+        "flutter_s": t_solve_b,
+        "verify_flutter_s": t_verify_b,
+        "autofit_s": time.perf_counter() - t0,
+        "autofit_tried": len(rep_b.tried),
+    }
+    out["ratio_verify"] = t_verify / t_solve
+    out["ratio_autofit"] = t_fit / t_solve
+    return out
 
 
 def model_size(n_states: int, root: Path, dense_check: bool = False) -> dict:
@@ -327,6 +374,8 @@ def run(root: Path, quick: bool = False, progress: Callable[[str], None] | None 
     out["grad_detail"] = g
     say("against the exact frequency-domain (p-k-like) flutter solution")
     out["pk_like"] = frequency_domain_comparison(root)
+    say("the cost of the exact check and of the automatic fit")
+    out["verification"] = verification_cost(root)
     sizes = {}
     for n in plan["sizes"]:
         say(f"model size: {n} states (flutter + margins + all gradients), 3 runs")
@@ -392,9 +441,11 @@ def report(res: dict) -> str:
         lines += [
             "## Against a frequency-domain (p-k-like) solution with finite differences",
             "",
-            "AFW-like closed loop (G2 = -0.062, G4 = -0.0323): omase (state space, 4-lag minimum-state fit) and the",
+            "AFW-like closed loop (G2 = -0.062, G4 = -0.0323): omase (state space, the case's "
+            f"{pk.get('lags', '?')}-lag automatic fit) and the",
             "exact flutter determinant on the tabulated doublet-lattice Q(ik) (spline in k, no rational",
-            "approximation, 1000 frequencies, Brent refinement), the way a p-k code uses its tables.",
+            "approximation, tracked along omega with Newton refinement: `omase.stability.frequency_domain`), the",
+            "way a p-k code uses its tables.",
             "",
             f"| | q_f [psi] | omega_f [rad/s] | one solve [s] | q_f and {pk['N']} gradients [s] |",
             "|---|---|---|---|---|",
@@ -404,10 +455,31 @@ def report(res: dict) -> str:
             f"{pk['omega_f_frequency_domain']:.1f} | {pk['frequency_domain_s']:.3f} | "
             f"{pk['frequency_domain_fd_s']:.1f} |",
             "",
-            f"The case's fit (4 lags, exact at k = 0 only) costs "
-            f"{100 * (pk['q_f_state_space'] / pk['q_f_frequency_domain'] - 1):+.1f} % in q_f at this design.",
-            "Measured once by hand: the same 4 lags made exact also at the tabulated k = 0.2 near the flutter point",
-            "(`exact_k: [0.2]`) give +0.006 %; 6 lags without it +2.0 %: accuracy is not monotone in the lag count.",
+            "The difference in q_f at this design: "
+            f"{100 * (pk['q_f_state_space'] / pk['q_f_frequency_domain'] - 1):+.2f} % (the automatic fit is verified",
+            "at the case's own gains; the design loop refits where it needs to).",
+            "",
+        ]
+    vc = res.get("verification")
+    if vc:
+        a, b = vc["afw_like"], vc["bah"]
+        lines += [
+            "## Cost of the exact check and of the automatic fit",
+            "",
+            "Every analysis command checks its answer against the exact frequency-domain solution of the tabulated",
+            "Q(ik); `omase fit` (and import-nastran, the generators) fit until that check passes:",
+            "",
+            "| case | state-space solve [s] | exact check [s] | check / solve | automatic fit [s] (fits tried) | "
+            "fit / solve |",
+            "|---|---|---|---|---|---|",
+            f"| AFW-like, flutter at V | {a['flutter_s']:.3f} | {a['verify_flutter_s']:.3f} | "
+            f"{a['verify_flutter_s'] / a['flutter_s']:.1f} | {a['autofit_s']:.1f} ({a['autofit_tried']}) | "
+            f"{a['autofit_s'] / a['flutter_s']:.0f} |",
+            f"| AFW-like, margins of 2 loops at q_d | {a['margins_s']:.3f} | {a['verify_margins_s']:.3f} | "
+            f"{a['verify_margins_s'] / a['margins_s']:.1f} | | |",
+            f"| BAH, matched point | {b['flutter_s']:.3f} | {b['verify_flutter_s']:.3f} | "
+            f"{b['verify_flutter_s'] / b['flutter_s']:.1f} | {b['autofit_s']:.1f} ({b['autofit_tried']}) | "
+            f"{b['autofit_s'] / b['flutter_s']:.0f} |",
             "",
         ]
     lines += [

@@ -1,4 +1,4 @@
-"""Read, validate and write ``omase-case/1`` cases (YAML + NPZ), as specified in CONVENTIONS.md.
+"""Read, validate and write ``omase-case/1`` cases (YAML + NPZ), as specified in docs/conventions.md.
 
 Every problem with the input raises :class:`omase.errors.CaseError` whose message names the file
 and the field. A valid case round-trips exactly through :func:`save_case` / :func:`load_case`.
@@ -47,7 +47,7 @@ _KEYS: dict[str, tuple[str, ...]] = {
     "control": ("surfaces", "actuators", "sensors", "gains"),
     "control.actuators[]": ("surface", "a", "omega", "zeta"),
     "control.sensors[]": ("name", "kind", "modal", "location", "modal_d"),
-    "analysis": ("q_design", "q_max", "density", "tolerance"),
+    "analysis": ("q_design", "q_max", "density", "densities", "tolerance"),
     "analysis.tolerance": ("q_f", "omega_f", "gm_db", "pm_deg"),
 }
 # Fit settings the automatic fit chooses itself; a case that gives one fixes its fit (auto: false).
@@ -114,7 +114,8 @@ class Case:
     q_design: float | None = None
     q_max: float | None = None
     density: float | None = None
-    tolerance: dict[str, float] | None = None  # analysis.tolerance: verification tolerances (CONVENTIONS.md)
+    densities: list[float] = field(default_factory=list)  # analysis.densities: further matched points the fit serves
+    tolerance: dict[str, float] | None = None  # analysis.tolerance: verification tolerances (docs/conventions.md)
     path: Path | None = None
     has_Bs: bool = False
     design: dict[str, np.ndarray] | None = None  # structural design variables (Eq. 25-26), see load_case
@@ -410,6 +411,10 @@ def load_case(path: str | os.PathLike) -> Case:
     q_design = _real(file, "analysis.q_design", an["q_design"], positive=True) if "q_design" in an else None
     q_max = _real(file, "analysis.q_max", an["q_max"], positive=True) if "q_max" in an else None
     density = _real(file, "analysis.density", an["density"], positive=True) if "density" in an else None
+    densities = []
+    if "densities" in an:
+        _real_list(file, "analysis.densities", an["densities"])
+        densities = [_real(file, "analysis.densities", d, positive=True) for d in an["densities"]]
     tolerance = None
     if "tolerance" in an:
         tol = _check_keys(file, "analysis.tolerance", an["tolerance"], "analysis.tolerance")
@@ -437,6 +442,7 @@ def load_case(path: str | os.PathLike) -> Case:
         q_design=q_design,
         q_max=q_max,
         density=density,
+        densities=densities,
         tolerance=tolerance,
         path=path,
         has_Bs=has_Bs,
@@ -568,6 +574,8 @@ def case_to_dict(case: Case, npz_name: str) -> dict[str, Any]:
         val = getattr(case, key)
         if val is not None:
             an[key] = float(val)
+    if case.densities:
+        an["densities"] = [float(d) for d in case.densities]
     if case.tolerance:
         an["tolerance"] = {k: float(v) for k, v in case.tolerance.items()}
     if an:

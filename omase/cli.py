@@ -1,5 +1,5 @@
 """Command line: ``omase analyse | flutter | margins | sensitivities | fit | rootlocus | import-nastran | sweep |
-bench | design`` (CONVENTIONS.md).
+bench | design`` (docs/conventions.md).
 
 Human output is an aligned table with units; ``--json`` prints exactly the contract. Every state-space
 answer is checked against the exact frequency-domain solution of the tabulated Q(ik) unless
@@ -84,7 +84,7 @@ def _float_option(value, option: str, positive: bool = True) -> float | None:
     return float(value)
 
 
-def _warn_verification(v, case) -> None:
+def _warn_verification(v, case, model=None, **question) -> None:
     """Each failed check on stderr, then what to do."""
     from .analysis import advice
 
@@ -94,7 +94,7 @@ def _warn_verification(v, case) -> None:
         return
     for p in v.problems:
         _eprint(f"omase: warning: {p}")
-    _eprint(f"omase: warning: the answer above disagrees with the exact solution; {advice(case)}")
+    _eprint(f"omase: warning: the answer above disagrees with the exact solution; {advice(case, model, **question)}")
 
 
 def _verified_line(v, what: str) -> str:
@@ -133,7 +133,7 @@ def cmd_flutter(args) -> int:
         prog.close()
     v = checked(case, model, res, None, not args.no_verify)
     js = res.to_json() | {"unstable_at_start": unstable_at_start_json(res), "verification": v.to_json()}
-    _warn_verification(v, case)
+    _warn_verification(v, case, model, density=density, q_max=q_max)
     if args.json:
         print(json.dumps(js))
         return 0
@@ -233,7 +233,7 @@ def cmd_margins(args) -> int:
         # The exact nominal stability at q_d comes from the flutter crossings below it.
         fr = flutter(model, max(q_d * 1.5, case.q_max or 0.0))
     v = checked(case, model, fr, res, not args.no_verify)
-    _warn_verification(v, case)
+    _warn_verification(v, case, model, q_design=q_d)
     if args.json:
         js = res.to_json() | {"verification": v.to_json()}
         print(json.dumps(js))
@@ -271,7 +271,7 @@ def cmd_sensitivities(args) -> int:
     out, fr, mr = sensitivity_results(model, q_max, q_d)
     v = checked(case, model, fr, mr, not args.no_verify)
     out["verification"] = v.to_json()
-    _warn_verification(v, case)
+    _warn_verification(v, case, model, q_max=q_max, q_design=q_d)
     if args.json:
         print(json.dumps(out))
         return 0
@@ -667,7 +667,7 @@ def cmd_analyse(args) -> int:
     finally:
         prog.close()
     fr, mr, v = cl.flutter, cl.margins, cl.verification
-    _warn_verification(v, case)
+    _warn_verification(v, case, model, q_max=q_max, q_design=q_d)
     lines = [
         f"# {case.name}",
         "",
@@ -774,7 +774,7 @@ def build_parser() -> argparse.ArgumentParser:
         "default: analysis.q_max"
     )
     qd_help = "design dynamic pressure q_d [Pa or psi]; default: analysis.q_design"
-    json_help = "print one JSON object (the CONVENTIONS.md contract) instead of the table"
+    json_help = "print one JSON object (the docs/conventions.md contract) instead of the table"
     nv_help = "skip the exact frequency-domain check of the state-space answer (default: check it)"
 
     an = sub.add_parser(
@@ -945,7 +945,7 @@ def main(argv: list[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     try:
-        # Small dense eigenproblems: one BLAS thread is fastest and repeatable (PEERS.md).
+        # Small dense eigenproblems: one BLAS thread is fastest and repeatable (docs/libraries.md).
         with threadpool_limits(limits=int(os.environ.get("OMASE_BLAS_THREADS", "1")), user_api="blas"):
             return int(args.func(args) or 0)
     except CaseError as exc:

@@ -6,7 +6,7 @@
   Mach by Mach; MKAERO2 gives (Mach, k) pairs.
 - Generalized mass and stiffness from the f06's last real-eigenvalue table (first n modes);
   eigenvalues that are numerically zero are rigid-body modes (stiffness exactly 0).
-- Signs and k (CONVENTIONS.md): NASTRAN's QHH is the generalized force, so ``Qs = -QHH``;
+- Signs and k (docs/conventions.md): NASTRAN's QHH is the generalized force, so ``Qs = -QHH``;
   NASTRAN's k = omega (refc/2)/V, so ``b = refc/2`` from AERO and k is used as it is.
 - k = 0 is needed for the rational fit: when the lowest tabulated k is positive, Q(0) is the real
   part at the lowest k (its error is O(k_min^2); the case name says so).
@@ -167,7 +167,7 @@ def import_nastran(
     rigid = np.abs(lam) < 1e-8 * np.abs(lam).max()
     stiff = np.where(rigid, 0.0, stiff)
     omega = np.sqrt(np.maximum(stiff / mass, 0.0))
-    Qs = -QHH  # NASTRAN's QHH is the generalized force (CONVENTIONS.md)
+    Qs = -QHH  # NASTRAN's QHH is the generalized force (docs/conventions.md)
     note = ""
     if k[0] > 0:
         k = np.concatenate([[0.0], k])

@@ -28,7 +28,7 @@ DEFAULT_N_LAGS = 4
 
 
 def default_lags(n_lags: int, k_max: float = 1.0) -> np.ndarray:
-    """Lag roots ``gamma_i = 1.7 k_max (i / (n + 1))^2`` (BENCHMARKS.md section 5), as ``-R``.
+    """Lag roots ``gamma_i = 1.7 k_max (i / (n + 1))^2`` (docs/benchmarks.md section 5), as ``-R``.
 
     ``k_max`` is the top of the reduced-frequency range of interest; cases default to
     ``min(1, largest tabulated k)`` (the rule's k_max = 1 of the ZAERO example).
@@ -473,13 +473,16 @@ def fit_manual(case, st: dict) -> RFA:
         if hit.size == 0:
             raise CaseError(case.file, "aerodynamics.rfa.exact_k", f"k = {kk} is not a tabulated reduced frequency")
         idx.append(hit[0])
-    n_unknown = 2 + len(st["lags"]) if st["method"] == "roger" else 2 * case.n + len(st["lags"])
-    if 2 * (k.size - 1) < n_unknown:
+    # Real equations per least-squares problem against its unknowns: Roger fits each term alone (2 + L
+    # unknowns), the minimum-state E-step each column (2 n + L unknowns over n rows).
+    L, rows = len(st["lags"]), (1 if st["method"] == "roger" else case.n)
+    need = 1 + int(np.ceil((2 * rows + L) / (2 * rows)))
+    if k.size < need:
         raise CaseError(
             case.file,
             "aerodynamics.rfa.k_max",
-            f"k <= {st['k_max']:g} holds {k.size} tabulated reduced frequencies, too few for "
-            f"{len(st['lags'])} lags (each term needs at least {n_unknown // 2 + 1}); raise k_max",
+            f"k <= {st['k_max']:g} holds {k.size} tabulated reduced frequencies; {L} lags need at least {need} "
+            "(raise k_max)",
         )
     Q_exact = Q[idx] if idx else None
     lags = np.array(st["lags"], float)

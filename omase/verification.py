@@ -33,7 +33,7 @@ from .stability.frequency_domain import (
 )
 
 METHOD = "frequency-domain, tabulated Q(ik), cubic spline in k"
-TOLERANCE = {"q_f": 0.01, "omega_f": 0.01, "gm_db": 0.5, "pm_deg": 2.0}  # CONVENTIONS.md defaults
+TOLERANCE = {"q_f": 0.01, "omega_f": 0.01, "gm_db": 0.5, "pm_deg": 2.0}  # docs/conventions.md defaults
 SAME = 0.1  # crossings agreeing within 10 % in q and omega (and in direction) are the same crossing
 FULL_LIMIT = 400  # states; above, only the critical points are checked (the large-model path)
 MARGIN_KEYS = (("gm_pos", "gm_pos_db", "gm_db"), ("gm_neg", "gm_neg_db", "gm_db"))
@@ -92,7 +92,7 @@ class Verification:
 
 
 def tolerance_of(case=None, override: dict | None = None) -> dict:
-    """Tolerances: CONVENTIONS.md defaults, the case's ``analysis.tolerance``, then ``override``."""
+    """Tolerances: docs/conventions.md defaults, the case's ``analysis.tolerance``, then ``override``."""
     tol = dict(TOLERANCE)
     if case is not None and getattr(case, "tolerance", None):
         tol.update(case.tolerance)

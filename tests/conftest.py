@@ -1,4 +1,4 @@
-"""Shared fixtures. Tests set OPENMDAO_REPORTS=0 and read ../shared/data only when it exists."""
+"""Shared fixtures. Tests set OPENMDAO_REPORTS=0; every input they read is in the repository."""
 
 from __future__ import annotations
 

@@ -6,9 +6,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ROOT / "cases" / "typical_section"
-SHARED = ROOT.parent / "shared"
 
-# BENCHMARKS.md section 1 (HP-1) and section 2 (Karpel's 3-DOF section), exact Theodorsen.
+# docs/benchmarks.md section 1 (HP-1) and section 2 (Karpel's 3-DOF section), exact Theodorsen.
 HP1_SPEED_RATIO, HP1_FREQ_RATIO = 2.1839, 0.6490
 KARPEL_U_F, KARPEL_W_F = 301.67, 70.57
 

@@ -1,4 +1,4 @@
-"""Command line per CONVENTIONS.md: JSON contracts, exit statuses, pictures, stored fits."""
+"""Command line per docs/conventions.md: JSON contracts, exit statuses, pictures, stored fits."""
 
 from __future__ import annotations
 

@@ -87,6 +87,7 @@ def test_smooth_where_q_f_has_a_kink():
     a, b, h = peak + 4e-4, peak - 4e-4, 5e-5  # either side of it
     s_a, s_b = (qf(a + h) - qf(a - h)) / (2 * h), (qf(b + h) - qf(b - h)) / (2 * h)
     assert s_a < 0 < s_b  # q_f rises as G4 goes negative, then falls: a kink between
+
     def ks(g4):
         return damping_ks(m.pencil(), case.q_design, gains(g4), derivatives=False).value
 

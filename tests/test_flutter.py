@@ -15,7 +15,7 @@ RHO = 1.225
 
 
 def test_hp1_matched_point_within_0p3_percent(generator):
-    """BENCHMARKS.md section 1: U_F/(b w_theta) = 2.1839, w_F/w_theta = 0.6490 (exact Theodorsen)."""
+    """docs/benchmarks.md section 1: U_F/(b w_theta) = 2.1839, w_F/w_theta = 0.6490 (exact Theodorsen)."""
     case = generator.hp1()
     res = matched_flutter(model_of_case(case), RHO, case.q_max)
     w_theta = 100.0
@@ -25,7 +25,7 @@ def test_hp1_matched_point_within_0p3_percent(generator):
 
 
 def test_karpel_three_dof_matched_point_within_0p3_percent(generator):
-    """BENCHMARKS.md section 2: U_F = 301.67 m/s, w_F = 70.57 rad/s."""
+    """docs/benchmarks.md section 2: U_F = 301.67 m/s, w_F = 70.57 rad/s."""
     case = generator.karpel3()
     res = matched_flutter(model_of_case(case), RHO, case.q_max)
     assert res.V_f == pytest.approx(KARPEL_U_F, rel=3e-3)

@@ -39,7 +39,7 @@ def synthetic_gaf(n=3, m=4, lags=(0.05, 0.13, 0.3, 0.55, 0.9, 1.4), seed=1):
 
 
 def test_default_lags_match_the_zaero_rule():
-    # BENCHMARKS.md section 5: -1.7 k_max (i/(n+1))^2 with k_max = 1, n = 10.
+    # docs/benchmarks.md section 5: -1.7 k_max (i/(n+1))^2 with k_max = 1, n = 10.
     ref = [0.01405, 0.05620, 0.1265, 0.2248, 0.3512, 0.5058, 0.6884, 0.8992, 1.138, 1.405]
     assert np.allclose(default_lags(10, 1.0), ref, rtol=2e-3)
 

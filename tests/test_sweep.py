@@ -88,7 +88,7 @@ def test_cli_json(tmp_path, ase_exact):
         [sys.executable, "-m", "omase.cli", "sweep", str(p), "--json"], capture_output=True, text=True, cwd=ROOT
     )
     # Some conditions are not cleared (q_d = 50 kPa leaves FM < 0.44; the open loop has no margins to show):
-    # a clearance command that ran to the end exits 3 then (CONVENTIONS.md).
+    # a clearance command that ran to the end exits 3 then (docs/conventions.md).
     assert r.returncode == 3, r.stderr
     rows = json.loads(r.stdout)["rows"]
     assert len(rows) == 4 and "conditions" in r.stderr and not any(r["error"] for r in rows)

@@ -2,7 +2,7 @@
 
     python cases/goland/generate.py
 
-Clean Goland wing (BENCHMARKS.md section 3): half-span 6.096 m, chord 1.8288 m, elastic axis at 33 %
+Clean Goland wing (docs/benchmarks.md section 3): half-span 6.096 m, chord 1.8288 m, elastic axis at 33 %
 chord, centre of gravity at 43 %, EI = 9.77e6 N m^2, GJ = 0.99e6 N m^2, 35.71 kg/m, I_alpha = 8.64 kg m;
 cantilever, 40 elements, 6 modes (mass-normalised: Ms = I, Ks = diag(omega^2)). Strip theory
 (Theodorsen per strip). Structural design variables: the EI and GJ scale of every element
@@ -72,6 +72,7 @@ def goland() -> Case:
         rfa={"method": "minimum-state", "auto": True},
         q_max=30000.0,
         density=1.225,
+        densities=[1.02],  # the literature's second density (docs/benchmarks.md section 3): the fit serves both
         design=design,
     )
 
@@ -108,7 +109,7 @@ def goland_dlm(mesh: tuple[int, int] = DLM_MESH, cache_dir: Path | None = HERE /
     case.Qs = dlm_gaf(grid, dlm_modes(bm, phi), K_TABLE, B, 0.0, symmetric=True, cache_dir=cache_dir)
     case.name = f"Goland wing (beam FE, doublet lattice {mesh[0]} x {mesh[1]} panels, Mach 0)"
     case.rfa = {"method": "minimum-state", "auto": True}
-    case.V, case.density = 170.0, 1.02
+    case.V, case.density, case.densities = 170.0, 1.02, [1.225]
     return case
 
 

@@ -9,4 +9,7 @@ structure:
 aerodynamics:
   npz: goland.npz
   rfa: {method: minimum-state, auto: true}
-analysis: {q_max: 30000.0, density: 1.225}
+analysis:
+  q_max: 30000.0
+  density: 1.225
+  densities: [1.02]

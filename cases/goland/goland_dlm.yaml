@@ -9,4 +9,7 @@ structure:
 aerodynamics:
   npz: goland_dlm.npz
   rfa: {method: minimum-state, auto: true}
-analysis: {q_max: 30000.0, density: 1.02}
+analysis:
+  q_max: 30000.0
+  density: 1.02
+  densities: [1.225]

@@ -2,9 +2,9 @@
 
     python cases/typical_section/generate.py        # writes hp1, karpel3 and ase (.yaml + .npz)
 
-(a) ``hp1``: Hodges & Pierce HP-1, 2 DOF (plunge h/b, pitch), open loop (BENCHMARKS.md section 1).
+(a) ``hp1``: Hodges & Pierce HP-1, 2 DOF (plunge h/b, pitch), open loop (docs/benchmarks.md section 1).
 (b) ``karpel3``: Karpel's 3-DOF section, the flap a third, spring-restrained structural mode
-    (BENCHMARKS.md section 2).
+    (docs/benchmarks.md section 2).
 The minimum-state fits are the automatic ones (omase.autofit): verified against the exact solution
 of the tabulated Theodorsen aerodynamics at every analysis condition of the case.
 Each case is written with its stored RFA fit (``<name>.rfa.npz``), so analyses never refit.
@@ -31,7 +31,7 @@ RHO = 1.225
 # Tabulated reduced frequencies: dense where these sections flutter (k ~ 0.2-0.3).
 K_TABLE = np.array([0.0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.5, 0.6, 0.8, 1.0, 1.25, 1.5, 2.0])
 
-# Karpel's section (BENCHMARKS.md section 2).
+# Karpel's section (docs/benchmarks.md section 2).
 KARPEL = dict(
     b=1.0, a=-0.4, c=0.6, mu=40.0, x_th=0.2, x_b=-0.025, r_th2=0.25, r_b2=0.00625, w_h=50.0, w_th=100.0, w_b=300.0
 )

@@ -24,8 +24,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import openmdao.api as om  # noqa: E402
 
-from omase.case import write_atomic_text  # noqa: E402
-from omase.om import SteepestDescentDriver, problem_from_case  # noqa: E402
+from omase.case import load_case, write_atomic_text  # noqa: E402
+from omase.om import SteepestDescentDriver, optimise_verified, problem_from_case  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -48,23 +48,30 @@ def snapshot(p) -> dict:
     return out
 
 
-def run(driver, spec, work: Path, label: str):
+def run(make_driver, spec, work: Path, label: str):
+    """One verified run (optimise - verify - refit): the start and end snapshots, the recorded path of every
+    round, the outcome."""
     os.environ.setdefault("OPENMDAO_REPORTS", "0")
     rec = work / f"{label}.sql"
-    p = problem_from_case(CASE, driver=driver, recorder=str(rec), **spec)
-    p.run_model()
-    start = snapshot(p)
+    p0 = problem_from_case(CASE, **spec)
+    p0.run_model()
+    start = snapshot(p0)
     t0 = time.perf_counter()
-    result = p.run_driver()
-    seconds = time.perf_counter() - t0
-    end = snapshot(p)
-    cases = om.CaseReader(str(rec)).get_cases("driver", recurse=False)
-    path = np.array([[c.get_val("G")[1, 0], c.get_val("p_struct")[0], c.get_val("J")[0]] for c in cases])
+    res = optimise_verified(load_case(CASE), make_driver, recorder=rec, **spec)
+    end = snapshot(res.problem)
+    pts = []
+    for r in range(len(res.rounds)):
+        f = rec if r == 0 else rec.with_name(f"{rec.stem}.round{r}{rec.suffix}")
+        pts += [
+            [c.get_val("G")[1, 0], c.get_val("p_struct")[0], c.get_val("J")[0]]
+            for c in om.CaseReader(str(f)).get_cases("driver", recurse=False)
+        ]
     print(
-        f"{label}: J {start['J'][0]:.4f} -> {end['J'][0]:.4f} in {seconds:.1f} s ({len(cases)} recorded points)",
+        f"{label}: J {start['J'][0]:.4f} -> {end['J'][0]:.4f} in {time.perf_counter() - t0:.1f} s "
+        f"({len(pts)} recorded points)",
         file=sys.stderr,
     )
-    return p, start, end, path, result, seconds
+    return res, start, end, np.array(pts)
 
 
 def contour(work: Path, n: int = 11):
@@ -86,10 +93,13 @@ def main() -> int:
     out = ROOT / "reports" / "typical_section"
     work = out / "_work"
     work.mkdir(parents=True, exist_ok=True)
-    sd = SteepestDescentDriver(maxiter=40, disp=False)
-    _, s0, s1, sd_path, sd_res, sd_t = run(sd, SPEC, work, "steepest_descent")
-    slsqp = om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=50, tol=1e-7, disp=False)
-    _, q0, q1, sq_path, sq_res, sq_t = run(slsqp, dict(SPEC, roll_constraint=True), work, "slsqp")
+    sd_run, s0, s1, sd_path = run(lambda: SteepestDescentDriver(maxiter=40, disp=False), SPEC, work, "steepest_descent")
+    sq_run, q0, q1, sq_path = run(
+        lambda: om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=50, tol=1e-7, disp=False),
+        dict(SPEC, roll_constraint=True),
+        work,
+        "slsqp",
+    )
     print("contour of J ...", file=sys.stderr)
     g, k, J = contour(work)
 
@@ -137,7 +147,15 @@ def main() -> int:
             cells.append("none in range" if key in caps and abs(x - caps[key]) < 1e-9 else format(x, fmt))
         return f"| {name} | " + " | ".join(cells) + " |"
 
-    hist = sd.history
+    hist = [e for d in sd_run.drivers for e in d.history]
+    vs, vq = sd_run.verification, sq_run.verification
+
+    def exact(v, key):
+        if key == "q_f":
+            return f"{v.q_f_exact:.1f}" if v.q_f_exact is not None else "none"
+        i = 0
+        return f"{v.loops[i][key + '_exact']:.3f}" if v.loops and v.loops[i].get(key + "_exact") is not None else "none"
+
     lines = [
         "# Design study: ASE typical section, both drivers",
         "",
@@ -161,22 +179,27 @@ def main() -> int:
         row("PM- inner loop [deg]", "pm_neg_deg", ".2f", 0),
         row("lift per pitch rate [N s/rad]", "roll_moment", ".2f"),
         row("J", "J", ".4f"),
+        f"| exact q_f [Pa] (tabulated Q) | | {exact(vs, 'q_f')} | {exact(vq, 'q_f')} |",
+        f"| exact GM+ inner loop [dB] | | {exact(vs, 'gm_pos_db')} | {exact(vq, 'gm_pos_db')} |",
+        f"| verified | | {'yes' if sd_run.verified else 'NO'} | {'yes' if sq_run.verified else 'NO'} |",
         "",
-        f"Steepest descent: {len(hist) - 1} iterations ({sum(1 for h in hist if not h[4])} rejected steps, each "
-        f"halving the step), final step {hist[-1][3]:.4g}, {sd_t:.1f} s. SLSQP: "
-        f"{sq_res.iter_count if hasattr(sq_res, 'iter_count') else '?'} driver iterations, {sq_t:.1f} s; model "
-        f"evaluations {sq_res.model_evals}, gradient evaluations {sq_res.deriv_evals}.",
+        f"Steepest descent: {len(hist) - 1} evaluations after the start ({sum(1 for h in hist if not h[4])} rejected "
+        f"steps, each halving the step), {sd_run.message}. SLSQP: {sq_run.message}; model evaluations "
+        f"{sum(d.result.model_evals for d in sq_run.drivers)}, gradient evaluations "
+        f"{sum(d.result.deriv_evals for d in sq_run.drivers)}. Each run checked its final design (steepest descent:"
+        " every accepted one) against the exact frequency-domain solution; rounds:",
+        "",
+        *[f"- steepest descent: {x}" for x in sd_run.history_lines()],
+        *[f"- SLSQP: {x}" for x in sq_run.history_lines()],
         "",
         "![design path](design-path.png)",
         "",
-        "Both drivers lower J by raising the flutter margin and the smaller gain margin together. Splitting the",
-        "required loop gain between the two half-flaps halves each loop's own gain, so each loop's positive gain",
-        "margin rises from the start's 5.4 dB (inner loop, critical root at 277 rad/s) to about 9.2-9.6 dB;",
-        "more pitch stiffness raises q_f. SLSQP puts k_pitch on its upper bound; steepest descent zig-zags in the",
-        "valley with its step halved after each rise of J and stops at its iteration limit or when the step falls",
-        "below tolerance. 'none in range': no crossing within 0.01x..100x gain or +-180 deg phase (MarginsComp",
-        "reports the bound). Every evaluated point is in the recorder files (`reports/typical_section/_work/*.sql`,",
-        "not committed).",
+        f"J falls from {s0['J'][0]:.4f} to {s1['J'][0]:.4f} (steepest descent) and {q1['J'][0]:.4f} (SLSQP):",
+        f"q_f from {s0['q_f'][0]:.0f} to {s1['q_f'][0]:.0f} and {q1['q_f'][0]:.0f} Pa, the smaller positive gain",
+        f"margin from {min(s0['gm_pos_db']):.2f} to {min(s1['gm_pos_db']):.2f} and {min(q1['gm_pos_db']):.2f} dB,",
+        f"and k_pitch from {s0['p_struct'][0]:.3f} to {s1['p_struct'][0]:.3f} and {q1['p_struct'][0]:.3f}. 'none in",
+        "range': no crossing within 0.01x..100x gain or +-180 deg phase. Every evaluated point is in the recorder",
+        "files (`reports/typical_section/_work/*.sql`, not committed).",
         "",
     ]
     write_atomic_text(out / "design.md", "\n".join(lines))

@@ -5,7 +5,7 @@
 - PanelAero: ``Qjj`` maps the normalwash at the 3/4-chord points to the pressure coefficients at the
   1/4-chord points, ``Delta_cp = Qjj w``, with ``w = -(dz/dx + i k z)`` and k = omega/V in 1/length
   (omase's reduced k divided by the semichord b).
-- Symmetry: PanelAero's own xz-symmetry is wrong for unsteady flow (PEERS.md), so the half wing is
+- Symmetry: PanelAero's own xz-symmetry is wrong for unsteady flow (docs/libraries.md), so the half wing is
   mirrored explicitly (left panels also left to right, normals +z) and ``Q_RR + Q_RL`` (symmetric) or
   ``Q_RR - Q_RL`` (antisymmetric) taken.
 - Generalized forces: panel force ``q Delta_cp A N`` at the 1/4-chord point; the omase matrix is
@@ -32,7 +32,7 @@ def _panelaero():
 
         raise CaseError("panelaero", "", "not installed: doublet-lattice GAFs need pip install 'omase[dlm]'") from None
     finally:
-        np.seterr(**state)  # importing panelaero.DLM silences numpy errors process-wide (PEERS.md)
+        np.seterr(**state)  # importing panelaero.DLM silences numpy errors process-wide (docs/libraries.md)
     return DLM
 
 

@@ -21,7 +21,7 @@ def strip_gaf(beam: Beam, phi: np.ndarray, k: np.ndarray, b: float, a: float) ->
     """Generalized aerodynamic matrices ``Q(ik)`` (nk, n, n) of the modes ``phi`` (n_dof, n).
 
     ``b`` is the (uniform) semichord, also the reference length of k; ``a`` the elastic axis in
-    semichords from mid-chord. Sign convention of CONVENTIONS.md (``-q Q xi`` is the force).
+    semichords from mid-chord. Sign convention of docs/conventions.md (``-q Q xi`` is the force).
     """
     k = np.atleast_1d(np.asarray(k, float))
     Qsec = section_gaf(k, b, a)  # per unit span, coordinates (h/b, alpha)

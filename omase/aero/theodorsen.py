@@ -2,7 +2,7 @@
 
 Generalized coordinates are ``h/b`` (plunge, positive down), ``alpha`` (pitch, nose up, about the
 elastic axis) and ``beta`` (flap, trailing edge down, about the hinge). The matrices follow the
-omase sign convention (CONVENTIONS.md): the aerodynamic generalized force is ``-q Q(ik) xi``, so
+omase sign convention (docs/conventions.md): the aerodynamic generalized force is ``-q Q(ik) xi``, so
 ``Q`` sits on the left-hand side of the equation of motion (the paper's Eq. 1).
 
 Geometry in semichords ``b`` from mid-chord: ``a`` elastic axis, ``c`` flap hinge

@@ -17,7 +17,7 @@ def pencil_of(model: ASEModel, inputs):
 
 def declare_eig_checks(comp: om.ExplicitComponent, model: ASEModel, q_scale: float) -> None:
     """check_partials defaults for eigen-based outputs: central FD (complex step is wrong through
-    eig, PEERS.md), steps relative to each entry, with a floor per array for entries that are zero.
+    eig, docs/libraries.md), steps relative to each entry, with a floor per array for entries that are zero.
     Zero entries of the kinematic rows can be extremely sensitive (a root reaches the axis), so E0,
     F0 and G floors are small; B's zero entries are insensitive and need a floor near its size."""
     B = np.abs(model.pencil().B)

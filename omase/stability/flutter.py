@@ -70,7 +70,7 @@ class FlutterResult:
         return None if self.omega_f is None else self.omega_f * self.b / self.V
 
     def to_json(self) -> dict:
-        """The CLI contract of ``omase flutter --json`` (CONVENTIONS.md)."""
+        """The CLI contract of ``omase flutter --json`` (docs/conventions.md)."""
         out = {
             "q_f": self.q_f,
             "omega_f": self.omega_f,

@@ -5,7 +5,7 @@ The loop is broken at ``G_ij`` only; all other gains stay closed. Gain margins s
 negative one): ``GM = 20 log10(kappa*)`` (Eq. 11). Phase margins rotate ``G_ij = G_ij,n e^{i theta}``
 with ``|theta| <= 180 deg``: ``PM = -(180/pi) theta*`` (Eq. 12), so the positive phase margin
 comes from ``theta < 0``. With a complex gain the roots are not conjugate pairs; margins are read
-from the critical root in the upper half-plane (CONVENTIONS.md). A margin without a crossing in
+from the critical root in the upper half-plane (docs/conventions.md). A margin without a crossing in
 its range is ``None``.
 """
 

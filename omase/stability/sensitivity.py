@@ -53,7 +53,7 @@ def flutter_omega_derivatives(d: EigenDerivatives) -> Derivatives:
 
 
 def named(d: Derivatives, model: ASEModel, structural: bool = True) -> dict[str, float]:
-    """Flatten to the CLI names of CONVENTIONS.md.
+    """Flatten to the CLI names of docs/conventions.md.
 
     ``G[i,j]``, ``actuator[<surface>].a|omega|zeta``, ``struct[<name>]`` for a case's declared
     structural design variables, else ``struct[Ms[k,l]]`` (and Ks, Bs, Mc; entries that are

@@ -1,4 +1,4 @@
-"""Goland wing: beam FE frequencies, strip-theory flutter (BENCHMARKS.md section 3), EI/GJ derivatives."""
+"""Goland wing: beam FE frequencies, strip-theory flutter (docs/benchmarks.md section 3), EI/GJ derivatives."""
 
 from __future__ import annotations
 

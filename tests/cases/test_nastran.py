@@ -86,7 +86,7 @@ def test_bad_import_inputs_exit_2(tmp_path, capsys):
 
 
 def test_tabdmp1_damping_applies_when_sdamp_selects_it(tmp_path):
-    """BENCHMARKS.md section 4: with the deck's TABDMP1 applied, the g = 0 point moves to 408.7 m/s, 3.153 Hz."""
+    """docs/benchmarks.md section 4: with the deck's TABDMP1 applied, the g = 0 point moves to 408.7 m/s, 3.153 Hz."""
     import shutil
 
     from omase.analysis import model_of

@@ -1,0 +1,155 @@
+"""The exact check of state-space answers (omase.verification) and the automatic fit it drives (omase.autofit).
+
+References: the exact frequency-domain solution computed here on the same tabulated Q(ik) (independent of the
+rational approximation), and docs/benchmarks.md.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from omase.analysis import model_of
+from omase.autofit import auto_fit
+from omase.case import load_case
+from omase.rfa import fit_case
+from omase.stability.flutter import flutter, matched_flutter
+from omase.stability.frequency_domain import FDSystem, exact_flutter, exact_margins
+from omase.stability.margins import margins
+from omase.statespace import ASEModel
+from omase.verification import TOLERANCE, check_flutter, verify
+from omase_test_support import ROOT
+
+AFW = ROOT / "cases" / "afw_like" / "afw_like.yaml"
+CASES = sorted(p for p in (ROOT / "cases").glob("*/*.yaml") if p.parent.name != "sweeps")
+
+
+@pytest.fixture(scope="module")
+def afw():
+    return load_case(AFW)
+
+
+@pytest.mark.parametrize("path", CASES, ids=lambda p: p.stem)
+def test_every_committed_case_is_verified(path):
+    """Default fits of every case in cases/: flutter at the case's V (and at its density, when it has one) and the
+    margins at q_d agree with the exact solution within the CONVENTIONS tolerance, nothing missed."""
+    case = load_case(path)
+    m = model_of(case)
+    fr = flutter(m, case.q_max)
+    mr = margins(m, case.q_design) if (case.q_design and case.G.any()) else None
+    v = verify(m, fr, mr)
+    assert v.ok, v.problems
+    if case.density is not None:
+        vm = verify(m, matched_flutter(m, case.density, case.q_max))
+        assert vm.ok, vm.problems
+
+
+def test_a_fit_that_misses_the_flutter_mode_is_caught():
+    """The first version of the NASTRAN importer's default (6 lags to k = 2, no exact point) jumps to the 9.9 Hz hump
+    mode at 534 m/s (docs/benchmarks.md section 4): the check names the missed exact crossing and both q_f."""
+    case = load_case(ROOT / "cases" / "bah" / "bah.yaml")
+    case.rfa = {"method": "minimum-state", "auto": False, "n_lags": 6, "k_max": 2.0}
+    m = ASEModel.from_case(case, fit_case(case))
+    v = verify(m, matched_flutter(m, 1.225, case.q_max))
+    assert not v.ok
+    assert v.V_f_exact == pytest.approx(394.14, abs=0.005) and v.q_f_error > 0.3
+    assert v.missed and v.missed[0]["q"] == pytest.approx(v.q_f_exact, rel=1e-12)
+    assert any(p.startswith("q_f = ") and "(exact)" in p for p in v.problems)
+    assert any(p.startswith("missed:") for p in v.problems)
+
+
+def test_the_unchecked_four_lag_afw_fit_is_caught(afw):
+    """The AFW-like case's first fit (4 lags, default range, nothing checked): the open loop 17.6 % low and the start
+    law 5.7 % low against the exact solution; the roll-damping term at k = 0.02 wrong."""
+    afw.rfa = {"method": "minimum-state", "auto": False, "n_lags": 4}
+    m = ASEModel.from_case(afw, fit_case(afw))
+    for G, low in ((np.zeros((4, 1)), 0.15), (afw.G, 0.04)):
+        v = verify(m, flutter(m, afw.q_max, G=G))
+        assert not v.ok and v.q_f_error < -low
+
+
+def test_a_model_without_tables_says_so(afw):
+    m = model_of(afw).with_(gaf=None)
+    v = verify(m, flutter(m, afw.q_max))
+    js = v.to_json()
+    assert js["ok"] is False and "no tabulated or analytic Q(ik)" in js["reason"]
+    assert set(js) >= {"method", "ok", "tolerance", "q_f_exact", "missed", "loops"}
+
+
+def test_critical_points_only_agree_with_the_full_sweep(ase_case, ase_model):
+    """The large-model path checks the exact crossing nearest the state-space q_f: the same exact answer as the
+    full sweep to the refinement's tolerance (brentq 1e-12 in omega)."""
+    fr = flutter(ase_model, ase_case.q_max)
+    full = check_flutter(ase_model, fr, dict(TOLERANCE))
+    crit = check_flutter(ase_model, fr, dict(TOLERANCE), full=False)
+    assert full.ok and crit.ok and crit.scope == "critical points"
+    assert crit.q_f_exact == pytest.approx(full.q_f_exact, rel=1e-8)
+    assert crit.omega_f_exact == pytest.approx(full.omega_f_exact, rel=1e-8)
+
+
+def test_tolerance_from_the_case_analysis_section(tmp_path, ase_case):
+    from omase.case import save_case
+    from omase.rfa import save_fit
+
+    ase_case.tolerance = {"q_f": 1e-6}  # tighter than this fit meets (seen: 3.4e-4)
+    path = save_case(ase_case, tmp_path / "ase.yaml")
+    case = load_case(path)
+    assert case.tolerance == {"q_f": 1e-6}
+    save_fit(case, fit_case(case, auto=False))
+    from omase.cli import main
+
+    assert main(["flutter", str(path), "--no-verify", "--json"]) == 0
+    assert main(["analyse", str(path)]) == 3  # q_f not within 1e-6 of the exact one: not cleared
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_random_gain_sets_are_within_tolerance_or_say_not(afw, seed):
+    """Property test over gain sets within the design bounds (|G| <= 0.16, G2 free): for every set, either the
+    state-space q_f and omega_f lie within the tolerance of the exact ones (computed here), or the verification
+    says they do not."""
+    rng = np.random.default_rng(seed)
+    m = model_of(afw)
+    sysx = FDSystem.from_case(afw)
+    for _ in range(3):
+        G = rng.uniform(-0.16, 0.16, size=(4, 1))
+        fr = flutter(m, afw.q_max, G=G)
+        v = verify(m, fr)
+        ex = exact_flutter(sysx.with_gains(G), afw.q_max)
+        close = fr.q_f is None or (
+            abs(fr.q_f / ex.q_f - 1) <= TOLERANCE["q_f"] and abs(fr.omega_f / ex.omega_f - 1) <= TOLERANCE["omega_f"]
+        )
+        within = (fr.q_f is None) == (ex.q_f is None) and close
+        assert within or not v.ok, (G.ravel(), fr.q_f, ex.q_f, v.problems)
+        assert v.q_f_exact == ex.q_f
+
+
+def test_automatic_fit_meets_the_tolerance_at_a_design(afw):
+    """A refit for one design (the loop of optimise_verified): its critical reduced frequencies are those of the exact
+    solution, and the refitted model's q_f and margins agree with the exact ones at half the tolerance."""
+    from omase.autofit import Condition
+
+    G = np.array([[0.0], [-0.0626], [0.0], [-0.032]])
+    cond = Condition("design", G, afw.q_max, None, afw.q_design, loops=[(1, 0), (3, 0)])
+    rfa, rep = auto_fit(afw, extra=[cond], own=False)
+    assert rep.met
+    ex = exact_flutter(FDSystem.from_case(afw, G), afw.q_max)
+    assert min(abs(k - ex.omega_f * afw.b / afw.V) for k in rep.critical_k) < 1e-9
+    m = ASEModel.from_case(afw, rfa).with_(G=G)
+    fr = flutter(m, afw.q_max)
+    assert fr.q_f == pytest.approx(ex.q_f, rel=0.5 * TOLERANCE["q_f"])
+    mr = margins(m, afw.q_design, loops=[(1, 0), (3, 0)])
+    em = exact_margins(FDSystem.from_case(afw, G), afw.q_design, 3, 0)
+    assert mr.loops[1].gm_pos.value == pytest.approx(em["gm_pos"][0], abs=0.5 * TOLERANCE["gm_db"])
+
+
+def test_no_verify_says_so_in_the_json(tmp_path, capsys):
+    import json
+    import shutil
+
+    from omase.cli import main
+
+    for suffix in (".yaml", ".npz", ".rfa.npz"):
+        shutil.copy(ROOT / "cases" / "typical_section" / f"hp1{suffix}", tmp_path / f"hp1{suffix}")
+    assert main(["flutter", str(tmp_path / "hp1.yaml"), "--no-verify", "--json"]) == 0
+    v = json.loads(capsys.readouterr().out)["verification"]
+    assert v["ok"] is False and "--no-verify" in v["reason"] and v["q_f_exact"] is None
