@@ -115,10 +115,13 @@ def test_random_gain_sets_are_within_tolerance_or_say_not(afw, seed):
         fr = flutter(m, afw.q_max, G=G)
         v = verify(m, fr)
         ex = exact_flutter(sysx.with_gains(G), afw.q_max)
-        close = fr.q_f is None or (
-            abs(fr.q_f / ex.q_f - 1) <= TOLERANCE["q_f"] and abs(fr.omega_f / ex.omega_f - 1) <= TOLERANCE["omega_f"]
+        same = (fr.q_f is None) == (ex.q_f is None)
+        close = same and (
+            fr.q_f is None
+            or abs(fr.q_f / ex.q_f - 1) <= TOLERANCE["q_f"]
+            and abs(fr.omega_f / ex.omega_f - 1) <= TOLERANCE["omega_f"]
         )
-        within = (fr.q_f is None) == (ex.q_f is None) and close
+        within = close
         assert within or not v.ok, (G.ravel(), fr.q_f, ex.q_f, v.problems)
         assert v.q_f_exact == ex.q_f
 
