@@ -187,6 +187,13 @@ def _check(case, rfa: RFA, conditions: list[Condition], tol: dict) -> tuple[bool
         except Exception as exc:  # a fit whose model cannot be analysed is simply not chosen
             return False, np.inf, [f"{c.label}: {type(exc).__name__}: {exc}"]
         problems += [f"{c.label}: {p}" for p in v.problems]
+        # An elastic root unstable at the smallest q beyond the tables is the fit's extrapolation (aerodynamic damping
+        # of the wrong sign at high k): the exact solution cannot refute it, so the fit must not produce it.
+        from .verification import start_roots
+
+        for lam, rigid, k in start_roots(fr, float(case.k[-1])):
+            if not rigid and k > case.k[-1]:
+                problems.append(f"{c.label}: root {lam:.4g} unstable at the smallest q, k = {k:.3g} beyond the tables")
         errs = [abs(x) / tol[k] for x, k in ((v.q_f_error, "q_f"), (v.omega_f_error, "omega_f")) if x is not None]
         worst = max([worst, *errs]) + 10.0 * len(v.problems)
     return not problems, worst, problems

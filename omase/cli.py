@@ -114,9 +114,11 @@ def _verified_line(v, what: str) -> str:
 def _diff(a, b, rel: bool = True) -> str:
     if a is None or b is None:
         return "" if a is None and b is None else "(one solution only)"
-    if rel:
-        return f"{100 * (a / b - 1):+.3f} %" if b else ""
-    return f"{a - b:+.3f}"
+    d = 100 * (a / b - 1) if rel else a - b
+    if rel and not b:
+        return ""
+    d = 0.0 if abs(d) < 5e-4 else d  # no "-0.000"
+    return f"{d:+.3f} %" if rel else f"{d:+.3f}"
 
 
 def cmd_flutter(args) -> int:
@@ -704,7 +706,8 @@ def cmd_analyse(args) -> int:
     print(f"{case.name}")
     print(_table(rows))
     lines += ["| quantity | " + " | ".join(rows[0][1:]) + " |", "|---" * len(rows[0]) + "|"]
-    lines += [f"| {r[0]} | " + " | ".join(r[1:]) + " |" for r in rows[1:]] + [""]
+    ncol = len(rows[0])
+    lines += [f"| {r[0]} | " + " | ".join(list(r[1:]) + [""] * (ncol - len(r))) + " |" for r in rows[1:]] + [""]
     if mr is not None:
         reqtxt = f"required |GM| >= {REQUIREMENTS['GM']:g} dB, |PM| >= {REQUIREMENTS['PM']:g} deg"
         print(f"  margins at q_d = {q_d:g} {u['q']} ({reqtxt}; [exact] beside each):")

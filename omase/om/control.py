@@ -75,7 +75,8 @@ class DependentGainComp(om.ExplicitComponent):
         dep, j = self.options["dependent"], self.options["sensor"]
         size = na * ns
         if dep is None:
-            self.declare_partials("G_closed", "G", rows=np.arange(size), cols=np.arange(size), val=1.0)
+            if size:  # an open-loop model has no gains: nothing to differentiate
+                self.declare_partials("G_closed", "G", rows=np.arange(size), cols=np.arange(size), val=1.0)
             return
         keep = np.array([r for r in range(size) if r != dep * ns + j])
         rows = np.concatenate([keep, np.full(na, dep * ns + j)])

@@ -7,7 +7,7 @@ import openmdao.api as om
 
 from ..stability.damping import N_Q, RHO, damping_ks
 from ..statespace import PENCIL_ARRAYS, ASEModel
-from .flutter import declare_eig_checks, pencil_of
+from .flutter import declare_eig_checks, nonempty_inputs, pencil_of
 from .statespace import pencil_shapes
 
 
@@ -32,7 +32,8 @@ class DampingKSComp(om.ExplicitComponent):
         self.add_input("G", val=m.G, units=self.options["g_units"], desc="control gains (actuators x sensors)")
         self.add_input("q_design", val=1.0, units=self.options["q_units"], desc="design dynamic pressure")
         self.add_output("ks_damping", val=0.0, desc="KS of Re(lambda)/|lambda| up to q_d (1 + fm_req)")
-        self.declare_partials("ks_damping", [*PENCIL_ARRAYS, "G", "q_design"])
+        self._wrt = [*nonempty_inputs(m), "q_design"]
+        self.declare_partials("ks_damping", self._wrt)
         declare_eig_checks(self, m, 1e5)
         # Ca's zero entries: a step of 1e-11 (the flutter default) is at KS's round-off level (the exp and
         # log of the aggregation amplify eigenvalue round-off), 1e-9 is well inside the linear range.
@@ -61,5 +62,5 @@ class DampingKSComp(om.ExplicitComponent):
 
     def compute_partials(self, inputs, partials):
         d = self._solve(inputs).derivatives
-        for n in [*PENCIL_ARRAYS, "G", "q_design"]:
+        for n in self._wrt:
             partials["ks_damping", n] = np.ravel(d[n])

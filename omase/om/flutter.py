@@ -10,6 +10,13 @@ from ..statespace import PENCIL_ARRAYS, ASEModel, pencil_eigen_derivatives
 from .statespace import pencil_shapes
 
 
+def nonempty_inputs(model: ASEModel) -> list[str]:
+    """The pencil arrays and ``G`` that have entries (an open-loop model has no B, Cv, Ca, G: OpenMDAO refuses
+    partials with respect to an input of size 0)."""
+    shapes = {**pencil_shapes(model), "G": np.shape(model.G)}
+    return [n for n in [*PENCIL_ARRAYS, "G"] if int(np.prod(shapes[n])) > 0]
+
+
 def pencil_of(model: ASEModel, inputs):
     """The model's pencil with the component's input arrays."""
     return model.pencil().with_arrays(**{k: inputs[k] for k in PENCIL_ARRAYS})
@@ -24,14 +31,15 @@ def declare_eig_checks(comp: om.ExplicitComponent, model: ASEModel, q_scale: flo
     floors = {
         "E0": 1e-9,
         "F0": 1e-9,
-        "B": 1e-12 * max(B.max(), 1.0),
+        "B": 1e-12 * max(B.max() if B.size else 0.0, 1.0),
         "Cv": 1e-9,
         "Ca": 1e-11,
         "G": 1e-9,
         "q_design": 1e-8 * q_scale,
     }
+    sizes = {**{k: int(np.prod(s)) for k, s in pencil_shapes(model).items()}, "G": int(np.size(model.G)), "q_design": 1}
     for wrt, floor in floors.items():
-        if wrt in comp._var_rel_names["input"]:
+        if wrt in comp._var_rel_names["input"] and sizes.get(wrt, 1) > 0:
             comp.set_check_partial_options(
                 wrt=wrt, method="fd", form="central", step=1e-7, step_calc="rel_element", minimum_step=floor
             )
@@ -62,11 +70,12 @@ class FlutterComp(om.ExplicitComponent):
         self.add_input("G", val=m.G, units=self.options["g_units"], desc="control gains (actuators x sensors)")
         self.add_output("q_f", val=1.0, units=qu, desc="flutter dynamic pressure")
         self.add_output("omega_f", val=1.0, units="rad/s", desc="flutter frequency")
-        self.declare_partials(["q_f", "omega_f"], list(PENCIL_ARRAYS) + ["G"])
+        self._wrt = nonempty_inputs(m)
+        self.declare_partials(["q_f", "omega_f"], self._wrt)
         if self.options["with_fm"]:
             self.add_input("q_design", val=1.0, units=qu, desc="design dynamic pressure")
             self.add_output("FM", val=0.0, desc="flutter margin (q_f - q_d)/q_d")
-            self.declare_partials("FM", list(PENCIL_ARRAYS) + ["G", "q_design"])
+            self.declare_partials("FM", [*self._wrt, "q_design"])
         declare_eig_checks(self, m, self.options["q_max"])
         self._cache = None
 
@@ -93,7 +102,7 @@ class FlutterComp(om.ExplicitComponent):
 
     def compute_partials(self, inputs, partials):
         res = self._solve(inputs)
-        names = list(PENCIL_ARRAYS) + ["G"]
+        names = self._wrt
         with_fm = self.options["with_fm"]
         if res.q_f is None or res.critical is None or res.unstable_at_start:
             for n in names:

@@ -54,7 +54,8 @@ class GeneralizedStructureComp(om.ExplicitComponent):
             self.add_input(f"{name}_gen", shape=shape, desc=f"given {name}")
             self.add_output(name, shape=shape, desc=f"generalized {name}")
             size = int(np.prod(shape))
-            self.declare_partials(name, f"{name}_gen", rows=np.arange(size), cols=np.arange(size), val=1.0)
+            if size:  # an open-loop model has no control modes (Mc is n x 0)
+                self.declare_partials(name, f"{name}_gen", rows=np.arange(size), cols=np.arange(size), val=1.0)
 
     def compute(self, inputs, outputs):
         for name in ("Ms", "Ks", "Mc"):
