@@ -72,7 +72,8 @@ def _study(name: str, argv: list[str], out: Path) -> int:
         from omase.cli import main as cli
 
         rel = os.path.relpath  # the report names the command as typed from the repository
-        rc = cli(["analyse", rel(HERE / "afw_like.yaml"), "--report", rel(out), "--max-omega", "400"])
+        nv = ["--no-verify"] if os.environ.get("OMASE_VERIFY") == "0" else []
+        rc = cli(["analyse", rel(HERE / "afw_like.yaml"), "--report", rel(out), "--max-omega", "400", *nv])
         return 0 if rc == 3 else rc  # 3: the start law is not cleared (it flutters below q_d): the report says so
     spec = importlib.util.spec_from_file_location(f"afw_like_{name}", HERE / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)
@@ -159,12 +160,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=2, help="worker processes")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
     ap.add_argument("--force", action="store_true", help="write into a non-empty folder omase did not write")
-    ap.add_argument("--no-verify", action="store_true", help="(not supported: every final design is verified)")
+    ap.add_argument("--no-verify", action="store_true", help="skip the exact check of the designs (the reports say so)")
     args = ap.parse_args(argv)
     out = args.out.resolve()
     if args.no_verify:
-        print("omase design: every final design of this study is verified; --no-verify does not apply", file=sys.stderr)
-        return 2
+        os.environ["OMASE_VERIFY"] = "0"  # the studies (and their worker processes) read it
     if out.is_dir() and any(out.iterdir()) and not (out / MARKER).is_file() and not args.force:
         print(
             f"omase: error: --out: {out} is not empty and was not written by omase design (no {MARKER}); "

@@ -11,6 +11,7 @@ are kept, so each report says which fit every number comes from. Final designs a
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -21,17 +22,21 @@ from omase.rfa import fit_settings, load_or_fit, stamp
 from omase.stability.flutter import flutter
 from omase.stability.margins import margins
 from omase.statespace import ASEModel
-from omase.verification import design_record, tolerance_of, verify
+from omase.verification import design_record, tolerance_of, unverified, verify
+
+# False under `omase design --no-verify` / a study's --no-verify (the environment carries it to the workers).
+VERIFY = os.environ.get("OMASE_VERIFY", "1") != "0"
 
 
 class CheckedModel:
     """The case's model whose fit is refitted wherever a point fails the exact check."""
 
-    def __init__(self, case):
+    def __init__(self, case, verify: bool | None = None):
         self.case = case
         self.rfa = load_or_fit(case)
         self.refits: list[str] = []
         self.tol = tolerance_of(case)
+        self.verify = VERIFY if verify is None else verify
 
     def model(self, G: np.ndarray | None = None, **structure) -> ASEModel:
         m = ASEModel.from_case(self.case, self.rfa)
@@ -44,6 +49,8 @@ class CheckedModel:
             fr = flutter(m, self.case.q_max)
             qd = self.case.q_design if q_design is None else q_design
             mr = margins(m, qd, loops=loops) if qd is not None else None
+            if not self.verify:
+                return m, fr, mr, unverified("not verified (--no-verify)", self.tol)
             v = verify(m, fr, mr, self.tol, q_unit="psi")
             if v.ok or attempt == 1:
                 return m, fr, mr, v

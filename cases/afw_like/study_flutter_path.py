@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import os
 from pathlib import Path
 
 import matplotlib
@@ -132,7 +133,10 @@ def flutter_path(case, dq_step: float = 0.1, max_steps: int = 20, bound: float =
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
+    ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
     args = ap.parse_args(argv)
+    if args.no_verify:
+        os.environ["OMASE_VERIFY"] = "0"
     case = load_case(HERE / "afw_like.yaml")
     res = flutter_path(case)
     path, exp, change, best = res["path"], res["expected"], res["change"], res["best"]

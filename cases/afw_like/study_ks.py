@@ -61,6 +61,7 @@ def run(case, constraint: str, maxiter: int, recorder: Path) -> dict:
     res = optimise_verified(
         case,
         lambda: om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=maxiter, tol=SLSQP_TOL, disp=False),
+        verify=_load("exact_check").VERIFY,
         recorder=recorder,
         constraints=cons,
         gains=[("TE_in", "roll_rate"), ("TE_out", "roll_rate")],
@@ -124,7 +125,10 @@ def main(argv=None) -> int:
     ap.add_argument("--maxiter", type=int, default=30)
     ap.add_argument("--scan", type=int, default=41, help="points of the G4 scan")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
+    ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
     args = ap.parse_args(argv)
+    if args.no_verify:
+        os.environ["OMASE_VERIFY"] = "0"
     case = load_case(HERE / "afw_like.yaml")
     out = args.out
     out.mkdir(parents=True, exist_ok=True)

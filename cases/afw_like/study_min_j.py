@@ -88,7 +88,13 @@ def run(
     t0 = time.perf_counter()
     log: list[str] = []
     res = optimise_verified(
-        case, make_driver, start={"G": G0}, recorder=recorder, log=log.append, **spec_for(case, free, constraint)
+        case,
+        make_driver,
+        start={"G": G0},
+        verify=_load("exact_check").VERIFY,
+        recorder=recorder,
+        log=log.append,
+        **spec_for(case, free, constraint),
     )
     p = res.problem
     out = {k: np.array(p.get_val(k)).ravel().copy() for k in KEYS}
@@ -179,7 +185,10 @@ def main(argv=None) -> int:
     ap.add_argument("--maxiter", type=int, default=25)
     ap.add_argument("--slsqp-maxiter", type=int, default=25)
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
+    ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
     args = ap.parse_args(argv)
+    if args.no_verify:
+        os.environ["OMASE_VERIFY"] = "0"
     case = load_case(HERE / "afw_like.yaml")
     fp = _load("study_flutter_path").flutter_path(case)  # the whole flutter-only path: start and best point
     path = fp["path"]

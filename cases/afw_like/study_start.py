@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import os
 from pathlib import Path
 
 import numpy as np
@@ -91,7 +92,10 @@ def table2(case, h: float = 1e-5) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
+    ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
     args = ap.parse_args(argv)
+    if args.no_verify:
+        os.environ["OMASE_VERIFY"] = "0"
     case = load_case(HERE / "afw_like.yaml")
     t = table2(case)
     out = args.out
@@ -115,9 +119,10 @@ def main(argv=None) -> int:
         "",
         "| law | q_f [psi] | omega_f [rad/s] | verified | the paper's AFW |",
         "|---|---|---|---|---|",
-        f"| open loop | {ol.q_f:.4f} [{vo.q_f_exact:.4f}] | {ol.omega_f:.2f} [{vo.omega_f_exact:.2f}] | "
+        f"| open loop | {ol.q_f:.4f} [{_f(vo.q_f_exact, '.4f')}] | {ol.omega_f:.2f} [{_f(vo.omega_f_exact, '.2f')}] | "
         f"{'yes' if vo.ok else 'NO'} | 1.943 psi |",
-        f"| start law | {t['q_f']:.4f} [{v.q_f_exact:.4f}] | {t['omega_f']:.2f} [{v.omega_f_exact:.2f}] | "
+        f"| start law | {t['q_f']:.4f} [{_f(v.q_f_exact, '.4f')}] | "
+        f"{t['omega_f']:.2f} [{_f(v.omega_f_exact, '.2f')}] | "
         f"{'yes' if v.ok else 'NO'} | 1.382 psi |",
         "",
         f"The fit: {_fit_line(case)}." + (" Refitted at: " + "; ".join(t["refits"]) + "." if t["refits"] else ""),
@@ -151,6 +156,10 @@ def main(argv=None) -> int:
     write_atomic_text(out / "start.md", "\n".join(lines))
     print("\n".join(lines[4:]))
     return 0
+
+
+def _f(v, spec: str) -> str:
+    return "not checked" if v is None else format(v, spec)
 
 
 def _fit_line(case) -> str:

@@ -87,6 +87,7 @@ def design(
         case,
         lambda: om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=maxiter, tol=SLSQP_TOL, disp=False),
         start=start,
+        verify=_load("exact_check").VERIFY,
         recorder=recorder,
         objective="J" if weight is None else "J_mass",
         constraints=REQUIREMENTS,
@@ -177,7 +178,10 @@ def main(argv=None) -> int:
     ap.add_argument("--weights", type=float, nargs="*", default=[4.0, 1.0, 0.25], help="mass-penalty weights w")
     ap.add_argument("--maxiter", type=int, default=15)
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
+    ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
     args = ap.parse_args(argv)
+    if args.no_verify:
+        os.environ["OMASE_VERIFY"] = "0"
     case = load_case(HERE / "afw_like.yaml")
     out = args.out
     out.mkdir(parents=True, exist_ok=True)

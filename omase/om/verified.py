@@ -168,6 +168,7 @@ def optimise_verified(
     tolerance: dict | None = None,
     check_accepted: bool = True,
     log: Callable[[str], None] | None = None,
+    verify: bool = True,
     **problem_kwargs,
 ) -> VerifiedOptimisation:
     """Optimise ``case`` with drivers from ``make_driver`` until the final design is verified (see the module).
@@ -175,7 +176,8 @@ def optimise_verified(
     ``start`` sets design inputs before the first round (``{"G": ..., "p_struct": ...}``); ``problem_kwargs``
     go to :func:`problem_from_case` (spec fields, ``objective``, ``constraints``). ``recorder`` names the
     SqliteRecorder of the first round; round r > 0 records to ``<stem>.round<r><suffix>``. ``log`` receives
-    one line per event (refits, checks).
+    one line per event (refits, checks). With ``verify=False`` the driver runs once on the case's fit, nothing is
+    checked, and the result says so (``--no-verify`` of ``omase design``).
     """
     from ..rfa import load_or_fit
     from .driver import SteepestDescentDriver
@@ -183,6 +185,21 @@ def optimise_verified(
 
     say = log or (lambda _msg: None)
     rfa = load_or_fit(case)
+    if not verify:
+        from ..verification import unverified
+
+        drv = make_driver()
+        prob = problem_from_case(case, driver=drv, recorder=None if recorder is None else str(recorder), rfa=rfa,
+                                 **problem_kwargs)
+        for k, v in (start or {}).items():
+            prob.set_val(k, v)
+        begin = design_values(prob)
+        prob.run_driver()
+        msg = getattr(drv, "message", "") or _driver_message(drv)
+        n_lags, k_max = _fit_summary(rfa)
+        rd = Round(0, n_lags, k_max, begin, design_values(prob), msg, False, ["not verified (--no-verify)"])
+        v = unverified("not verified (--no-verify): the design rests on the rational approximation alone")
+        return VerifiedOptimisation(prob, drv, [rd], v, rfa, False, msg, [drv])
     values = dict(start or {})
     rounds: list[Round] = []
     drivers = []
