@@ -37,6 +37,8 @@ def require(case: Case, value: float | None, field: str, flag: str) -> float:
     if value is not None:
         if not (value > 0 and np.isfinite(value)):
             raise CaseError(flag, "", f"must be positive and finite, got {value}")
+        if not 1e-30 <= value <= 1e30:
+            raise CaseError(flag, "", f"{value:g} is outside the magnitudes omase works with (1e-30 .. 1e30)")
         return float(value)
     value = getattr(case, field)
     if value is None:

@@ -16,10 +16,11 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .errors import CaseError
+from .errors import CaseError, short
 from .outputs import save_npz_atomic, write_atomic, write_atomic_text  # noqa: F401 (re-exported)
 
 FORMAT = "omase-case/1"
+MAGNITUDE = 1e30  # every number of a case lies in [-1e30, 1e30]; positive quantities at least 1e-30 (README)
 MAX_LAGS_LIMIT = 30
 UNITS = ("SI", "in-lb-s")
 RFA_METHODS = ("minimum-state", "roger")
@@ -152,7 +153,7 @@ def _check_keys(file: str, where: str, section: Any, schema: str) -> dict:
         raise CaseError(
             file,
             where or "(top level)",
-            f"unknown key {unknown[0]!r} (allowed: {', '.join(allowed)})",
+            f"unknown key {short(unknown[0])} (allowed: {', '.join(allowed)})",
         )
     for key in _REQUIRED.get(schema, ()):
         if key not in section:
@@ -163,13 +164,15 @@ def _check_keys(file: str, where: str, section: Any, schema: str) -> dict:
 def _real(file: str, where: str, value: Any, positive: bool = False, allow_zero: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         if isinstance(value, complex):
-            raise CaseError(file, where, f"must be real, got complex {value!r}")
-        raise CaseError(file, where, f"expected a number, got {value!r}")
+            raise CaseError(file, where, f"must be real, got complex {short(value)}")
+        raise CaseError(file, where, f"expected a number, got {short(value)}")
     v = float(value)
     if not math.isfinite(v):
-        raise CaseError(file, where, f"must be finite, got {value!r}")
+        raise CaseError(file, where, f"must be finite, got {short(value)}")
     if positive and (v < 0 or (v == 0 and not allow_zero)):
-        raise CaseError(file, where, f"must be positive, got {value!r}")
+        raise CaseError(file, where, f"must be positive, got {short(value)}")
+    if abs(v) > MAGNITUDE or (positive and 0 < v < 1 / MAGNITUDE):
+        raise CaseError(file, where, f"{v:g} is outside the magnitudes omase works with (1e-30 .. 1e30)")
     return v
 
 
@@ -182,7 +185,9 @@ def _array(file: str, where: str, value: Any, shape: tuple, real: bool = True) -
         arr = np.asarray(value)
     except Exception as exc:  # ragged YAML lists
         raise CaseError(file, where, f"not a numeric array ({exc})") from None
-    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
+    if arr.dtype == bool:
+        raise CaseError(file, where, "an array of booleans, not numbers")
+    if arr.dtype == object or not np.issubdtype(arr.dtype, np.number):
         raise CaseError(file, where, "not a numeric array")
     if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
         want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
@@ -196,15 +201,40 @@ def _array(file: str, where: str, value: Any, shape: tuple, real: bool = True) -
         arr = arr.astype(float)
     if not np.all(np.isfinite(arr)):
         raise CaseError(file, where, "contains NaN or inf")
+    if arr.size and np.max(np.abs(arr)) > MAGNITUDE:
+        raise CaseError(
+            file, where, f"entries of magnitude {np.max(np.abs(arr)):.3g}, above 1e30 (the range omase works with)"
+        )
     return arr
+
+
+def _structural(file: str, Ms: np.ndarray, Ks: np.ndarray) -> None:
+    """Ms symmetric positive definite, Ks symmetric positive semidefinite (to a relative 1e-8)."""
+    for name, A in (("Ms", Ms), ("Ks", Ks)):
+        scale = max(float(np.max(np.abs(A))), 1e-300)
+        asym = float(np.max(np.abs(A - A.T)))
+        if asym > 1e-8 * scale:
+            raise CaseError(
+                file, name, f"not symmetric (largest |{name} - {name}^T| = {asym:.3g}, entries up to {scale:.3g})"
+            )
+    try:
+        np.linalg.cholesky(0.5 * (Ms + Ms.T))
+    except np.linalg.LinAlgError:
+        raise CaseError(file, "Ms", "not positive definite: every generalized mass must be positive") from None
+    w = np.linalg.eigvalsh(0.5 * (Ks + Ks.T))
+    if w.size and w.min() < -1e-8 * max(abs(w).max(), 1e-300):
+        raise CaseError(file, "Ks", f"not positive semidefinite (eigenvalue {w.min():.3g}): a stiffness is negative")
 
 
 def _load_npz(file: str, yaml_dir: Path, rel: Any, where: str) -> tuple[str, dict[str, np.ndarray]]:
     if not isinstance(rel, str) or not rel:
-        raise CaseError(file, where, f"expected a file name, got {rel!r}")
+        raise CaseError(file, where, f"expected a file name, got {short(rel)}")
     path = yaml_dir / rel
     if not path.is_file():
         raise CaseError(file, where, f"file not found: {path}")
+    with open(path, "rb") as fh:
+        if fh.read(4) != b"PK\x03\x04":
+            raise CaseError(str(path), "", "not an NPZ archive (numpy.savez writes a zip file)")
     try:
         with np.load(path, allow_pickle=False) as data:
             return str(path), {k: data[k] for k in data.files}
@@ -212,14 +242,53 @@ def _load_npz(file: str, yaml_dir: Path, rel: Any, where: str) -> tuple[str, dic
         raise CaseError(str(path), "", f"not a readable NPZ file ({exc})") from None
 
 
+MAX_YAML_BYTES = 10_000_000  # a case or sweep spec is text of a few kB; refuse what cannot be one
+MAX_ALIASES = 50  # YAML aliases a file may use (none is needed; a few nested ones can expand to gigabytes)
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """yaml.SafeLoader that refuses duplicate keys and more than MAX_ALIASES aliases."""
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            self._aliases = getattr(self, "_aliases", 0) + 1
+            if self._aliases > MAX_ALIASES:
+                mark = self.peek_event().start_mark
+                raise _YamlRefused(f"more than {MAX_ALIASES} YAML aliases (line {mark.line + 1}): refused")
+        return super().compose_node(parent, index)
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                dup = key in seen
+            except TypeError:
+                dup = False
+            if dup:
+                raise _YamlRefused(f"duplicate key {short(key)} at line {key_node.start_mark.line + 1}")
+            if isinstance(key, (str, int, float, bool)):
+                seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+class _YamlRefused(Exception):
+    pass
+
+
 def read_yaml(path: str | os.PathLike):
-    """The YAML document of an input file; a missing, non-text or invalid file is a one-line CaseError."""
+    """The YAML document of an input file; a missing, non-text or invalid file is a one-line CaseError (as are
+    duplicate keys, YAML aliases beyond a small budget and files larger than a case can be)."""
     path = Path(path)
     file = str(path)
     if not path.is_file():
         raise CaseError(file, "", "file not found")
+    if path.stat().st_size > MAX_YAML_BYTES:
+        raise CaseError(file, "", f"larger than {MAX_YAML_BYTES // 1_000_000} MB: not a case or spec file")
     try:
-        return yaml.safe_load(path.read_text())
+        return yaml.load(path.read_text(), Loader=_StrictLoader)  # noqa: S506 (a SafeLoader subclass)
+    except _YamlRefused as exc:
+        raise CaseError(file, "", str(exc)) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = f" at line {mark.line + 1}" if mark is not None else ""
@@ -235,13 +304,13 @@ def load_case(path: str | os.PathLike) -> Case:
     raw = read_yaml(path)
     top = _check_keys(file, "", raw if raw is not None else {}, "")
     if top["format"] != FORMAT:
-        raise CaseError(file, "format", f"expected {FORMAT!r}, got {top['format']!r}")
+        raise CaseError(file, "format", f"expected {short(FORMAT)}, got {short(top['format'])}")
     units = top.get("units", "SI")
     if units not in UNITS:
-        raise CaseError(file, "units", f"expected one of {', '.join(UNITS)}, got {units!r}")
+        raise CaseError(file, "units", f"expected one of {', '.join(UNITS)}, got {short(units)}")
     name = top.get("name", path.stem)
     if not isinstance(name, str):
-        raise CaseError(file, "name", f"expected a string, got {name!r}")
+        raise CaseError(file, "name", f"expected a string, got {short(name)}")
 
     ref = _check_keys(file, "reference", top["reference"], "reference")
     b = _real(file, "reference.semichord", ref["semichord"], positive=True)
@@ -263,6 +332,7 @@ def load_case(path: str | os.PathLike) -> Case:
     if Ms.shape != (n, n) or n == 0:
         raise CaseError(sfile, "Ms", f"expected a square (n, n) matrix, got {Ms.shape}")
     Ks = _array(sfile, "Ks", sdata["Ks"], (n, n))
+    _structural(sfile, Ms, Ks)
     has_Bs = "Bs" in sdata
     Bs = _array(sfile, "Bs", sdata["Bs"], (n, n)) if has_Bs else np.zeros((n, n))
     design, design_file = None, None
@@ -300,7 +370,7 @@ def load_case(path: str | os.PathLike) -> Case:
             {Path(st["design"]).name} if "design" in st else set()
         )
         if rfa["fit"] in reads:
-            raise CaseError(file, "aerodynamics.rfa.fit", f"{rfa['fit']!r} is a file the case reads; name another")
+            raise CaseError(file, "aerodynamics.rfa.fit", f"{short(rfa['fit'])} is a file the case reads; name another")
     if k[0] != 0.0:
         raise CaseError(afile, "k", "the rational function fit needs k = 0 (steady) as the first reduced frequency")
 
@@ -357,7 +427,7 @@ def load_case(path: str | os.PathLike) -> Case:
             _check_keys(file, w, a, "control.actuators[]")
             if a["surface"] not in surfaces:
                 raise CaseError(
-                    file, f"{w}.surface", f"unknown surface {a['surface']!r} (surfaces: {', '.join(surfaces)})"
+                    file, f"{w}.surface", f"unknown surface {short(a['surface'])} (surfaces: {', '.join(surfaces)})"
                 )
             actuators.append(
                 Actuator(
@@ -371,7 +441,7 @@ def load_case(path: str | os.PathLike) -> Case:
         for s in surfaces:
             if driven.count(s) != 1:
                 raise CaseError(
-                    file, "control.actuators", f"surface {s!r} needs exactly one actuator, has {driven.count(s)}"
+                    file, "control.actuators", f"surface {short(s)} needs exactly one actuator, has {driven.count(s)}"
                 )
         sens = ctl["sensors"]
         if not isinstance(sens, list) or not sens:
@@ -380,9 +450,9 @@ def load_case(path: str | os.PathLike) -> Case:
             w = f"control.sensors[{j}]"
             _check_keys(file, w, s, "control.sensors[]")
             if not isinstance(s["name"], str):
-                raise CaseError(file, f"{w}.name", f"expected a string, got {s['name']!r}")
+                raise CaseError(file, f"{w}.name", f"expected a string, got {short(s['name'])}")
             if s["kind"] not in SENSOR_KINDS:
-                raise CaseError(file, f"{w}.kind", f"expected one of {', '.join(SENSOR_KINDS)}, got {s['kind']!r}")
+                raise CaseError(file, f"{w}.kind", f"expected one of {', '.join(SENSOR_KINDS)}, got {short(s['kind'])}")
             _real_list(file, f"{w}.modal", s["modal"])
             loc, dmod = s.get("location"), s.get("modal_d")
             if loc is not None:
@@ -484,7 +554,7 @@ def _design_arrays(file: str, data: dict, n: int, nc: int | None) -> dict[str, n
 def _real_list(file: str, where: str, values: Any) -> None:
     """Reject non-numbers (strings such as '1+2j', booleans, nested lists) in a YAML list."""
     if not isinstance(values, list):
-        raise CaseError(file, where, f"expected a list of numbers, got {values!r}")
+        raise CaseError(file, where, f"expected a list of numbers, got {short(values)}")
     for v in values:
         _real(file, where, v)
 
@@ -492,7 +562,9 @@ def _real_list(file: str, where: str, values: Any) -> None:
 def _validate_rfa(file: str, rfa: dict) -> None:
     method = rfa.get("method", "minimum-state")
     if method not in RFA_METHODS:
-        raise CaseError(file, "aerodynamics.rfa.method", f"expected one of {', '.join(RFA_METHODS)}, got {method!r}")
+        raise CaseError(
+            file, "aerodynamics.rfa.method", f"expected one of {', '.join(RFA_METHODS)}, got {short(method)}"
+        )
     if "lags" in rfa:
         lags = rfa["lags"]
         _real_list(file, "aerodynamics.rfa.lags", lags)
@@ -505,13 +577,13 @@ def _validate_rfa(file: str, rfa: dict) -> None:
     for key in ("n_lags", "max_iter"):
         v = rfa.get(key, 1)
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise CaseError(file, f"aerodynamics.rfa.{key}", f"expected a positive integer, got {v!r}")
+            raise CaseError(file, f"aerodynamics.rfa.{key}", f"expected a positive integer, got {short(v)}")
     if rfa.get("n_lags", 1) > MAX_LAGS_LIMIT or len(rfa.get("lags", [])) > MAX_LAGS_LIMIT:
         raise CaseError(file, "aerodynamics.rfa.n_lags", f"at most {MAX_LAGS_LIMIT} lag roots")
     if rfa.get("max_iter", 1) > 10000:
         raise CaseError(file, "aerodynamics.rfa.max_iter", f"at most 10000 iterations, got {rfa['max_iter']}")
     if "auto" in rfa and not isinstance(rfa["auto"], bool):
-        raise CaseError(file, "aerodynamics.rfa.auto", f"expected true or false, got {rfa['auto']!r}")
+        raise CaseError(file, "aerodynamics.rfa.auto", f"expected true or false, got {short(rfa['auto'])}")
     if rfa.get("auto") is True:
         fixed = [k for k in MANUAL_RFA_KEYS if k in rfa]
         if fixed:
@@ -523,10 +595,12 @@ def _validate_rfa(file: str, rfa: dict) -> None:
     if "max_lags" in rfa:
         v = rfa["max_lags"]
         if isinstance(v, bool) or not isinstance(v, int) or not 2 <= v <= MAX_LAGS_LIMIT:
-            raise CaseError(file, "aerodynamics.rfa.max_lags", f"expected an integer in 2..{MAX_LAGS_LIMIT}, got {v!r}")
+            raise CaseError(
+                file, "aerodynamics.rfa.max_lags", f"expected an integer in 2..{MAX_LAGS_LIMIT}, got {short(v)}"
+            )
     if "weights" in rfa and rfa["weights"] not in ("normalised", "uniform", "user"):
         raise CaseError(
-            file, "aerodynamics.rfa.weights", f"expected normalised, uniform or user, got {rfa['weights']!r}"
+            file, "aerodynamics.rfa.weights", f"expected normalised, uniform or user, got {short(rfa['weights'])}"
         )
     if "exact_k" in rfa:
         _real_list(file, "aerodynamics.rfa.exact_k", rfa["exact_k"])
@@ -541,7 +615,7 @@ def _validate_rfa(file: str, rfa: dict) -> None:
         # The stored fit is an output: a plain file name beside the case, never a path elsewhere.
         if not isinstance(name, str) or not name or Path(name).name != name or not name.endswith(".npz"):
             raise CaseError(
-                file, "aerodynamics.rfa.fit", f"expected a file name ending in .npz beside the case, got {name!r}"
+                file, "aerodynamics.rfa.fit", f"expected a file name ending in .npz beside the case, got {short(name)}"
             )
 
 

@@ -81,6 +81,8 @@ def _float_option(value, option: str, positive: bool = True) -> float | None:
         return None
     if not math.isfinite(value) or (positive and value <= 0):
         raise CaseError(option, "", f"must be {'positive and ' if positive else ''}finite, got {value}")
+    if abs(value) > 1e30 or (positive and value < 1e-30):
+        raise CaseError(option, "", f"{value:g} is outside the magnitudes omase works with (1e-30 .. 1e30)")
     return float(value)
 
 
@@ -407,8 +409,8 @@ def cmd_rootlocus(args) -> int:
     q_max = require(case, args.q_max, "q_max", "--q-max")
     density = _float_option(args.density, "--density")
     _float_option(args.max_omega, "--max-omega")
-    if args.n_q < 2:
-        raise CaseError("--n-q", "", f"needs at least 2 sweep points, got {args.n_q}")
+    if not 2 <= args.n_q <= 10000:
+        raise CaseError("--n-q", "", f"expected 2 .. 10000 sweep points, got {args.n_q}")
     protected = case_files(case) + [stored_fit_path(case)]
     out = Path(args.output) if args.output else Path(case.directory) / f"{case.path.stem}-rootlocus.png"
     target(out, "-o", protected)
@@ -461,7 +463,9 @@ def cmd_import_nastran(args) -> int:
         raise CaseError("--n-lags", "", f"expected 1..30 lag roots, got {args.n_lags}")
     if args.k_max is not None:
         _float_option(args.k_max, "--k-max")
-    case = import_nastran(args.deck, args.op4, args.f06, args.mach, units=args.units)
+    case = import_nastran(
+        args.deck, args.op4, args.f06, args.mach, units=args.units, velocity=_float_option(args.velocity, "--velocity")
+    )
     manual = args.n_lags is not None or args.k_max is not None or args.exact_k
     if manual:
         case.rfa = {"method": "minimum-state", "auto": False, "n_lags": args.n_lags or 6, "k_max": args.k_max or 2.0}
@@ -811,6 +815,11 @@ def build_parser() -> argparse.ArgumentParser:
     nx.add_argument("--mach", type=float, required=True, help="Mach number to import (one of the MKAERO Machs)")
     nx.add_argument("-o", "--output", required=True, help="case YAML to write (NPZ files and fit beside it)")
     nx.add_argument("--units", default="SI", choices=["SI", "in-lb-s"], help="units of the deck (default: SI)")
+    nx.add_argument(
+        "--velocity",
+        type=float,
+        help="reference airspeed [m/s or in/s] (default: the highest FLFACT velocity of the FLUTTER card at this Mach)",
+    )
     nx.add_argument(
         "--n-lags", type=int, help="manual fit: minimum-state lag roots (default: the automatic fit chooses)"
     )

@@ -126,9 +126,18 @@ def _modal_damping(model, omega: np.ndarray, mass: np.ndarray, file: str) -> np.
 
 
 def import_nastran(
-    deck: str | Path, op4: str | Path, f06: str | Path, mach: float, units: str = "SI", name: str | None = None
+    deck: str | Path,
+    op4: str | Path,
+    f06: str | Path,
+    mach: float,
+    units: str = "SI",
+    name: str | None = None,
+    velocity: float | None = None,
 ) -> Case:
-    """An omase case from a SOL 145 deck, its QHH (OP4) and its f06, at Mach number ``mach``."""
+    """An omase case from a SOL 145 deck, its QHH (OP4) and its f06, at Mach number ``mach``.
+
+    The reference speed and q range come from the deck's FLUTTER/FLFACT cards at that Mach number (the highest
+    velocity, and 1.5 times it for q_max), or from ``velocity`` when given."""
     BDF, _ = _pynastran()
     deck = Path(deck)
     if not deck.is_file():
@@ -176,14 +185,24 @@ def import_nastran(
     Bs = _modal_damping(model, omega, mass, str(deck))
     # Reference speed and q range from the deck's flutter velocities at this Mach, where given.
     # FLFACT densities are ratios to AERO's rho_ref.
-    V, rho = 100.0, float(model.aero.rho_ref)
+    V, rho = None, float(model.aero.rho_ref)
     for fl in model.flutters.values():
-        try:
-            if any(np.isclose(model.flfacts[fl.mach].factors, mach)):
-                V = max(V, float(np.max(np.abs(model.flfacts[fl.reduced_freq_velocity].factors))))
-                rho = float(model.aero.rho_ref) * float(model.flfacts[fl.density].factors[0])
-        except (KeyError, AttributeError):
-            continue
+        facts = model.flfacts
+        ids = (fl.mach, fl.reduced_freq_velocity, fl.density)
+        missing = [i for i in ids if i not in facts]
+        if missing:
+            raise CaseError(
+                str(deck), f"FLUTTER {fl.sid}", f"names FLFACT {missing[0]}, which the deck does not define"
+            )
+        if any(np.isclose(facts[fl.mach].factors, mach)):
+            V = max(V or 0.0, float(np.max(np.abs(facts[fl.reduced_freq_velocity].factors))))
+            rho = float(model.aero.rho_ref) * float(facts[fl.density].factors[0])
+    if velocity is not None:
+        V = float(velocity)
+    if V is None:
+        raise CaseError(
+            str(deck), "FLUTTER", f"no FLUTTER card at Mach {mach:g} gives a reference speed; give one with --velocity"
+        )
     q_max = 0.5 * rho * (1.5 * V) ** 2
     return Case(
         name=name or f"{deck.stem} (NASTRAN SOL 145, Mach {mach:g}{note})",

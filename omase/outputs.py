@@ -59,8 +59,12 @@ def folder(path: str | os.PathLike, option: str) -> Path:
         raise CaseError(option, "", f"cannot write into {d}: {probe} is not writable")
     try:
         d.mkdir(parents=True, exist_ok=True)
+        # Permissions do not tell everything (root, read-only or virtual file systems): try.
+        fd, tmp = tempfile.mkstemp(dir=d, prefix=".omase-probe.", suffix=TMP_SUFFIX)
+        os.close(fd)
+        os.unlink(tmp)
     except OSError as exc:
-        raise CaseError(option, "", f"cannot create the folder {d} ({exc.strerror or exc})") from None
+        raise CaseError(option, "", f"cannot write into {d} ({exc.strerror or exc})") from None
     return d
 
 

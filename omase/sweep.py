@@ -152,6 +152,8 @@ def load_spec(path: str | os.PathLike) -> SweepSpec:
             G = rule["G"]
             if not isinstance(G, list) or not all(isinstance(r, list) for r in G):
                 raise CaseError(file, f"gains.{name}.G", "must be a matrix (a list of rows) of numbers")
+            if not G or len({len(r) for r in G}) != 1:
+                raise CaseError(file, f"gains.{name}.G", "must be a rectangular matrix (rows of equal length)")
             if sum(len(r) for r in G) > MAX_GAIN_ENTRIES:
                 raise CaseError(file, f"gains.{name}.G", f"more than {MAX_GAIN_ENTRIES} entries")
             for r in G:

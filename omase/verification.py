@@ -194,7 +194,11 @@ def check_flutter(
             )
     if not full:
         return _critical_only(v, result, sysx, q_unit)
-    ex = exact_matched(sysx, result.density, result.q_max) if matched else exact_flutter(sysx, result.q_max)
+    start = float(result.sweep.t[0])  # the exact solution covers the range the state-space sweep covered
+    if matched:
+        ex = exact_matched(sysx, result.density, result.q_max, V_min=start)
+    else:
+        ex = exact_flutter(sysx, result.q_max, q_min=start)
     v.exact = ex
     v.q_f_exact, v.omega_f_exact, v.divergence_q_exact = ex.q_f, ex.omega_f, ex.divergence_q
     if matched:

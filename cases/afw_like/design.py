@@ -172,7 +172,14 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
-    out.mkdir(parents=True, exist_ok=True)
+    from omase.errors import CaseError
+    from omase.outputs import folder
+
+    try:
+        folder(out, "--out")
+    except CaseError as exc:
+        print(f"omase: error: {exc}", file=sys.stderr)
+        return 2
     (out / MARKER).write_text("written by omase design; its files are regenerated on every run\n")
     t0 = time.perf_counter()
     failed = []

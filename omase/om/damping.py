@@ -7,7 +7,7 @@ import openmdao.api as om
 
 from ..stability.damping import N_Q, RHO, damping_ks
 from ..statespace import PENCIL_ARRAYS, ASEModel
-from .flutter import declare_eig_checks, nonempty_inputs, pencil_of
+from .flutter import check_inputs, declare_eig_checks, nonempty_inputs, pencil_of
 from .statespace import pencil_shapes
 
 
@@ -45,6 +45,7 @@ class DampingKSComp(om.ExplicitComponent):
     def _solve(self, inputs):
         key = tuple(np.asarray(inputs[k]).tobytes() for k in [*PENCIL_ARRAYS, "G", "q_design"])
         if self._cache is None or self._cache[0] != key:
+            check_inputs(self, inputs, [*PENCIL_ARRAYS, "G", "q_design"])
             o = self.options
             res = damping_ks(
                 pencil_of(o["model"], inputs),

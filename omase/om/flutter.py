@@ -17,6 +17,19 @@ def nonempty_inputs(model: ASEModel) -> list[str]:
     return [n for n in [*PENCIL_ARRAYS, "G"] if int(np.prod(shapes[n])) > 0]
 
 
+def check_inputs(comp: om.ExplicitComponent, inputs, names) -> None:
+    """Refuse what cannot be analysed with an AnalysisError naming the input (a driver then backs off): NaN or
+    infinite entries, a design dynamic pressure that is not positive."""
+    for n in names:
+        v = np.asarray(inputs[n])
+        if v.size and not np.all(np.isfinite(v)):
+            raise om.AnalysisError(f"{comp.pathname}: input {n!r} has NaN or infinite entries")
+    if "q_design" in names:
+        q = float(np.real(inputs["q_design"][0]))
+        if not q > 0:
+            raise om.AnalysisError(f"{comp.pathname}: input 'q_design' must be positive, got {q:g}")
+
+
 def pencil_of(model: ASEModel, inputs):
     """The model's pencil with the component's input arrays."""
     return model.pencil().with_arrays(**{k: inputs[k] for k in PENCIL_ARRAYS})
@@ -82,6 +95,7 @@ class FlutterComp(om.ExplicitComponent):
     def _solve(self, inputs):
         key = tuple(np.asarray(inputs[k]).tobytes() for k in list(PENCIL_ARRAYS) + ["G"])
         if self._cache is None or self._cache[0] != key:
+            check_inputs(self, inputs, [*PENCIL_ARRAYS, "G"] + (["q_design"] if self.options["with_fm"] else []))
             pencil = pencil_of(self.options["model"], inputs)
             G = np.asarray(inputs["G"]).real.copy()
             res = flutter(self.options["model"], self.options["q_max"], G=G, n_q=self.options["n_q"], pencil=pencil)

@@ -7,7 +7,7 @@ import openmdao.api as om
 
 from ..stability.margins import DB, GAIN_RANGE, margin_pencil_derivatives, margins
 from ..statespace import PENCIL_ARRAYS, ASEModel
-from .flutter import declare_eig_checks, pencil_of
+from .flutter import check_inputs, declare_eig_checks, pencil_of
 from .statespace import pencil_shapes
 
 # OpenMDAO has no decibel unit: gain margins carry units=None and say "dB" in their description.
@@ -51,6 +51,7 @@ class MarginsComp(om.ExplicitComponent):
     def _solve(self, inputs):
         key = tuple(np.asarray(inputs[k]).tobytes() for k in list(PENCIL_ARRAYS) + ["G", "q_design"])
         if self._cache is None or self._cache[0] != key:
+            check_inputs(self, inputs, [*PENCIL_ARRAYS, "G", "q_design"])
             m = self.options["model"]
             G = np.asarray(inputs["G"]).real.copy()
             loops = [tuple(ij) for ij in self.options["loops"]]

@@ -189,8 +189,9 @@ def optimise_verified(
         from ..verification import unverified
 
         drv = make_driver()
-        prob = problem_from_case(case, driver=drv, recorder=None if recorder is None else str(recorder), rfa=rfa,
-                                 **problem_kwargs)
+        prob = problem_from_case(
+            case, driver=drv, recorder=None if recorder is None else str(recorder), rfa=rfa, **problem_kwargs
+        )
         for k, v in (start or {}).items():
             prob.set_val(k, v)
         begin = design_values(prob)

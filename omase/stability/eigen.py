@@ -62,7 +62,11 @@ def eig_lr(F: np.ndarray, E: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     ``w`` to the pencil's by ``E^H y = w`` (so ``y^H E x = w^H x``).
     """
     EIG_COUNT.n += 1
+    if not (np.all(np.isfinite(F)) and np.all(np.isfinite(E))):
+        raise ConvergenceError("eigen-solution of a matrix with NaN or infinite entries (an input is not finite)")
     A = np.linalg.solve(E, F)
+    if not np.all(np.isfinite(A)):
+        raise ConvergenceError("eigen-solution: the mass matrix of the closed loop is singular (E^-1 F not finite)")
     lam, W, X = sla.eig(A, left=True, right=True, check_finite=False)
     Y = np.linalg.solve(E.conj().T, W)
     return lam, X, Y

@@ -17,6 +17,17 @@ from ..statespace import ASEModel, Pencil
 from .eigen import EIG_COUNT, Crossing, Sweep, find_crossings, sweep
 
 DEFAULT_N_Q = 61
+Q_START = 1e-6  # the sweep starts at q_max * Q_START: a long range (q_max >> q_f) does not hide the flutter point
+PER_DECADE = 4  # geometric points per decade below the linear grid
+
+
+def q_grid(q_max: float, n_q: int = DEFAULT_N_Q) -> np.ndarray:
+    """The q sweep's initial points: geometric from ``Q_START q_max`` (so a flutter point far below q_max is between
+    two points a factor 1.8 apart, not inside the first linear step) and linear over the whole range; the sweep
+    then halves steps where the roots' matching is ambiguous or a root may touch the axis between points."""
+    lo = q_max * Q_START
+    n_geo = int(round(PER_DECADE * np.log10(q_max / lo))) + 1
+    return np.unique(np.r_[np.geomspace(lo, q_max, n_geo), np.linspace(q_max / (n_q - 1), q_max, n_q - 1)])
 
 
 class QFamily:
@@ -77,7 +88,11 @@ class FlutterResult:
             "k_f": self.k_f,
             "mode": self.mode,
             "divergence_q": self.divergence_q,
-            "crossings": [{"q": float(c.t), "omega": c.omega, "direction": c.direction} for c in self.crossings],
+            "crossings": [
+                {"q": float(c.t), "omega": c.omega, "direction": c.direction}
+                | ({} if c.refined else {"refined": False})  # large-model path: not refined on the full model
+                for c in self.crossings
+            ],
         }
         if self.density is not None:
             out["V_f"] = self.V_f
@@ -129,9 +144,7 @@ def flutter(
     pencil = model.pencil() if pencil is None else pencil
     G = model.G if G is None else np.asarray(G)
     fam = QFamily(pencil, G)
-    q_lo = q_max * 1e-3
-    grid = np.linspace(q_lo, q_max, n_q)
-    sw = sweep(fam, grid, progress=progress)
+    sw = sweep(fam, q_grid(q_max, n_q), progress=progress)
     n0 = EIG_COUNT.n
     crossings = find_crossings(fam, sw)
     res = FlutterResult(
@@ -222,14 +235,17 @@ def matched_flutter(
     """Matched-point flutter at a density: the airspeed ``V_f`` at which an elastic root crosses
     the imaginary axis, with ``q_f = rho V_f^2 / 2``.
 
-    Sweeps V from 2 % to ``sqrt(2 q_max / rho)`` with mode tracking and refines each crossing by
-    Newton in V. Crossings are reported with their dynamic pressure ``q``.
+    Sweeps V from ``sqrt(Q_START)`` (0.1 %) to 100 % of ``sqrt(2 q_max / rho)`` with mode tracking and refines each
+    crossing by Newton in V. Crossings are reported with their dynamic pressure ``q``.
     """
     if not (density > 0 and np.isfinite(density)):
         raise ValueError(f"density must be positive and finite, got {density}")
     fam = MatchedFamily(model, density, G)
     V_max = float(np.sqrt(2.0 * q_max / density))
-    sw = sweep(fam, np.linspace(0.02 * V_max, V_max, n_v), progress=progress)
+    # Geometric below 2 % of V_max (q from Q_START q_max, as at fixed V), linear above.
+    lo = V_max * np.sqrt(Q_START)
+    low = np.geomspace(lo, 0.02 * V_max, int(round(PER_DECADE * np.log10(0.02 * V_max / lo))) + 1)
+    sw = sweep(fam, np.unique(np.r_[low, np.linspace(0.02 * V_max, V_max, n_v)]), progress=progress)
     crossings = find_crossings(fam, sw)
     q_of_V = 0.5 * density
     listed = [Crossing(q_of_V * c.t**2, c.lam, c.x, c.y, c.dlam, c.direction, c.branch, c.n_eig) for c in crossings]

@@ -384,14 +384,16 @@ def exact_flutter(
     omega_max: float | None = None,
     omega_min: float | None = None,
 ) -> ExactFlutter:
-    """Every exact boundary point (fixed V) with q in ``(q_min, q_max]`` (default ``q_min = 1e-3 q_max``, the
+    """Every exact boundary point (fixed V) with q in ``(q_min, q_max]`` (default ``q_min = Q_START q_max``, the
     state-space sweep's first point) and omega up to ``omega_max`` (default: the tabulated range).
 
     The omega sweep follows every root ``q(omega)`` of the boundary pencil with the tracking and refinement
     of the state-space sweeps; each real positive q is refined by Newton to relative 1e-10 in omega.
     """
+    from .flutter import Q_START
+
     G = sys.G if G is None else np.asarray(G, float)
-    q_min = 1e-3 * q_max if q_min is None else q_min
+    q_min = Q_START * q_max if q_min is None else q_min
     w_hi = sys.omega_max if omega_max is None else min(omega_max, sys.omega_max)
     if not np.isfinite(w_hi):
         raise ValueError("omega_max is needed for an analytic Q without a tabulated range")

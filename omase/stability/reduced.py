@@ -32,7 +32,7 @@ from scipy.sparse.linalg import LinearOperator, eigs
 from ..errors import ConvergenceError
 from ..statespace import ASEModel, Pencil
 from .eigen import EIG_COUNT, Crossing, find_crossings, sweep
-from .flutter import DEFAULT_N_Q, FlutterResult, QFamily, _classify, _rigid_branches
+from .flutter import DEFAULT_N_Q, FlutterResult, QFamily, _classify, _rigid_branches, q_grid
 from .margins import GainFamily, MarginsResult, margins
 
 
@@ -207,7 +207,7 @@ def _refined(c: Crossing, family, x0: np.ndarray) -> Crossing:
 def default_samples(model: ASEModel, q_max: float, G: np.ndarray, q_design: float | None) -> list:
     """Closed loop at the start, middle and end of the q range, and the loop at 10x gain at q_d (where
     the gain margins are found; the phase sweeps stay near the nominal loop's roots)."""
-    qs = q_max * np.array([1e-3, 0.5, 1.0])
+    qs = q_max * np.array([1e-3, 0.5, 1.0])  # the Ritz samples (the sweep itself starts lower, at q_grid)
     out = [(q, G) for q in qs]
     if q_design is not None and G.any():
         out += [(q_design, 10.0 * G)]
@@ -237,7 +237,7 @@ def flutter_reduced(
         Phi = ritz_modes(pencil, default_samples(model, q_max, G, q_design), k, _shift(model, sigma))
     red = reduced_model(model, Phi).pencil()
     fam_r, fam = QFamily(red, G), QFamily(pencil, G)
-    sw = sweep(fam_r, np.linspace(q_max * 1e-3, q_max, n_q))
+    sw = sweep(fam_r, q_grid(q_max, n_q))
     n0 = EIG_COUNT.n
     rigid = _rigid_branches(sw, red)  # flight-mechanics crossings are listed, not flutter: not refined
     crossings = [
