@@ -31,7 +31,7 @@ import numpy as np
 
 from .errors import CaseError
 from .rfa import RFA, default_lags, fit_minimum_state, fit_roger, normalised_weights, term_errors
-from .stability.frequency_domain import FDSystem, exact_flutter, exact_margins, exact_matched
+from .stability.frequency_domain import ExactSolveError, FDSystem, exact_flutter, exact_margins, exact_matched
 from .verification import tolerance_of, verify
 
 MAX_LAGS = 10  # default cap on the number of lags the automatic fit tries
@@ -132,7 +132,11 @@ def critical_reduced_frequencies(case, conditions: list[Condition]) -> list[floa
             for i, j in loops:
                 if c.G[i, j] == 0:
                     continue
-                for m in exact_margins(s, c.q_design, int(i), int(j)).values():
+                try:
+                    ms = exact_margins(s, c.q_design, int(i), int(j)).values()
+                except ExactSolveError:  # no critical point from this loop; the verification reports it
+                    continue
+                for m in ms:
                     if m is not None and m[1] > 0:
                         ks.append(m[1] * case.b / case.V)
     ks = sorted({round(float(k), 12) for k in ks if 0 < k <= case.k[-1]})

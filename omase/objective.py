@@ -19,7 +19,15 @@ def smallest(values: np.ndarray, ks_rho: float | None = None) -> tuple:
     return m - np.log(w.sum()) / ks_rho, w / w.sum()
 
 
-FLOOR = 1e-3  # J is defined for positive margins only; at or below this floor it is held at its (large) value
+FM_KNEE, GM_KNEE = 0.05, 0.5  # below these (FM, GM_m in dB) each term of J continues along its tangent
+
+
+def _reciprocal(m, knee: float):
+    """``1/m`` above ``knee``, its tangent line below: continuous, decreasing everywhere, slope ``-1/knee^2`` at and
+    below the knee, so an unstable design (m <= 0) gets a finite value and a gradient back to stability."""
+    if np.real(m) >= knee:
+        return 1.0 / m, -1.0 / m**2
+    return 1.0 / knee - (m - knee) / knee**2, -1.0 / knee**2
 
 
 def objective(FM: float, gm: np.ndarray, ks_rho: float | None = None, fm_weight: float = 0.1) -> tuple:
@@ -27,13 +35,12 @@ def objective(FM: float, gm: np.ndarray, ks_rho: float | None = None, fm_weight:
 
     ``fm_weight`` replaces the paper's 0.1 (0: J = 1/GM_m, for a flutter requirement posed as a constraint).
 
-    Eq. 42 needs a design stable at q_d (FM > 0, GM_m > 0); a negative FM would otherwise make J negative
-    and reward instability. Margins below ``FLOOR`` are held at it (J = 100 + ... or ... + 1000, zero slope),
-    so a line search that steps into an unstable design sees a large J and backs off.
+    Eq. 42 is the paper's for a design stable at q_d (FM > 0, GM_m > 0). Below ``FM_KNEE`` and ``GM_KNEE`` dB each
+    reciprocal continues along its tangent, so J stays continuous and decreasing in every margin: an unstable
+    design (a negative FM, a negative signed gain margin) has a larger J than any stable one near it and a
+    gradient that points back to stability; J never rewards instability and never freezes.
     """
     gm_m, dgm = smallest(gm, ks_rho)
-    fm_ok, gm_ok = np.real(FM) > FLOOR, np.real(gm_m) > FLOOR
-    fm = FM if fm_ok else FLOOR
-    g = gm_m if gm_ok else FLOOR
-    J = fm_weight / fm + 1.0 / g
-    return J, (-fm_weight / fm**2 if fm_ok else 0.0), (-dgm / g**2 if gm_ok else 0.0 * dgm)
+    jf, dfm = _reciprocal(FM, FM_KNEE)
+    jg, dgg = _reciprocal(gm_m, GM_KNEE)
+    return fm_weight * jf + jg, fm_weight * dfm, dgg * dgm

@@ -70,7 +70,7 @@ def root_locus(
         ax.set_ylim(0, top)
     ax.set_xlabel("Re(lambda) [1/s]")
     ax.set_ylabel("Im(lambda) [rad/s]")
-    ax.set_title(title or "Closed-loop root loci over q")
+    ax.set_title(title or "Closed-loop root loci over q", wrap=True)
     ax.grid(alpha=0.3)
     return _save(fig, path)
 
@@ -155,6 +155,7 @@ def rfa_fit(
         f"{rfa.method} fit, {rfa.lags.size} lags ({rfa.n_states} aerodynamic states): markers tabulated, lines fitted"
         + ("; dotted: critical k" if critical_k else ""),
         fontsize=9,
+        wrap=True,
     )
     fig.tight_layout()
     return _save(fig, path)
@@ -178,6 +179,6 @@ def beam_mode_shapes(beam, modes, path: str | os.PathLike, title: str = "", n_sh
     a1.legend(fontsize=8)
     for a in (a1, a2):
         a.grid(alpha=0.3)
-    fig.suptitle(title or "Mode shapes")
+    fig.suptitle(title or "Mode shapes", wrap=True)
     fig.tight_layout()
     return _save(fig, path)

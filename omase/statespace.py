@@ -323,14 +323,16 @@ def pencil_partials(model: ASEModel) -> dict[tuple[str, str], tuple[np.ndarray, 
             rws = P.actuator_rows(i)
             d2 = rws.start + 2
             drow, dg = actuator_coefficient_derivatives(act.a, act.omega, act.zeta)[p]
-            fr += [d2 * N + rws.start + m for m in range(3)]
-            fc += [i] * 3
-            fv += list(drow)
+            ms = [1, 2] if p == "zeta" else [0, 1, 2]  # zeta multiplies the rate terms only (Eq. 29)
+            fr += [d2 * N + rws.start + m for m in ms]
+            fc += [i] * len(ms)
+            fv += [drow[m] for m in ms]
             br.append(d2 * na + i)
             bc.append(i)
             bv.append(dg)
         out[("F0", f"actuator_{p}")] = (np.array(fr, int), np.array(fc, int), np.array(fv, float))
-        out[("B", f"actuator_{p}")] = (np.array(br, int), np.array(bc, int), np.array(bv, float))
+        if p != "zeta":  # B = a omega^2 (Eq. 6-7) does not depend on zeta
+            out[("B", f"actuator_{p}")] = (np.array(br, int), np.array(bc, int), np.array(bv, float))
     for arr, kind in (("Cv", "rate"), ("Ca", "acceleration")):
         js = [j for j, s in enumerate(model.sensors) if s.kind == kind]
         r = [j * N + xd0 + kk for j in js for kk in range(n)]

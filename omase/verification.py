@@ -25,6 +25,7 @@ import numpy as np
 
 from .stability.frequency_domain import (
     ExactFlutter,
+    ExactSolveError,
     FDSystem,
     exact_flutter,
     exact_margins,
@@ -355,7 +356,12 @@ def check_margins(model, mres, tol: dict, flutter_check: Verification | None = N
             item["ok"] = bool(mres.stable == (stable_exact is not False))
             loops.append(item)
             continue
-        ex = exact_margins(sysx, q, lp.i, lp.j)
+        try:
+            ex = exact_margins(sysx, q, lp.i, lp.j)
+        except ExactSolveError as e:
+            problems.append(f"margins of {lp.actuator} <- {lp.sensor}: not checked: {e}")
+            loops.append(item | {"ok": False})
+            continue
         for key, name, tkey in MARGIN_KEYS:
             m, e = getattr(lp, key), ex[key]
             item[f"{name}_exact"] = None if e is None else e[0]

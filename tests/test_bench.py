@@ -73,4 +73,8 @@ def test_report_renders_every_section():
     text = bench.report(res)
     for s in ("Eigen-solutions per flutter point", "finite differences", "Model size", "design study", "BLAS", "p-k"):
         assert s in text
+    # The targets are judged from the numbers given: median 3 eigen-solutions <= 8, 20 s < 180 s; no N = 100 row.
     assert "eigen-solutions per flutter point <= 8: met" in text and "design study under 3 minutes: met" in text
+    assert "gradient / FD ratio >= 100 at N = 100: NOT met" in text
+    # The p-k comparison's difference is the inputs' own: 2.395 / 2.449 - 1.
+    assert f"{100 * (2.395 / 2.449 - 1):.2f} %" in text

@@ -74,10 +74,17 @@ def test_human_tables_carry_units(workdir, capsys):
     assert code == 0 and "GM+ [dB]" in out and "PM- [deg]" in out
 
 
-def test_margins_and_sensitivities_json(workdir, capsys):
+def test_margins_and_sensitivities_json(workdir, capsys, ase_exact):
+    from omase.analysis import model_of
+    from omase.case import load_case
+    from omase.stability.flutter import flutter
+    from omase.stability.frequency_domain import exact_margins
+
     code, out, _ = run(capsys, ["margins", str(workdir / "ase.yaml"), "--json"])
     js = json.loads(out)
     assert code == 0 and js["q_design"] == 40000.0 and len(js["loops"]) == 1
+    # The exact broken-loop GM+ of Theodorsen's Q(ik), computed here: seen 1e-5 dB off.
+    assert js["loops"][0]["gm_pos_db"] == pytest.approx(exact_margins(ase_exact, 4e4, 0, 0)["gm_pos"][0], abs=2e-3)
     code, out, _ = run(capsys, ["sensitivities", str(workdir / "ase.yaml"), "--json"])
     js = json.loads(out)
     assert code == 0 and {"q_f", "omega_f", "d"} <= set(js)
@@ -94,6 +101,12 @@ def test_margins_and_sensitivities_json(workdir, capsys):
         "sensor[pitch_rate].c[1]",
     } <= names
     assert "q_design" in js["d"]["gm_pos_db[0,0]"]
+    # dq_f/dG against central differences of the full solver on the case's model (its stored fit).
+    case = load_case(workdir / "ase.yaml")
+    m = model_of(case)
+    h, G = 1e-6, m.G
+    fd = (flutter(m, case.q_max, G=G + h).q_f - flutter(m, case.q_max, G=G - h).q_f) / (2 * h)
+    assert js["d"]["q_f"]["G[0,0]"] == pytest.approx(fd, rel=1e-5)
 
 
 def test_fit_stores_the_fit_and_a_picture(workdir, capsys):

@@ -56,7 +56,6 @@ def test_smooth_where_q_f_has_a_kink():
     """AFW-like wing, G4 through the change of flutter mechanism (G2 from the roll requirement): q_f has a kink
     there (its one-sided slopes have opposite signs), the KS damping is differentiable there (its analytic slope
     is the limit of central differences from both sides)."""
-    pytest.importorskip("yaml")
     from omase.analysis import model_of
     from omase.case import load_case
     from omase.stability.flutter import flutter

@@ -9,8 +9,6 @@ from omase.aero.dlm import dlm_gaf, mirrored, trapezoid_grid
 from omase.aero.theodorsen import section_gaf
 from omase_test_support import ROOT, load_script
 
-pytest.importorskip("panelaero")
-
 
 def _rigid_modes(b: float, x_ref: float):
     """Plunge (h/b, down) and pitch (nose up about x_ref) of a rigid wing, in omase's section coordinates."""

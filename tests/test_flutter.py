@@ -14,22 +14,23 @@ from omase_test_support import HP1_FREQ_RATIO, HP1_SPEED_RATIO, KARPEL_U_F, KARP
 RHO = 1.225
 
 
-def test_hp1_matched_point_within_0p3_percent(generator):
-    """docs/benchmarks.md section 1: U_F/(b w_theta) = 2.1839, w_F/w_theta = 0.6490 (exact Theodorsen)."""
+def test_hp1_matched_point_within_0p1_percent(generator):
+    """docs/benchmarks.md section 1: U_F/(b w_theta) = 2.1839, w_F/w_theta = 0.6490 (exact Theodorsen).
+    Seen with the automatic fit: +0.005 % and -0.010 %; the limit 0.1 % is three times Karpel's below."""
     case = generator.hp1()
     res = matched_flutter(model_of_case(case), RHO, case.q_max)
     w_theta = 100.0
-    assert res.V_f / (case.b * w_theta) == pytest.approx(HP1_SPEED_RATIO, rel=3e-3)
-    assert res.omega_f / w_theta == pytest.approx(HP1_FREQ_RATIO, rel=3e-3)
+    assert res.V_f / (case.b * w_theta) == pytest.approx(HP1_SPEED_RATIO, rel=1e-3)
+    assert res.omega_f / w_theta == pytest.approx(HP1_FREQ_RATIO, rel=1e-3)
     assert res.q_f == pytest.approx(0.5 * RHO * res.V_f**2, rel=1e-9)
 
 
-def test_karpel_three_dof_matched_point_within_0p3_percent(generator):
-    """docs/benchmarks.md section 2: U_F = 301.67 m/s, w_F = 70.57 rad/s."""
+def test_karpel_three_dof_matched_point_within_0p1_percent(generator):
+    """docs/benchmarks.md section 2: U_F = 301.67 m/s, w_F = 70.57 rad/s. Seen: -0.009 % and -0.033 %."""
     case = generator.karpel3()
     res = matched_flutter(model_of_case(case), RHO, case.q_max)
-    assert res.V_f == pytest.approx(KARPEL_U_F, rel=3e-3)
-    assert res.omega_f == pytest.approx(KARPEL_W_F, rel=3e-3)
+    assert res.V_f == pytest.approx(KARPEL_U_F, rel=1e-3)
+    assert res.omega_f == pytest.approx(KARPEL_W_F, rel=1e-3)
 
 
 def test_frequency_domain_reference_reproduces_the_benchmarks(generator):
@@ -66,15 +67,16 @@ def test_frequency_domain_reference_reproduces_the_benchmarks(generator):
 
 
 def test_ase_closed_loop_flutter_matches_exact_frequency_domain(ase_model, ase_exact):
-    """Every crossing of the closed loop agrees with det Z(i omega, q) = 0 within 0.3 % in q."""
+    """Every crossing of the closed loop agrees with det Z(i omega, q) = 0: seen 0.09 % in q and 0.02 % in
+    omega (the second crossing), limits 0.2 % and 0.05 %."""
     res = flutter(ase_model, 3e5)
     exact = exact_flutter(ase_exact, 3e5).crossings
     assert len(res.crossings) == len(exact) >= 1
     for c, e in zip(res.crossings, exact):
-        assert c.t == pytest.approx(e.q, rel=3e-3)
-        assert c.omega == pytest.approx(e.omega, rel=3e-3)
+        assert c.t == pytest.approx(e.q, rel=2e-3)
+        assert c.omega == pytest.approx(e.omega, rel=5e-4)
         assert c.direction == e.direction
-    assert res.q_f == pytest.approx(exact[0].q, rel=3e-3)
+    assert res.q_f == pytest.approx(exact[0].q, rel=2e-3)
     assert res.crossings[0].direction == "unstable"
 
 
@@ -93,14 +95,15 @@ def test_newton_refinement_converges_tightly_in_few_eigen_solutions(ase_model):
 @pytest.mark.parametrize("n_q", [4, 7, 61])
 def test_hump_mode_between_sweep_points_is_caught(ase_model, ase_exact, n_q):
     """With G = 0.04 the pitch root goes unstable and stable again (a hump): found even when the
-    grid has only a few points, and in agreement with the exact frequency-domain boundary."""
+    grid has only a few points, and in agreement with the exact frequency-domain boundary (seen: 0.05 %, 0.06 %
+    and, for the third crossing at 6x the first q, 0.27 %; limit 0.4 %)."""
     G = np.array([[0.04]])
     res = flutter(ase_model, 3e5, G=G, n_q=n_q)
     exact = exact_flutter(ase_exact.with_gains(G), 3e5).crossings
     assert [c.direction for c in res.crossings] == ["unstable", "stable", "unstable"]
     assert [e.direction for e in exact] == ["unstable", "stable", "unstable"]
     for c, e in zip(res.crossings, exact):
-        assert c.t == pytest.approx(e.q, rel=3e-3)
+        assert c.t == pytest.approx(e.q, rel=4e-3)
 
 
 def test_divergence_reported_as_such(generator):
@@ -127,8 +130,9 @@ def test_rigid_body_mode_is_neutral_not_flutter(generator):
     gaf = GAF(fun=lambda k: section_gaf([k], case.b, -0.2)[0], k_max=1.5)
     sysfd = FDSystem(case.Ms, case.Ks, case.Bs, case.Mc, gaf, case.b, case.V, [], [], [], np.zeros((0, 0)))
     exact = exact_flutter(sysfd, case.q_max)
-    assert res.q_f == pytest.approx(exact.q_f, rel=3e-3)
-    assert all(c.t > 0.01 * case.q_max for c in res.crossings)
+    assert res.q_f == pytest.approx(exact.q_f, rel=3e-3)  # seen 0.13 %
+    # The rigid root gives no crossing: the crossings are the exact ones, one flutter point.
+    assert [c.direction for c in res.crossings] == [e.direction for e in exact.crossings] == ["unstable"]
 
 
 def test_no_flutter_below_q_max_is_an_answer(generator):
@@ -151,17 +155,25 @@ def test_split_flap_case_reproduces_the_single_flap_case(generator):
     assert b.q_f == pytest.approx(a.q_f, rel=1e-9) and b.omega_f == pytest.approx(a.omega_f, rel=1e-9)
 
 
-def test_loop_unstable_without_airflow_is_reported_not_flutter(ase_model):
-    """G = -0.1 destabilises the pitch root already at the smallest q: no crossing, so no q_f from
-    the core (the root is reported); the OpenMDAO component reports no margin (q_f = 0)."""
+def test_loop_unstable_without_airflow_is_reported_not_flutter(ase_model, ase_exact):
+    """G = -0.1 destabilises the pitch root already at the smallest q: no flutter crossing, so no q_f from the core
+    (the root is reported), and the one crossing is the exact restabilising one. The OpenMDAO component reports
+    q_f = 0 and FM = -1 - sigma from that root's damping indicator (computed here from the closed-loop roots)."""
     import openmdao.api as om
 
     from omase.om import FlutterComp
+    from omase.stability.damping import reference_frequency
 
     G = np.array([[-0.1]])
     res = flutter(ase_model, 3e5, G=G)
-    assert res.unstable_at_start and any(not rigid and lam.real > 0 for lam, rigid in res.unstable_roots_at_start)
-    assert all(c.direction == "stable" for c in res.crossings[:1])
+    assert res.unstable_at_start and res.q_f is None
+    exact = exact_flutter(ase_exact.with_gains(G), 3e5).crossings
+    assert [c.direction for c in res.crossings] == [e.direction for e in exact] == ["stable"]
+    assert res.crossings[0].t == pytest.approx(exact[0].q, rel=1e-4)  # seen 3e-5
+    lam = eig_lr(*ase_model.pencil().closed(res.sweep.t[0], G))[0]
+    w = reference_frequency(ase_model.Ms, ase_model.Ks)
+    sigma = (lam.real / np.sqrt(np.abs(lam) ** 2 + w**2)).max()
+    assert sigma > 0
     p = om.Problem(reports=None)
     p.model.add_subsystem("f", FlutterComp(model=ase_model, q_max=3e5), promotes=["*"])
     p.setup()
@@ -171,7 +183,8 @@ def test_loop_unstable_without_airflow_is_reported_not_flutter(ase_model):
     p.set_val("G", G)
     p.set_val("q_design", 4e4)
     p.run_model()
-    assert p.get_val("q_f")[0] == 0.0 and p.get_val("FM")[0] == -1.0
+    assert p.get_val("q_f")[0] == 0.0
+    assert p.get_val("FM")[0] == pytest.approx(-1.0 - sigma, rel=1e-12)
 
 
 def test_sweep_is_consistent_when_refinement_rounds_run_out(ase_model):

@@ -22,9 +22,10 @@ def _compare(model, exact_sys, q_d):
             if e is None:
                 assert m.value is None, (lp.sensor, key)
                 continue
-            tol = 0.2 if key.startswith("gm") else 1.0  # dB / deg
+            # Seen at 40 kPa: 0.0005 dB, 0.011 deg, 2.3e-5 in omega; limits a few times that.
+            tol = 0.002 if key.startswith("gm") else 0.03  # dB / deg
             assert m.value == pytest.approx(e[0], abs=tol), (lp.sensor, key)
-            assert m.omega == pytest.approx(e[1], rel=5e-3), (lp.sensor, key)
+            assert m.omega == pytest.approx(e[1], rel=1e-4), (lp.sensor, key)
             checked += 1
     return res, checked
 
@@ -42,7 +43,7 @@ def test_two_loop_margins_break_one_gain_only(ase_model_two_sensors, ase_exact):
 
     sysfd = replace(ase_exact, sensors=m.sensors, G=m.G)
     res, checked = _compare(m, sysfd, 40000.0)
-    assert len(res.loops) == 2 and checked >= 4
+    assert len(res.loops) == 2 and checked == 4  # pitch GM+, PM+, PM-; plunge GM+ (exact: no others)
 
 
 def test_margins_json_contract_and_unstable_nominal(ase_model):
@@ -61,10 +62,13 @@ def test_margins_json_contract_and_unstable_nominal(ase_model):
         "pm_neg_deg",
         "pm_neg_omega",
     }
-    # Beyond the closed-loop flutter point the nominal loop is unstable: no margin is defined.
+    # Beyond the closed-loop flutter point the nominal loop is unstable: no margin is defined, unless the
+    # restoring changes are asked for (the optimiser's way back); then only those that restore stability.
     res = margins(ase_model, 70000.0)
     assert not res.stable
     assert all(getattr(res.loops[0], k).value is None for k in KEYS)
+    back = margins(ase_model, 70000.0, restoring=True).loops[0]
+    assert back.gm_neg.value > 0 and back.gm_neg.restoring and back.gm_pos.value is None
 
 
 def test_zero_gains_have_no_loop(ase_model_two_sensors):

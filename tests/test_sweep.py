@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from omase.cli import main
+from omase.stability.frequency_domain import exact_flutter
 from omase.sweep import load_spec, run_sweep
 from omase_test_support import CASES, ROOT
 
@@ -36,11 +37,9 @@ def _spec(tmp_path, kind="serial", out="sweep.csv", **over):
     return p
 
 
-def test_executors_agree_and_nominal_matches_the_exact_flutter_point(tmp_path):
+def test_executors_agree_and_nominal_matches_the_exact_flutter_point(tmp_path, ase_exact):
     rows = {}
     for kind in ("serial", "process", "dask"):
-        if kind == "dask":
-            pytest.importorskip("dask.distributed")
         spec = load_spec(_spec(tmp_path, kind))
         rows[kind] = run_sweep(spec)
     for kind in ("process", "dask"):
@@ -48,9 +47,13 @@ def test_executors_agree_and_nominal_matches_the_exact_flutter_point(tmp_path):
             assert {k: a[k] for k in a if k != "seconds"} == {k: b[k] for k in b if k != "seconds"}
     nominal = [r for r in rows["serial"] if r["gains"] == "nominal"]
     assert len(rows["serial"]) == 4 and not any(r["error"] for r in rows["serial"])
-    # The ASE section's closed-loop flutter point, exact frequency domain: 62684 Pa (BENCHMARKS / test_flutter).
+    # The ASE section's closed-loop flutter point, exact frequency domain with Theodorsen's Q(ik) computed here
+    # (the case's tables are sampled from it): the state space is within 0.04 % (limit 0.1 %), the verifier's
+    # exact point on the tables within 1e-5 (the tables' interpolation; limit 1e-4).
+    q_ref = exact_flutter(ase_exact, 3e5).q_f
     for r in nominal:
-        assert r["q_f"] == pytest.approx(62684.0, rel=3e-3)
+        assert r["q_f"] == pytest.approx(q_ref, rel=1e-3)
+        assert r["q_f_exact"] == pytest.approx(q_ref, rel=1e-4) and r["verified"]
         assert r["FM"] == pytest.approx((r["q_f"] - r["q_design"]) / r["q_design"], rel=1e-12)
     table = list(csv.DictReader((tmp_path / "sweep.csv").open()))
     assert len(table) == 4 and float(table[0]["q_f"]) == pytest.approx(rows["serial"][0]["q_f"], rel=1e-12)
@@ -58,7 +61,8 @@ def test_executors_agree_and_nominal_matches_the_exact_flutter_point(tmp_path):
 
 
 def test_parquet_output(tmp_path):
-    pq = pytest.importorskip("pyarrow.parquet")
+    import pyarrow.parquet as pq
+
     run_sweep(load_spec(_spec(tmp_path, out="sweep.parquet")))
     t = pq.read_table(tmp_path / "sweep.parquet")
     assert t.num_rows == 4 and "q_f" in t.column_names

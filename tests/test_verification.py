@@ -156,3 +156,22 @@ def test_no_verify_says_so_in_the_json(tmp_path, capsys):
     assert main(["flutter", str(tmp_path / "hp1.yaml"), "--no-verify", "--json"]) == 0
     v = json.loads(capsys.readouterr().out)["verification"]
     assert v["ok"] is False and "--no-verify" in v["reason"] and v["q_f_exact"] is None
+
+
+def test_a_broken_loop_that_cannot_be_evaluated_is_reported_not_skipped(monkeypatch, afw):
+    """The verifier never drops a frequency interval silently: where the broken loop is singular at a grid point
+    and beside it, the margins check says which loop, where and that it is not checked."""
+    import omase.stability.frequency_domain as fd
+
+    real = fd._broken_loop
+
+    def singular_near(sys, q, i, j, omega):
+        if 100.0 < omega < 110.0:
+            raise np.linalg.LinAlgError("singular")
+        return real(sys, q, i, j, omega)
+
+    monkeypatch.setattr(fd, "_broken_loop", singular_near)
+    m = model_of(afw)
+    v = verify(m, None, margins(m, 0.5 * afw.q_design))
+    assert not v.ok
+    assert any("not checked" in p and "singular at omega = 10" in p for p in v.problems), v.problems

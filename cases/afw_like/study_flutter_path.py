@@ -154,21 +154,41 @@ def main(argv=None) -> int:
     ax[0, 1].plot(g4, [p["omega_f"] for p in path], "o-", label="calculated")
     ax[0, 1].plot(g4[1:], [e[1] for e in exp[1:]], "s--", label="expected")
     ax[0, 1].set_ylabel("omega_f [rad/s]")
-    for i, nm in ((0, "dq_f/dG~1"), (2, "dq_f/dG~3"), (3, "dq_f/dG~4")):
-        ax[1, 0].plot(g4, [p["dq_c"][i] for p in path], "o-", label=nm)
+    for i in (0, 2, 3):
+        ax[1, 0].plot(
+            g4, [p["dq_c"][i] for p in path], "o-", label=rf"$\partial q_f/\partial \tilde G_{i + 1}$ (Eq. 41)"
+        )
     ax[1, 0].set_ylabel("constrained derivative [psi s]")
-    for key, st in (("gm_pos_2", "o-"), ("gm_pos_4", "s-"), ("gm_neg_2", "o--"), ("gm_neg_4", "s--")):
-        ax[1, 1].plot(g4, [np.nan if p[key] is None else p[key] for p in path], st, label=key)
+
+    def margin_curves(a, keys):
+        """One curve per margin that exists somewhere on the path; the others are named as absent."""
+        absent = []
+        for key, st, label in keys:
+            vals = [np.nan if p[key] is None else p[key] for p in path]
+            if np.all(np.isnan(vals)):
+                absent.append(label)
+            else:
+                a.plot(g4, vals, st, label=label)
+        if absent:
+            a.plot([], [], " ", label=f"no crossing in range: {', '.join(absent)}")
+
+    margin_curves(
+        ax[1, 1],
+        [
+            (f"gm_{s}_{i}", st, f"GM{'+' if s == 'pos' else '-'} loop {i}")
+            for s, i, st in (("pos", 2, "o-"), ("pos", 4, "s-"), ("neg", 2, "o--"), ("neg", 4, "s--"))
+        ],
+    )
     ax[1, 1].set_ylabel("gain margin at q_d [dB]")
     for j, sign in enumerate(("pos", "neg")):
-        for key, st in ((f"pm_{sign}_2", "o-"), (f"pm_{sign}_4", "s-")):
-            ax[2, j].plot(g4, [np.nan if p[key] is None else p[key] for p in path], st, label=key)
-        ax[2, j].set_ylabel(f"phase margin PM{'+' if sign == 'pos' else '-'} at q_d [deg]")
+        pm = f"PM{'+' if sign == 'pos' else '-'}"
+        margin_curves(ax[2, j], [(f"pm_{sign}_{i}", st, f"{pm} loop {i}") for i, st in ((2, "o-"), (4, "s-"))])
+        ax[2, j].set_ylabel(f"phase margin {pm} at q_d [deg]")
     for a in ax.ravel():
         a.set_xlabel("G4 [rad s/rad]")
         a.grid(alpha=0.3)
         a.legend(fontsize=8)
-    fig.suptitle("AFW-like wing: design for flutter margin only (G1 = G3 = 0, G2 dependent)")
+    fig.suptitle("AFW-like wing: design for flutter margin only (G1 = G3 = 0, G2 dependent)", wrap=True)
     fig.tight_layout()
     fig.savefig(out / "flutter-path.png", dpi=130)
     plt.close(fig)

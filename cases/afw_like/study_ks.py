@@ -148,7 +148,7 @@ def main(argv=None) -> int:
     b.plot(sc["g4"], sc["ks"], "C1-", label="KS damping")
     b.axhline(0.0, color="C1", ls=":")
     b.set_ylabel("KS of Re(lambda)/|lambda|", color="C1")
-    a.set_title("constraints along G4 (G2 from the roll requirement)")
+    a.set_title("constraints along G4 (G2 from the roll requirement)", wrap=True)
     a.legend(loc="lower left", fontsize=8)
     for (c, r), col in zip(runs.items(), ("C0", "C3")):
         g4 = [e["G_closed"][3] for e in r["path"]]
@@ -162,7 +162,7 @@ def main(argv=None) -> int:
     ax[2].set_ylabel("GM_m [dB]")
     for x in ax:
         x.grid(alpha=0.3)
-    fig.suptitle("AFW-like wing: maximise GM_m subject to the flutter requirement, q_f-based vs KS damping")
+    fig.suptitle("AFW-like wing: maximise GM_m subject to the flutter requirement, q_f-based vs KS damping", wrap=True)
     fig.tight_layout()
     fig.savefig(out / "ks.png", dpi=130)
     plt.close(fig)

@@ -209,7 +209,7 @@ def main(argv=None) -> int:
     a2.axhline(6.0, color="0.5", ls="--")
     for a in (a1, a2):
         a.grid(alpha=0.3)
-    fig.suptitle("AFW-like wing: structure/control trade (SLSQP, FM >= 0.44, GM >= 6 dB, |PM| >= 60 deg)")
+    fig.suptitle("AFW-like wing: structure/control trade (SLSQP, FM >= 0.44, GM >= 6 dB, |PM| >= 60 deg)", wrap=True)
     fig.tight_layout()
     fig.savefig(out / "structure-trade.png", dpi=130)
     plt.close(fig)

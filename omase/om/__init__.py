@@ -6,7 +6,7 @@ The components hold no numerics of their own: they map core functions and core d
 """
 
 from .control import ControlEffectivenessComp, DependentGainComp, RollMomentComp
-from .damping import DampingKSComp
+from .damping import DampingKSComp, MarginDampingKSComp
 from .driver import SteepestDescentDriver
 from .flutter import FlutterComp
 from .group import ASEDesignGroup, problem_from_case
@@ -24,6 +24,7 @@ __all__ = [
     "FlutterComp",
     "GeneralizedStructureComp",
     "MarginsComp",
+    "MarginDampingKSComp",
     "ObjectiveComp",
     "RollMomentComp",
     "StateSpaceComp",

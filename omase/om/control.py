@@ -6,6 +6,7 @@ import numpy as np
 import openmdao.api as om
 
 from ..static_aeroelastic import control_effectiveness, dependent_gain
+from .checks import declare_cs_checks
 
 
 class ControlEffectivenessComp(om.ExplicitComponent):
@@ -31,6 +32,7 @@ class ControlEffectivenessComp(om.ExplicitComponent):
         self.add_output("L_delta", shape=na, desc="elastic moment per unit deflection, per actuator")
         if self.options["fixed"] is None:
             self.declare_partials("L_delta", ["Ks", "q_design"])
+        declare_cs_checks(self)
 
     def compute(self, inputs, outputs):
         if self.options["fixed"] is not None:
@@ -83,6 +85,7 @@ class DependentGainComp(om.ExplicitComponent):
         cols = np.concatenate([keep, np.arange(na) * ns + j])
         self.declare_partials("G_closed", "G", rows=rows, cols=cols)
         self.declare_partials("G_closed", "L_delta", rows=np.full(na, dep * ns + j), cols=np.arange(na))
+        declare_cs_checks(self)
 
     def compute(self, inputs, outputs):
         G = np.array(inputs["G"], copy=True)
@@ -117,6 +120,7 @@ class RollMomentComp(om.ExplicitComponent):
         self.add_output("roll_moment", val=0.0, desc="moment per unit sensor reading (Eq. 40)")
         self.declare_partials("roll_moment", "G", rows=np.zeros(na, int), cols=np.arange(na) * ns + j)
         self.declare_partials("roll_moment", "L_delta")
+        declare_cs_checks(self)
 
     def compute(self, inputs, outputs):
         outputs["roll_moment"] = inputs["G"][:, self.options["sensor"]] @ inputs["L_delta"]

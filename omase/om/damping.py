@@ -1,29 +1,32 @@
-"""DampingKSComp: plant pencil, gains and q_d -> KS of root damping up to q_d (1 + FM_req)."""
+"""Smooth stability constraints: KS of root damping over a q grid (DampingKSComp) and over perturbed loops at
+q_d (MarginDampingKSComp)."""
 
 from __future__ import annotations
 
 import numpy as np
 import openmdao.api as om
 
-from ..stability.damping import N_Q, RHO, damping_ks
+from ..stability.damping import GM_REQ, N_Q, N_STEPS, PM_REQ, RHO, damping_ks, margin_damping_ks, reference_frequency
 from ..statespace import PENCIL_ARRAYS, ASEModel
-from .flutter import check_inputs, declare_eig_checks, nonempty_inputs, pencil_of
+from .checks import declare_eig_checks
+from .flutter import check_inputs, nonempty_inputs, pencil_of
 from .statespace import pencil_shapes
 
+# The KS functions amplify eigenvalue round-off (exp and log of the aggregation): FD steps on zero entries of
+# Cv and Ca of 1e-9 are well inside the linear range, the eigen defaults (1e-9, 1e-11) are at round-off level.
+KS_FLOORS = {"Cv": 1e-7, "Ca": 1e-9}
 
-class DampingKSComp(om.ExplicitComponent):
-    """``ks_damping`` = KS of ``Re(lambda)/|lambda|`` over all roots at ``n_q`` dynamic pressures up
-    to ``q_d (1 + fm_req)`` (:func:`omase.stability.damping.damping_ks`): a smooth stand-in for the
-    constraint ``FM >= fm_req``; constrain ``ks_damping <= -zeta_req``. Partials analytic (Eq. 15 per
-    weighted root)."""
+
+class _KSComp(om.ExplicitComponent):
+    """Pencil arrays, gains and q_d in, one KS output with analytic partials (the core function's)."""
+
+    OUT = ""
 
     def initialize(self):
         self.options.declare("model", types=ASEModel, recordable=False)
-        self.options.declare("fm_req", types=float, default=0.44, desc="flutter margin the grid covers")
-        self.options.declare("rho", types=float, default=RHO, desc="KS aggregation parameter")
-        self.options.declare("n_q", types=int, default=N_Q, desc="dynamic pressures in the grid")
-        self.options.declare("q_units", default=None, allow_none=True)
-        self.options.declare("g_units", default=None, allow_none=True, desc="units of the gains")
+        self.options.declare("rho", types=float, default=RHO, desc=f"KS aggregation parameter (default {RHO:g})")
+        self.options.declare("q_units", default=None, allow_none=True, desc="units of q_design (default none)")
+        self.options.declare("g_units", default=None, allow_none=True, desc="units of the gains (default none)")
 
     def setup(self):
         m = self.options["model"]
@@ -31,37 +34,91 @@ class DampingKSComp(om.ExplicitComponent):
             self.add_input(name, shape=shape, desc=f"pencil array {name}")
         self.add_input("G", val=m.G, units=self.options["g_units"], desc="control gains (actuators x sensors)")
         self.add_input("q_design", val=1.0, units=self.options["q_units"], desc="design dynamic pressure")
-        self.add_output("ks_damping", val=0.0, desc="KS of Re(lambda)/|lambda| up to q_d (1 + fm_req)")
+        self.add_output(self.OUT, val=0.0, desc=self.__doc__.split("\n")[0])
         self._wrt = [*nonempty_inputs(m), "q_design"]
-        self.declare_partials("ks_damping", self._wrt)
-        declare_eig_checks(self, m, 1e5)
-        # Ca's zero entries: a step of 1e-11 (the flutter default) is at KS's round-off level (the exp and
-        # log of the aggregation amplify eigenvalue round-off), 1e-9 is well inside the linear range.
-        self.set_check_partial_options(
-            wrt="Ca", method="fd", form="central", step=1e-7, step_calc="rel_element", minimum_step=1e-9
-        )
+        self.declare_partials(self.OUT, self._wrt)
+        declare_eig_checks(self, m, KS_FLOORS)
         self._cache = None
 
     def _solve(self, inputs):
         key = tuple(np.asarray(inputs[k]).tobytes() for k in [*PENCIL_ARRAYS, "G", "q_design"])
         if self._cache is None or self._cache[0] != key:
             check_inputs(self, inputs, [*PENCIL_ARRAYS, "G", "q_design"])
-            o = self.options
-            res = damping_ks(
-                pencil_of(o["model"], inputs),
-                float(inputs["q_design"][0].real),
-                np.asarray(inputs["G"]).real,
-                fm_req=o["fm_req"],
-                rho=o["rho"],
-                n_q=o["n_q"],
-            )
+            pencil = pencil_of(self.options["model"], inputs)
+            res = self._ks(pencil, float(inputs["q_design"][0].real), np.asarray(inputs["G"]).real)
             self._cache = (key, res)
         return self._cache[1]
 
     def compute(self, inputs, outputs):
-        outputs["ks_damping"] = self._solve(inputs).value
+        outputs[self.OUT] = self._solve(inputs).value
 
     def compute_partials(self, inputs, partials):
         d = self._solve(inputs).derivatives
         for n in self._wrt:
-            partials["ks_damping", n] = np.ravel(d[n])
+            partials[self.OUT, n] = np.ravel(d[n])
+
+
+class DampingKSComp(_KSComp):
+    """KS of Re(lambda)/|lambda| over all oscillatory roots at n_q dynamic pressures up to q_d (1 + fm_req).
+
+    ``ks_damping`` (:func:`omase.stability.damping.damping_ks`) is a smooth stand-in for the constraint
+    ``FM >= fm_req``; constrain ``ks_damping <= -zeta_req``. Partials analytic (Eq. 15 per weighted root).
+    """
+
+    OUT = "ks_damping"
+
+    def initialize(self):
+        super().initialize()
+        self.options.declare("fm_req", types=float, default=0.44, desc="flutter margin the grid covers (default 0.44)")
+        self.options.declare("n_q", types=int, default=N_Q, desc=f"dynamic pressures in the grid (default {N_Q})")
+
+    def _ks(self, pencil, q_d, G):
+        o = self.options
+        return damping_ks(pencil, q_d, G, fm_req=o["fm_req"], rho=o["rho"], n_q=o["n_q"])
+
+
+class MarginDampingKSComp(_KSComp):
+    """KS damping of the closed loop at q_d with each loop's gain scaled by +-gm_req dB and rotated by +-pm_req deg.
+
+    ``ks_margins`` (:func:`omase.stability.damping.margin_damping_ks`) is the smooth, always-defined constraint for
+    "every loop keeps GM >= gm_req and PM >= pm_req": constrain ``ks_margins <= -zeta_req`` (or ``<= 0``). It has a
+    value and a continuous gradient where the margins of :class:`~omase.om.margins.MarginsComp` appear, vanish or
+    saturate, and at unstable designs, where it is positive and its gradient points back to stability.
+    """
+
+    OUT = "ks_margins"
+
+    def initialize(self):
+        super().initialize()
+        self.options.declare("loops", types=list, desc="(actuator, sensor) index pairs of the gains perturbed")
+        self.options.declare("gm_req", types=float, default=GM_REQ, desc=f"gain margin covered, dB (default {GM_REQ})")
+        self.options.declare(
+            "pm_req", types=float, default=PM_REQ, desc=f"phase margin covered, deg (default {PM_REQ})"
+        )
+        self.options.declare(
+            "n_steps", types=int, default=N_STEPS, desc=f"perturbations per direction and loop (default {N_STEPS})"
+        )
+        self.options.declare(
+            "omega_ref",
+            types=float,
+            default=None,
+            allow_none=True,
+            desc="rad/s: below it a real root's indicator is Re(lambda)/omega_ref "
+            "(default: a tenth of the lowest elastic frequency)",
+        )
+
+    def _ks(self, pencil, q_d, G):
+        o = self.options
+        w = o["omega_ref"] if o["omega_ref"] is not None else reference_frequency(o["model"].Ms, o["model"].Ks)
+        loops = [tuple(map(int, ij)) for ij in o["loops"]]
+        return margin_damping_ks(
+            pencil,
+            q_d,
+            G,
+            loops,
+            gm_req=o["gm_req"],
+            pm_req=o["pm_req"],
+            omega_ref=w,
+            rho=o["rho"],
+            n_steps=o["n_steps"],
+        )

@@ -20,7 +20,8 @@ class SteepestDescentDriver(Driver):
 
     ``message`` says why it stopped; ``result.success`` is True only for a converged descent (a step or
     a projected gradient below its tolerance after the design moved), never for a start it could not
-    leave. With option ``check`` every accepted design is checked (the exact frequency-domain check of
+    leave, and never for a final design that fails ``final_check`` (problem_from_case: unstable at q_d). With
+    option ``check`` every accepted design is checked (the exact frequency-domain check of
     :mod:`omase.om.verified`) and a failed check stops the driver, so the caller can refit and go on.
     """
 
@@ -51,6 +52,13 @@ class SteepestDescentDriver(Driver):
             allow_none=True,
             desc="callable(problem) -> (ok, message) run on every accepted design (e.g. the exact check of "
             "omase.om.verified); a failed check stops the driver with that message",
+        )
+        self.options.declare(
+            "final_check",
+            default=None,
+            allow_none=True,
+            desc="callable(problem) -> (ok, message) run on the final design; a failure makes the run a failure "
+            "with that message (problem_from_case sets it to the design's stability at q_d)",
         )
 
     def _flat(self):
@@ -139,7 +147,7 @@ class SteepestDescentDriver(Driver):
                     ok, why = check(self._problem())
                     if not ok:
                         return self._stop(x, False, f"accepted design fails the check: {why}", by_check=True)
-                        g = self._gradient()
+                g = self._gradient()
             else:
                 step *= 0.5
                 self.last_step = step
@@ -151,9 +159,15 @@ class SteepestDescentDriver(Driver):
         return self._stop(x, False, f"iteration limit ({self.options['maxiter']}) reached")
 
     def _stop(self, x, success: bool, message: str, by_check: bool = False) -> bool:
-        """Leave the model at the best point and report: the failure flag OpenMDAO expects, the message."""
+        """Leave the model at the best point and report: the failure flag OpenMDAO expects, the message (with the
+        final check's, when it fails: a descent that ends at an unstable design is not a success)."""
         self._set(x)
         self._evaluate()
+        final = self.options["final_check"]
+        if final is not None and not by_check:
+            ok, why = final(self._problem())
+            if not ok:
+                success, message = False, f"{message}; {why}"
         self.result.success = bool(success)
         self.result.exit_status = "SUCCESS" if success else "FAIL"
         self.message = message

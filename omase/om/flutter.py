@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 import openmdao.api as om
 
-from ..stability.flutter import flutter
+from ..stability.damping import reference_frequency
+from ..stability.flutter import flutter, start_instability
 from ..statespace import PENCIL_ARRAYS, ASEModel, pencil_eigen_derivatives
+from .checks import declare_eig_checks
 from .statespace import pencil_shapes
 
 
@@ -35,36 +37,16 @@ def pencil_of(model: ASEModel, inputs):
     return model.pencil().with_arrays(**{k: inputs[k] for k in PENCIL_ARRAYS})
 
 
-def declare_eig_checks(comp: om.ExplicitComponent, model: ASEModel, q_scale: float) -> None:
-    """check_partials defaults for eigen-based outputs: central FD (complex step is wrong through
-    eig, docs/libraries.md), steps relative to each entry, with a floor per array for entries that are zero.
-    Zero entries of the kinematic rows can be extremely sensitive (a root reaches the axis), so E0,
-    F0 and G floors are small; B's zero entries are insensitive and need a floor near its size."""
-    B = np.abs(model.pencil().B)
-    floors = {
-        "E0": 1e-9,
-        "F0": 1e-9,
-        "B": 1e-12 * max(B.max() if B.size else 0.0, 1.0),
-        "Cv": 1e-9,
-        "Ca": 1e-11,
-        "G": 1e-9,
-        "q_design": 1e-8 * q_scale,
-    }
-    sizes = {**{k: int(np.prod(s)) for k, s in pencil_shapes(model).items()}, "G": int(np.size(model.G)), "q_design": 1}
-    for wrt, floor in floors.items():
-        if wrt in comp._var_rel_names["input"] and sizes.get(wrt, 1) > 0:
-            comp.set_check_partial_options(
-                wrt=wrt, method="fd", form="central", step=1e-7, step_calc="rel_element", minimum_step=floor
-            )
-
-
 class FlutterComp(om.ExplicitComponent):
     """Lowest flutter crossing of the closed loop in (0, q_max].
 
     Partials by Eq. 18-19 from one eigen-triplet: ``dq_f/dA = -Re(dlambda/dA)/Re(dlambda/dq)``
     for every entry A of the pencil arrays and gains. When there is no flutter below ``q_max``,
-    ``q_f`` is reported as ``q_max`` (a lower bound) with zero partials; when an elastic root is
-    unstable already at the smallest q (a loop unstable without airflow), ``q_f`` is 0 (no margin).
+    ``q_f`` is reported as ``q_max`` (a lower bound, documented saturation) with zero partials; when an
+    elastic root is unstable already at the smallest q (a loop unstable without airflow), ``q_f`` is 0 and
+    ``FM = -1 - sigma`` with ``sigma = Re(lambda)/sqrt(|lambda|^2 + omega_ref^2)`` of the most unstable root
+    (:func:`omase.stability.flutter.start_instability`): FM is continuous where the flutter point reaches q -> 0
+    and its gradient points back to stability.
     """
 
     def initialize(self):
@@ -74,6 +56,14 @@ class FlutterComp(om.ExplicitComponent):
         self.options.declare("q_units", default=None, allow_none=True)
         self.options.declare("g_units", default=None, allow_none=True, desc="units of the gains")
         self.options.declare("with_fm", types=bool, default=True, desc="also FM = (q_f - q_d)/q_d (Eq. 10)")
+        self.options.declare(
+            "omega_ref",
+            types=float,
+            default=None,
+            allow_none=True,
+            desc="rad/s: the damping indicator of a design unstable from the start is Re/sqrt(|lambda|^2 + "
+            "omega_ref^2) (default: a tenth of the lowest elastic frequency)",
+        )
 
     def setup(self):
         m = self.options["model"]
@@ -89,7 +79,7 @@ class FlutterComp(om.ExplicitComponent):
             self.add_input("q_design", val=1.0, units=qu, desc="design dynamic pressure")
             self.add_output("FM", val=0.0, desc="flutter margin (q_f - q_d)/q_d")
             self.declare_partials("FM", [*self._wrt, "q_design"])
-        declare_eig_checks(self, m, self.options["q_max"])
+        declare_eig_checks(self, m)
         self._cache = None
 
     def _solve(self, inputs):
@@ -98,35 +88,43 @@ class FlutterComp(om.ExplicitComponent):
             check_inputs(self, inputs, [*PENCIL_ARRAYS, "G"] + (["q_design"] if self.options["with_fm"] else []))
             pencil = pencil_of(self.options["model"], inputs)
             G = np.asarray(inputs["G"]).real.copy()
-            res = flutter(self.options["model"], self.options["q_max"], G=G, n_q=self.options["n_q"], pencil=pencil)
-            self._cache = (key, res)
-        return self._cache[1]
+            o = self.options
+            res = flutter(o["model"], o["q_max"], G=G, n_q=o["n_q"], pencil=pencil)
+            w = o["omega_ref"] if o["omega_ref"] is not None else reference_frequency(o["model"].Ms, o["model"].Ks)
+            self._cache = (key, res, start_instability(res, w))
+        return self._cache[1], self._cache[2]
 
     def compute(self, inputs, outputs):
-        res = self._solve(inputs)
+        res, start = self._solve(inputs)
         found = res.q_f is not None and res.critical is not None
-        if res.unstable_at_start:  # an elastic root unstable as q -> 0: no flutter margin at all
+        if start is not None:  # an elastic root unstable as q -> 0: no flutter point, FM from its damping
             outputs["q_f"] = 0.0
             outputs["omega_f"] = abs(next(lam for lam, rigid in res.unstable_roots_at_start if not rigid).imag)
         else:
             outputs["q_f"] = res.q_f if found else self.options["q_max"]
             outputs["omega_f"] = res.omega_f if found else 0.0
         if self.options["with_fm"]:
-            outputs["FM"] = (outputs["q_f"] - inputs["q_design"]) / inputs["q_design"]
+            if start is not None:
+                outputs["FM"] = -1.0 - start[0]
+            else:
+                outputs["FM"] = (outputs["q_f"] - inputs["q_design"]) / inputs["q_design"]
 
     def compute_partials(self, inputs, partials):
-        res = self._solve(inputs)
+        res, start = self._solve(inputs)
         names = self._wrt
         with_fm = self.options["with_fm"]
-        if res.q_f is None or res.critical is None or res.unstable_at_start:
+        if start is not None or res.q_f is None or res.critical is None:
             for n in names:
                 partials["q_f", n] = 0.0
                 partials["omega_f", n] = 0.0
                 if with_fm:
-                    partials["FM", n] = 0.0
+                    # Unstable from the start: FM = -1 - sigma of the most unstable root (its Eq. 15 derivative);
+                    # no flutter below q_max: q_f is held at q_max (a documented saturation, FM's slope 0).
+                    partials["FM", n] = (-np.ravel(start[1][n])) if start is not None else 0.0
             if with_fm:
-                q_f = 0.0 if res.unstable_at_start else self.options["q_max"]
-                partials["FM", "q_design"] = -q_f / inputs["q_design"] ** 2
+                partials["FM", "q_design"] = (
+                    0.0 if start is not None else -self.options["q_max"] / inputs["q_design"] ** 2
+                )
             return
         c = res.critical
         dp = pencil_eigen_derivatives(res.pencil, res.q_f, res.G, c.lam, c.x, c.y)

@@ -15,7 +15,8 @@ from ..errors import CaseError
 from ..statespace import ASEModel, model_inputs
 from ..structure.modification import ModalBasis
 from .control import ControlEffectivenessComp, DependentGainComp, RollMomentComp
-from .damping import DampingKSComp
+from .damping import DampingKSComp, MarginDampingKSComp
+from .driver import SteepestDescentDriver
 from .flutter import FlutterComp
 from .margins import MarginsComp
 from .objective import ObjectiveComp
@@ -39,7 +40,10 @@ class DesignSpec:
     ``struct_bounds``; ``roll_constraint``: the requirement as an equality constraint instead of a
     dependent gain (for SLSQP); ``ks_rho``: KS aggregation of the gain margins in J;
     ``ks_damping``: add the smooth damping constraint output ``ks_damping`` (options of
-    :class:`~omase.om.damping.DampingKSComp`: ``fm_req``, ``rho``, ``n_q``); ``struct_bounds`` may
+    :class:`~omase.om.damping.DampingKSComp`: ``fm_req``, ``rho``, ``n_q``); ``ks_margins``: add the smooth
+    margin constraint output ``ks_margins`` over the design's loops (options of
+    :class:`~omase.om.damping.MarginDampingKSComp`: ``gm_req``, ``pm_req``, ``rho``, ``n_steps``,
+    ``omega_ref``); ``struct_bounds`` may
     hold arrays (one bound per structural variable); ``mass_penalty`` ``w``: add the output
     ``J_mass = J + w (m - m0)/m0`` with ``m`` the basis's structural mass ``mass_struct``;
     ``fm_weight``: the 0.1 of J (0: J = 1/GM_m, when flutter is a constraint).
@@ -62,6 +66,7 @@ class DesignSpec:
     objective: bool = True
     loops: list[tuple[int, int]] | None = None
     ks_damping: dict | None = None
+    ks_margins: dict | None = None
     mass_penalty: float | None = None
     fm_weight: float = 0.1
 
@@ -77,7 +82,7 @@ class ASEDesignGroup(om.Group):
     Promoted inputs: ``G``, ``actuator_a``, ``actuator_omega``, ``actuator_zeta``, ``p_struct``
     (with structural variables), ``q_design``, ``Bs``, ``sensor_c``; outputs ``q_f``, ``omega_f``,
     ``FM``, ``gm_pos_db``, ``gm_neg_db``, ``pm_pos_deg``, ``pm_neg_deg`` (one entry per loop),
-    ``roll_moment``, ``J``.
+    ``roll_moment``, ``J``, and with the spec's ``ks_damping`` / ``ks_margins`` those smooth constraints.
     """
 
     def initialize(self):
@@ -163,6 +168,15 @@ class ASEDesignGroup(om.Group):
             self.add_subsystem(
                 "damping",
                 DampingKSComp(model=m, q_units=qu, g_units=gu, **spec.ks_damping),
+                promotes_inputs=["E0", "F0", "B", "Cv", "Ca", "q_design"] + closed,
+                promotes_outputs=["*"],
+            )
+        if spec.ks_margins is not None and loops:
+            self.add_subsystem(
+                "margin_damping",
+                MarginDampingKSComp(
+                    model=m, loops=[list(ij) for ij in loops], q_units=qu, g_units=gu, **spec.ks_margins
+                ),
                 promotes_inputs=["E0", "F0", "B", "Cv", "Ca", "q_design"] + closed,
                 promotes_outputs=["*"],
             )
@@ -256,6 +270,8 @@ def problem_from_case(
             prob.driver.recording_options["record_desvars"] = True
             prob.driver.recording_options["record_objectives"] = True
             prob.driver.recording_options["record_constraints"] = True
+    if isinstance(driver, SteepestDescentDriver) and driver.options["final_check"] is None:
+        driver.options["final_check"] = stability_at_design
     prob.setup(force_alloc_complex=True)
     vals = model_inputs(model)
     for k, v in vals.items():
@@ -270,6 +286,24 @@ def problem_from_case(
     prob.model_path = Path(case.path) if case.path is not None else None
     prob.omase_case, prob.omase_spec, prob.omase_q_max = case, s, float(q_max)
     return prob
+
+
+def stability_at_design(prob: om.Problem) -> tuple[bool, str]:
+    """Whether the problem's current design is stable at q_d, from its outputs: ``FM > 0`` (no flutter below q_d,
+    no loop unstable from the start) and every loop's ``GM+ > 0`` (a loop unstable at q_d has a negative, restoring
+    GM+ or the -40 dB saturation). Returns ``(ok, message in the engineer's terms)``."""
+    fm = float(prob.get_val("FM")[0])
+    bad = [] if fm > 0 else [f"FM = {fm:.4g} (flutter at or below q_d)"]
+    try:
+        gm = np.atleast_1d(prob.get_val("gm_pos_db"))
+    except KeyError:  # no loop closed: flutter only
+        gm = np.zeros(0)
+    if gm.size:
+        if np.any(gm <= 0):
+            bad.append(f"GM+ = {', '.join(f'{g:.3g}' for g in gm)} dB (a loop unstable at q_d)")
+    if bad:
+        return False, "the final design is unstable at q_d: " + "; ".join(bad)
+    return True, ""
 
 
 def _roll_at(model: ASEModel, s: DesignSpec, q_d: float | None) -> float:

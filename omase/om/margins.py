@@ -7,7 +7,8 @@ import openmdao.api as om
 
 from ..stability.margins import DB, GAIN_RANGE, margin_pencil_derivatives, margins
 from ..statespace import PENCIL_ARRAYS, ASEModel
-from .flutter import check_inputs, declare_eig_checks, pencil_of
+from .checks import declare_eig_checks
+from .flutter import check_inputs, pencil_of
 from .statespace import pencil_shapes
 
 # OpenMDAO has no decibel unit: gain margins carry units=None and say "dB" in their description.
@@ -17,16 +18,19 @@ KEYS = (
     ("pm_pos", "pm_pos_deg", "deg"),
     ("pm_neg", "pm_neg_deg", "deg"),
 )
-# A margin with no crossing in the searched range is reported as the range's end (a bound).
+# A margin with no crossing in the searched range is saturated at the range's end: at least 40 dB / 180 deg for a
+# stable loop; for an unstable one with no restoring change in the range, the far end the other way (-40 dB, ...).
 CAPS = {"gm_pos": DB * np.log(GAIN_RANGE), "gm_neg": -DB * np.log(GAIN_RANGE), "pm_pos": 180.0, "pm_neg": -180.0}
 
 
 class MarginsComp(om.ExplicitComponent):
     """Positive and negative gain and phase margins of each loop ``(i, j)`` in ``loops`` at q_design.
 
-    The loop is broken at ``G_ij`` only. A margin without a crossing in the searched range (gain
-    0.01x..100x, phase +-180 deg) is reported as that bound with zero partials; when the nominal
-    loop is already unstable at q_design every margin is 0 (no margin left).
+    The loop is broken at ``G_ij`` only. When the nominal loop is unstable at q_design each margin is the signed
+    change that restores stability (a negative GM+ or PM+, a positive GM- or PM-), with its Eq. 31-39 partials,
+    so an optimiser gets a way back. A margin without a crossing in the searched range (gain 0.01x..100x, phase
+    +-180 deg) is saturated at that bound with zero partials (for an unstable loop, at the opposite bound).
+    For a constraint that stays smooth where margins appear and vanish, use ``MarginDampingKSComp``.
     """
 
     def initialize(self):
@@ -45,7 +49,7 @@ class MarginsComp(om.ExplicitComponent):
         for _, out, unit in KEYS:
             self.add_output(out, shape=nl, units=unit, desc=f"{out.replace('_', ' ')} per loop [{unit or 'dB'}]")
             self.declare_partials(out, list(PENCIL_ARRAYS) + ["G", "q_design"])
-        declare_eig_checks(self, m, 1e5)
+        declare_eig_checks(self, m)
         self._cache = None
 
     def _solve(self, inputs):
@@ -55,7 +59,8 @@ class MarginsComp(om.ExplicitComponent):
             m = self.options["model"]
             G = np.asarray(inputs["G"]).real.copy()
             loops = [tuple(ij) for ij in self.options["loops"]]
-            res = margins(m, float(inputs["q_design"][0]), G=G, pencil=pencil_of(m, inputs), loops=loops)
+            q_d = float(inputs["q_design"][0])
+            res = margins(m, q_d, G=G, pencil=pencil_of(m, inputs), loops=loops, restoring=True)
             by_loop = {(lp.i, lp.j): lp for lp in res.loops}
             self._cache = (key, res, by_loop)
         return self._cache[1], self._cache[2]
@@ -66,10 +71,8 @@ class MarginsComp(om.ExplicitComponent):
             vals = []
             for ij in self.options["loops"]:
                 lp = by_loop.get(tuple(ij))
-                if not res.stable:
-                    vals.append(0.0)
-                elif lp is None or getattr(lp, key).value is None:
-                    vals.append(CAPS[key])
+                if lp is None or getattr(lp, key).value is None:
+                    vals.append(CAPS[key] if res.stable else -CAPS[key])
                 else:
                     vals.append(getattr(lp, key).value)
             outputs[out] = vals
@@ -82,7 +85,7 @@ class MarginsComp(om.ExplicitComponent):
             jac = {n: np.zeros((len(self.options["loops"]), int(np.prod(s)))) for n, s in shapes.items()}
             for r, ij in enumerate(self.options["loops"]):
                 lp = by_loop.get(tuple(ij))
-                if not res.stable or lp is None:
+                if lp is None:
                     continue
                 d = margin_pencil_derivatives(res, lp, key)
                 if d is None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import openmdao.api as om
 
 from ..objective import objective
+from .checks import declare_cs_checks
 
 
 class ObjectiveComp(om.ExplicitComponent):
@@ -21,6 +22,7 @@ class ObjectiveComp(om.ExplicitComponent):
         self.add_input("gm_pos_db", shape=self.options["n_loops"], desc="positive gain margins [dB]")
         self.add_output("J", val=0.0, desc="fm_weight/FM + 1/GM_m (the paper: 0.1/FM + 1/GM_m)")
         self.declare_partials("J", ["FM", "gm_pos_db"])
+        declare_cs_checks(self)
 
     def compute(self, inputs, outputs):
         o = self.options

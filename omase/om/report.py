@@ -50,7 +50,7 @@ def ase_report(prob) -> None:
     write_atomic_text(out / "omase_ase.md", "\n".join(lines))
 
 
-def register() -> None:
+def omase_ase() -> None:
     """Entry point of group ``openmdao_report``: registers the report for every Problem's run_driver."""
     register_report(
         "omase_ase", ase_report, "omase ASE root loci and margins at the final point", "Problem", "run_driver", "post"

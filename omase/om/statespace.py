@@ -5,6 +5,7 @@ from __future__ import annotations
 import openmdao.api as om
 
 from ..statespace import PENCIL_ARRAYS, ASEModel, model_inputs, model_with_inputs, pencil_partials
+from .checks import declare_cs_checks
 
 
 def pencil_shapes(model: ASEModel) -> dict[str, tuple[int, int]]:
@@ -34,6 +35,7 @@ class StateSpaceComp(om.ExplicitComponent):
         for (arr, inp), (rows, cols, _) in pencil_partials(m).items():
             if rows.size:
                 self.declare_partials(arr, inp, rows=rows, cols=cols)
+        declare_cs_checks(self)
 
     def _model(self, inputs):
         return model_with_inputs(self.options["model"], {k: inputs[k] for k in model_inputs(self.options["model"])})

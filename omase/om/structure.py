@@ -6,6 +6,7 @@ import numpy as np
 import openmdao.api as om
 
 from ..structure.modification import ModalBasis, modified_matrices
+from .checks import declare_cs_checks
 
 
 class StructuralModificationComp(om.ExplicitComponent):
@@ -34,6 +35,7 @@ class StructuralModificationComp(om.ExplicitComponent):
             rows, cols = np.nonzero(flat)
             if rows.size:  # a matrix no variable touches has no partials to declare
                 self.declare_partials(name, "p_struct", rows=rows, cols=cols, val=flat[rows, cols])
+        declare_cs_checks(self)
 
     def compute(self, inputs, outputs):
         b = self.options["basis"]
@@ -56,6 +58,7 @@ class GeneralizedStructureComp(om.ExplicitComponent):
             size = int(np.prod(shape))
             if size:  # an open-loop model has no control modes (Mc is n x 0)
                 self.declare_partials(name, f"{name}_gen", rows=np.arange(size), cols=np.arange(size), val=1.0)
+        declare_cs_checks(self)
 
     def compute(self, inputs, outputs):
         for name in ("Ms", "Ks", "Mc"):

@@ -1,4 +1,5 @@
-"""Smooth flutter constraint: KS aggregate of root damping over a grid of dynamic pressures.
+"""Smooth stability constraints: KS aggregates of root damping over a grid of dynamic pressures (flutter) and
+over perturbed loop gains at q_d (margins, :func:`margin_damping_ks`).
 
 An alternative to the flutter dynamic pressure q_f (Eq. 10) as a design constraint. Instead of
 finding the lowest crossing, every root's damping indicator ``sigma = Re(lambda)/|lambda|``
@@ -98,6 +99,134 @@ def damping_ks(
         for n in (*PENCIL_ARRAYS, "G"):
             acc[n] = acc[n] + w[k, j] * np.real(c * d[n])
         acc["q_design"] += w[k, j] * float(np.real(c * d["q"])) * (1.0 + fm_req) * s[k]
+    shapes = {"E0": pencil.E0.shape, "F0": pencil.F0.shape, "B": pencil.B.shape, "Cv": pencil.Cv.shape}
+    shapes |= {"Ca": pencil.Ca.shape, "G": G.shape}
+    out.derivatives = {n: (np.zeros(shapes[n]) + acc[n]) for n in shapes} | {"q_design": float(acc["q_design"])}
+    return out
+
+
+def reference_frequency(Ms: np.ndarray, Ks: np.ndarray) -> float:
+    """A tenth of the lowest nonzero in-vacuo frequency [rad/s] (1 rad/s when every mode is rigid): the default
+    ``omega_ref`` of :func:`margin_damping_ks`, below which a real root's indicator is ``Re(lambda)/omega_ref``."""
+    from scipy.linalg import eigh
+
+    w = np.sqrt(np.clip(eigh(Ks, Ms, eigvals_only=True), 0.0, None))
+    w = w[w > 1e-6 * max(float(w.max()), 1e-300)]
+    return 0.1 * float(w.min()) if w.size else 1.0
+
+
+GM_REQ, PM_REQ = 6.0, 45.0  # the margin requirements (dB, deg) the perturbed loops cover by default
+N_STEPS = 3  # perturbations per direction: t_req k / N_STEPS, k = 1..N_STEPS
+
+
+@dataclass
+class MarginDampingKS:
+    """KS damping of the closed loop at ``q_design`` over every perturbed loop gain.
+
+    ``factors`` (n_p,) are the complex factors applied to ``G_ij`` of ``loops[pert[p]]`` (``pert[p] = -1``: the
+    nominal loop); ``sigma`` (n_p, N) the damping indicator per root (NaN: neutral roots at the origin);
+    ``derivatives`` of ``value`` with respect to the pencil arrays, ``G`` and ``q_design``."""
+
+    value: float
+    sigma_max: float
+    factors: np.ndarray
+    pert: np.ndarray
+    sigma: np.ndarray
+    lam: np.ndarray
+    derivatives: dict[str, np.ndarray | float] = field(default_factory=dict)
+
+    @property
+    def critical(self) -> tuple[int, complex, complex]:
+        """``(loop index or -1, factor, root)`` of the largest sigma."""
+        p, j = np.unravel_index(np.nanargmax(self.sigma), self.sigma.shape)
+        return int(self.pert[p]), complex(self.factors[p]), complex(self.lam[p, j])
+
+
+def loop_perturbations(n_loops: int, gm_req: float, pm_req: float, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """The gain factors of :func:`margin_damping_ks`: the nominal loop (factor 1), then per loop ``kappa^(k/n)``,
+    ``kappa^(-k/n)`` with ``kappa = 10^(gm_req/20)`` and ``e^(+-i theta k/n)`` with ``theta = pm_req`` (Eq. 11-12),
+    k = 1..n. Returns ``(factors, loop index per factor)``."""
+    s = np.arange(1, n_steps + 1) / n_steps
+    t_g, t_p = gm_req / (20.0 / np.log(10.0)), np.deg2rad(pm_req)
+    one = np.concatenate([np.exp(t_g * s), np.exp(-t_g * s), np.exp(1j * t_p * s), np.exp(-1j * t_p * s)])
+    factors = np.concatenate([[1.0 + 0j], np.tile(one, n_loops)])
+    pert = np.concatenate([[-1], np.repeat(np.arange(n_loops), one.size)])
+    return factors, pert
+
+
+def margin_damping_ks(
+    pencil: Pencil,
+    q_design: float,
+    G: np.ndarray,
+    loops: list[tuple[int, int]],
+    gm_req: float = GM_REQ,
+    pm_req: float = PM_REQ,
+    omega_ref: float = 1.0,
+    rho: float = RHO,
+    n_steps: int = N_STEPS,
+    derivatives: bool = True,
+) -> MarginDampingKS:
+    """KS of the damping indicator over the closed loop at ``q_design`` with each loop's gain scaled and rotated
+    through the margin requirements: a smooth constraint for "GM >= gm_req and PM >= pm_req in every loop".
+
+    For every loop ``(i, j)`` the gain ``G_ij`` is multiplied by each factor of :func:`loop_perturbations`
+    (gain within ``+-gm_req`` dB, phase within ``+-pm_req`` deg, the other gains closed as in Eq. 11-12) and
+    every root's ``sigma = Re(lambda) / sqrt(|lambda|^2 + omega_ref^2)`` enters the Kreisselmeier-Steinhauser
+    function ``KS = sigma_max + ln(sum exp(rho (sigma - sigma_max))) / rho``. ``KS < 0`` means every perturbed
+    loop is stable at the grid points; ``KS <= -zeta_req`` asks for damping ratio ``zeta_req`` as well. Real
+    roots count (a loop can diverge through the origin); ``omega_ref`` [rad/s] keeps sigma smooth there
+    (sigma ~ Re(lambda)/omega_ref for ``|lambda| << omega_ref``, the damping ratio for ``|lambda| >> omega_ref``).
+    Neutral roots at the origin (rigid-body integrators, ``|lambda| < 1e-8`` of the largest) are left out.
+
+    Unlike the margins themselves the value and its gradient exist and are continuous at every design, also
+    where a margin appears, vanishes or changes mechanism, and at unstable designs (KS > 0 measures how far).
+    Like any grid it can miss an instability that exists only between two perturbation points.
+
+    Derivatives: ``dsigma = Re(c dlambda)`` with ``c = 1/r - Re(lambda) conj(lambda)/r^3``, ``r^2 = |lambda|^2 +
+    omega_ref^2``, and ``dlambda`` from Eq. 15 at the perturbed gains; ``dlambda/dG_ij = f dlambda/dG*_ij`` for the
+    perturbed entry (factor ``f``).
+    """
+    G = np.asarray(G, float)
+    factors, pert = loop_perturbations(len(loops), gm_req, pm_req, n_steps)
+    N = pencil.E0.shape[0]
+    sigma = np.full((factors.size, N), np.nan)
+    lams = np.zeros((factors.size, N), complex)
+    vecs, gains = [], []
+    for p, (f, ell) in enumerate(zip(factors, pert)):
+        Gp = G.astype(complex)
+        if ell >= 0:
+            i, j = loops[ell]
+            Gp[i, j] *= f
+        lam, X, Y = eig_lr(*pencil.closed(q_design, Gp if ell >= 0 and f.imag != 0 else Gp.real))
+        scale = max(np.max(np.abs(lam)), 1e-300)
+        keep = np.abs(lam) >= 1e-8 * scale
+        sigma[p, keep] = lam[keep].real / np.sqrt(np.abs(lam[keep]) ** 2 + omega_ref**2)
+        lams[p] = lam
+        vecs.append((X, Y))
+        gains.append(Gp)
+    smax = float(np.nanmax(sigma))
+    e = np.where(np.isnan(sigma), 0.0, np.exp(rho * (np.nan_to_num(sigma, nan=-np.inf) - smax)))
+    total = e.sum()
+    out = MarginDampingKS(float(smax + np.log(total) / rho), smax, factors, pert, sigma, lams)
+    if not derivatives:
+        return out
+    w = e / total
+    acc: dict[str, np.ndarray | float] = {n: 0.0 for n in (*PENCIL_ARRAYS, "G")}
+    acc["q_design"] = 0.0
+    for p, j in zip(*np.nonzero(w > 1e-12)):
+        lam = lams[p, j]
+        r2 = abs(lam) ** 2 + omega_ref**2
+        c = 1.0 / np.sqrt(r2) - lam.real * np.conj(lam) / r2**1.5
+        X, Y = vecs[p]
+        d = pencil_eigen_derivatives(pencil, q_design, gains[p], lam, X[:, j], Y[:, j])
+        dG = np.array(d["G"], complex)
+        if pert[p] >= 0:
+            i, k = loops[pert[p]]
+            dG[i, k] *= factors[p]  # G*_ij = f G_ij
+        d["G"] = dG
+        for n in (*PENCIL_ARRAYS, "G"):
+            acc[n] = acc[n] + w[p, j] * np.real(c * d[n])
+        acc["q_design"] += w[p, j] * float(np.real(c * d["q"]))
     shapes = {"E0": pencil.E0.shape, "F0": pencil.F0.shape, "B": pencil.B.shape, "Cv": pencil.Cv.shape}
     shapes |= {"Ca": pencil.Ca.shape, "G": G.shape}
     out.derivatives = {n: (np.zeros(shapes[n]) + acc[n]) for n in shapes} | {"q_design": float(acc["q_design"])}

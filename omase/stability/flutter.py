@@ -161,6 +161,36 @@ def flutter(
     return res
 
 
+def start_instability(
+    res: FlutterResult, omega_ref: float = 1.0
+) -> tuple[float, dict[str, np.ndarray | complex]] | None:
+    """The most unstable elastic root at the smallest q analysed: ``(sigma, dsigma)`` with ``sigma =
+    Re(lambda)/sqrt(|lambda|^2 + omega_ref^2)`` (the damping ratio for ``|lambda| >> omega_ref`` [rad/s], smooth
+    and with a slope for a real root too) and its derivatives with respect to the pencil arrays, ``G`` and ``q``
+    (Eq. 15 at that q); None when no elastic root is unstable there. A design unstable from the start gets a
+    flutter margin ``FM = -1 - sigma`` from it, a number with a gradient that points back to stability, instead
+    of a floor; FM -> -1 from both sides where the instability moves to q -> 0."""
+    from ..statespace import pencil_eigen_derivatives
+
+    sw, rigid = res.sweep, set(res.rigid_branches)
+    cand = [r for r in sw.unstable_at_start if r not in rigid]
+    if not cand:
+        return None
+    lam0 = sw.lam[0]
+
+    def indicator(lam: complex) -> float:
+        return lam.real / np.sqrt(abs(lam) ** 2 + omega_ref**2)
+
+    r = max(cand, key=lambda j: indicator(lam0[j]))
+    p0 = sw.points[0]
+    k = int(np.argmin(np.abs(p0.lam - lam0[r])))
+    lam, x, y = complex(p0.lam[k]), p0.X[:, k], p0.Y[:, k]
+    r2 = abs(lam) ** 2 + omega_ref**2
+    c = 1.0 / np.sqrt(r2) - lam.real * np.conj(lam) / r2**1.5  # dsigma = Re(c dlambda)
+    d = pencil_eigen_derivatives(res.pencil, float(sw.t[0]), res.G, lam, x, y)
+    return float(indicator(lam)), {n: np.real(c * v) for n, v in d.items()}
+
+
 def _rigid_branches(sw: Sweep, pencil: Pencil) -> set[int]:
     """Branches that start at the origin when the structure has rigid-body modes (zero in-vacuo
     frequency): flight-mechanics roots, whose crossings are listed but are not flutter."""

@@ -579,6 +579,10 @@ def _matched_origin(sys: FDSystem, density: float, G: np.ndarray, V_min: float, 
 
 
 # Margins ------------------------------------------------------------------------------------------
+class ExactSolveError(RuntimeError):
+    """The exact solution could not be evaluated where it needed to be (the message says where)."""
+
+
 def _broken_loop(sys: FDSystem, q: float, i: int, j: int, omega: float) -> complex:
     """``h(omega) = v^T Za^-1 u``: the loop through G_ij (opened) from command u_i to sensor y_j, the other
     loops closed; a root sits at ``i omega`` when ``1 + G_ij h = 0``."""
@@ -657,11 +661,17 @@ def exact_margins(
     w_lo = 0.1 * k_lo * sys.V / sys.b
 
     def r_of(w):
-        try:
-            h = _broken_loop(sys, q, i, j, w)
-        except np.linalg.LinAlgError:
-            return complex(np.nan)
-        return -1.0 / (Gn * h) if h != 0 else complex(np.inf)
+        # A closed-loop root exactly at i w makes the broken loop singular there: a point beside it (1e-9 away)
+        # is evaluated instead; if that fails too, the check says so rather than skip the interval.
+        for x in (w, w * (1 + 1e-9), w * (1 - 1e-9)):
+            try:
+                h = _broken_loop(sys, q, i, j, x)
+            except np.linalg.LinAlgError:
+                continue
+            return -1.0 / (Gn * h) if h != 0 else complex(np.inf)
+        raise ExactSolveError(
+            f"the broken loop through G[{i},{j}] at q = {q:g} is singular at omega = {w:.6g} rad/s and beside it"
+        )
 
     ws, rs = _adaptive_grid(r_of, w_lo, w_hi)
     gm_pos = gm_neg = pm_pos = pm_neg = None

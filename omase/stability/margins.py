@@ -59,13 +59,15 @@ class GainFamily:
 @dataclass
 class Margin:
     """One margin: ``value`` in dB or deg, ``omega`` of the critical root, the crossing, and the
-    parameter ``t*`` (ln kappa* or theta*)."""
+    parameter ``t*`` (ln kappa* or theta*). ``restoring``: the nominal loop is unstable and the value is
+    the (signed, wrong-way) change that restores stability."""
 
     value: float | None = None
     omega: float | None = None
     t: float | None = None
     crossing: Crossing | None = None
     G_star: np.ndarray | None = None
+    restoring: bool = False
 
 
 @dataclass
@@ -93,8 +95,10 @@ class LoopMargins:
 
 @dataclass
 class MarginsResult:
-    """Margins at ``q_design``; ``stable`` is False when the nominal closed loop is unstable
-    there, in which case no margin is defined (all ``None``)."""
+    """Margins at ``q_design``. ``stable`` is False when the nominal closed loop is unstable there; the margins are
+    then ``None`` or, when asked for (``margins(restoring=True)``), the signed change of the loop's gain or phase
+    that restores stability (a negative GM+ or PM+: so many dB or degrees beyond the limit; a positive GM- or
+    PM-), ``None`` where no change in that direction within the searched range does."""
 
     q_design: float
     loops: list[LoopMargins]
@@ -127,6 +131,30 @@ def _first_unstable(fam: GainFamily, t_end: float, n: int) -> Crossing | None:
     return None
 
 
+def _restoring(fam: GainFamily, t_end: float, n: int) -> Crossing | None:
+    """The first crossing from 0 towards ``t_end`` after which the closed loop is stable (the nominal is not): the
+    gain factor or phase rotation that restores stability."""
+    grid = np.linspace(0.0, t_end, n)
+    sw = sweep(fam, grid)
+    step = 1e-6 * abs(t_end)
+    for c in find_crossings(fam, sw):
+        if c.direction != "stable" or not (fam.real or c.lam.imag > 0):
+            continue
+        if nominal_stable(fam.pencil, fam.q, fam.gains(c.t + np.sign(t_end) * step)):
+            return c
+    return None
+
+
+# (key, kind, t_end, points) of the margin searches: for a stable nominal, towards instability; for an unstable
+# one, the restoring searches run the other way (a restored GM+ comes from decreasing the gain: a negative margin).
+SEARCHES = (
+    ("gm_pos", "gain", np.log(GAIN_RANGE), N_GAIN),
+    ("gm_neg", "gain", -np.log(GAIN_RANGE), N_GAIN),
+    ("pm_pos", "phase", -np.pi, N_PHASE),
+    ("pm_neg", "phase", np.pi, N_PHASE),
+)
+
+
 def nominal_stable(pencil: Pencil, q: float, G: np.ndarray) -> bool:
     """True when no root (other than neutral ones at the origin) is in the right half-plane."""
     from .eigen import eig_lr
@@ -145,13 +173,17 @@ def margins(
     loops: list[tuple[int, int]] | None = None,
     search: Pencil | None = None,
     refine: Callable[[Crossing, GainFamily], Crossing] | None = None,
+    restoring: bool = False,
 ) -> MarginsResult:
     """Positive and negative gain and phase margins at ``q_design`` of every nonzero gain (or of the
     nonzero gains among ``loops``).
 
     ``search`` (default ``pencil``) is the pencil the nominal stability check and the gain and phase
     sweeps run on; ``refine(crossing, family)`` turns each first destabilising crossing found there into
-    one of ``family``, the loop's family on ``pencil`` (the large-model path, :mod:`.reduced`)."""
+    one of ``family``, the loop's family on ``pencil`` (the large-model path, :mod:`.reduced`).
+
+    When the nominal loop is unstable no margin is defined (all ``None``) unless ``restoring``: then each
+    margin is the signed change in its direction that restores stability (the optimiser's way back)."""
     pencil = model.pencil() if pencil is None else pencil
     search = pencil if search is None else search
     G = np.array(model.G if G is None else G, float)
@@ -161,22 +193,18 @@ def margins(
     for i, j in pairs:
         lp = LoopMargins(int(i), int(j), model.actuators[i].surface, model.sensors[j].name, float(G[i, j]))
         loops.append(lp)
-        if not stable:
+        if not stable and not restoring:
             continue
-        for key, kind, t_end, npts in (
-            ("gm_pos", "gain", np.log(GAIN_RANGE), N_GAIN),
-            ("gm_neg", "gain", -np.log(GAIN_RANGE), N_GAIN),
-            ("pm_pos", "phase", -np.pi, N_PHASE),
-            ("pm_neg", "phase", np.pi, N_PHASE),
-        ):
+        for key, kind, t_end, npts in SEARCHES:
             fam = GainFamily(pencil, q_design, G, int(i), int(j), kind)
-            c = _first_unstable(fam if search is pencil else GainFamily(search, q_design, G, i, j, kind), t_end, npts)
+            sfam = fam if search is pencil else GainFamily(search, q_design, G, i, j, kind)
+            c = _first_unstable(sfam, t_end, npts) if stable else _restoring(sfam, -t_end, npts)
             if c is None:
                 continue
             if refine is not None:
                 c = refine(c, fam)
             value = DB * c.t if kind == "gain" else -DEG * c.t
-            setattr(lp, key, Margin(float(value), c.omega, float(c.t), c, fam.gains(c.t)))
+            setattr(lp, key, Margin(float(value), c.omega, float(c.t), c, fam.gains(c.t), restoring=not stable))
     return MarginsResult(float(q_design), loops, stable, pencil, G)
 
 

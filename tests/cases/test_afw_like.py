@@ -41,8 +41,10 @@ def test_open_loop_and_start_law_within_one_percent_of_the_exact_solution(case):
     for G in (np.zeros((4, 1)), case.G):
         ss = flutter(m, case.q_max, G=G)
         ex = exact_flutter(FDSystem.from_case(case, G), case.q_max)
-        assert ss.q_f == pytest.approx(ex.q_f, rel=1e-2) and ss.omega_f == pytest.approx(ex.omega_f, rel=1e-2)
-        if not G.any():
+        # Seen: +0.21 % (open loop) and +0.02 % in q_f, below 0.1 % in omega_f; the limit, 0.5 %, is the automatic
+        # fit's own target at the case's conditions (half the default 1 % verification tolerance).
+        assert ss.q_f == pytest.approx(ex.q_f, rel=5e-3) and ss.omega_f == pytest.approx(ex.omega_f, rel=5e-3)
+        if not G.any():  # a layout property of the AFW-like wing (not the AFW): open-loop flutter near 2 psi
             assert 1.5 < ex.q_f < 2.5
         else:
             assert ex.q_f < case.q_design
@@ -110,7 +112,8 @@ def test_flutter_only_design_path_follows_its_first_order_prediction(case):
     qs = [p["q_f"] for p in res["path"]]
     assert len(qs) == 4 and all(b > a for a, b in zip(qs, qs[1:]))
     for p, (exp_q, _) in zip(res["path"][1:], res["expected"][1:]):
-        assert abs(p["q_f"] - exp_q) < 0.03  # within 30 % of the 0.1 psi step
+        # The first-order prediction misses by the second-order term: seen 0.013, 0.012, 0.011 psi.
+        assert abs(p["q_f"] - exp_q) < 0.02
         G = p["G"][:, 0]
         assert G[0] == G[2] == 0.0 and G @ res["L"] == pytest.approx(res["L_req"], rel=1e-12)
 
@@ -181,10 +184,12 @@ def test_mass_penalised_objective_gradient_matches_central_differences(case):
     assert p.get_val("J_mass")[0] == pytest.approx(
         p.get_val("J")[0] + (basis.mass(p.get_val("p_struct")) - basis.mass0) / basis.mass0, rel=1e-12
     )
+    # Entry by entry, with respect to the design variables (TE_out's gain, the five structural ones).
     data = p.check_totals(of=["J_mass"], wrt=["G", "p_struct"], method="fd", form="central", step=1e-6, out_stream=None)
     for key, d in data.items():
-        J, fd = np.asarray(d["J_rev"] if "J_rev" in d else d["J_fwd"]), np.asarray(d["J_fd"])
-        assert np.abs(J - fd).max() <= 1e-4 * np.abs(fd).max(), key
+        J, fd = np.ravel(d["J_rev"] if "J_rev" in d else d["J_fwd"]), np.ravel(d["J_fd"])
+        # Seen: at most 8e-9 relative per entry at this step; limit 1e-7 relative plus 1e-9 of J per unit variable.
+        assert np.all(np.abs(J - fd) <= 1e-7 * np.abs(fd) + 1e-9 * p.get_val("J_mass")[0]), (key, J, fd)
 
 
 def test_design_quick_runs_every_study_and_writes_the_readme(tmp_path):
@@ -223,4 +228,12 @@ def test_design_quick_runs_every_study_and_writes_the_readme(tmp_path):
     keys = {"study", "design", "G", "q_f", "omega_f", "q_f_exact", "omega_f_exact", "margins"}
     assert designs and all(keys <= set(d) for d in designs)
     assert {d["study"] for d in designs} == {"start", "flutter_path", "min_j", "structure", "ks"}
-    assert all(np.shape(d["G"]) == (4, 1) for d in designs)
+    # A reported design's exact flutter point, recomputed here from the case's tables and the design's gains
+    # (the start law: the case's own structure).
+    from omase.stability.frequency_domain import FDSystem, exact_flutter
+
+    case = load_case(CASE)
+    start = next(d for d in designs if d["study"] == "start")
+    ex = exact_flutter(FDSystem.from_case(case, np.array(start["G"])), case.q_max)
+    assert start["q_f_exact"] == pytest.approx(ex.q_f, rel=1e-6)
+    assert start["q_f"] == pytest.approx(ex.q_f, rel=5e-3)  # the automatic fit's target at the case's own gains

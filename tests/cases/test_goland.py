@@ -16,17 +16,21 @@ goland_gen = load_script(ROOT / "cases" / "goland" / "generate.py", "goland_gene
 CASE = ROOT / "cases" / "goland" / "goland.yaml"
 
 
-def test_goland_fe_frequencies_within_half_percent():
+def test_goland_fe_frequencies_within_0p3_percent():
+    """docs/benchmarks.md section 3 (40 elements); seen 0.02 %, 0.14 %, 0.13 %."""
     md = modal_analysis(goland_gen.beam(), 3)
-    assert md.omega == pytest.approx([48.15, 95.71, 243.8], rel=5e-3)
+    assert md.omega == pytest.approx([48.15, 95.71, 243.8], rel=3e-3)
 
 
 @pytest.mark.parametrize("rho,V_ref,w_ref", [(1.225, 136.96, 70.02), (1.02, 146.7, 69.7)])
-def test_goland_strip_theory_matched_flutter_within_one_percent(rho, V_ref, w_ref):
+def test_goland_strip_theory_matched_flutter_within_half_a_percent(rho, V_ref, w_ref):
+    """docs/benchmarks.md section 3. Seen +0.26 % / +0.18 % at sea level, +0.13 % / -0.08 % at rho = 1.02: the
+    case's modal model against the reference's (on the case's own tables the exact q_f is within 0.03 % of the
+    state space: omase flutter cases/goland/goland.yaml --json), so the limit is twice the larger."""
     case = load_case(CASE)
     res = matched_flutter(model_of(case), rho, case.q_max)
-    assert res.V_f == pytest.approx(V_ref, rel=1e-2)
-    assert res.omega_f == pytest.approx(w_ref, rel=1e-2)
+    assert res.V_f == pytest.approx(V_ref, rel=5e-3)
+    assert res.omega_f == pytest.approx(w_ref, rel=5e-3)
 
 
 def test_element_stiffness_derivatives_match_central_differences():

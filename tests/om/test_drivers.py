@@ -7,7 +7,7 @@ import openmdao.api as om
 import pytest
 
 from omase.om import SteepestDescentDriver, problem_from_case
-from omase_test_support import CASES
+from omase_test_support import CASES, load_script
 
 SPEC = dict(
     gains=[("flap_in", "pitch_rate"), ("flap_out", "pitch_rate")],
@@ -56,3 +56,94 @@ def test_slsqp_with_roll_constraint_improves_J():
     assert p.get_val("J")[0] < J0 - 0.05
     assert p.get_val("roll_moment")[0] == pytest.approx(L_req, rel=1e-6)
     assert np.all(np.abs(p.get_val("G")) <= 0.16 + 1e-12)
+
+
+def test_steepest_descent_reaches_the_minimum_of_a_quadratic():
+    """f = (x - 3)^2 + 10 (y + 1)^2 from (0, 0): the minimum (3, -1) needs the gradient of every new point
+    (a direction kept from the start would stall off the valley floor)."""
+    p = om.Problem(reports=None)
+    p.model.add_subsystem("f", om.ExecComp("f = (x - 3)**2 + 10 * (y + 1)**2"), promotes=["*"])
+    p.model.add_design_var("x", lower=-10.0, upper=10.0)
+    p.model.add_design_var("y", lower=-10.0, upper=10.0)
+    p.model.add_objective("f")
+    p.driver = SteepestDescentDriver(maxiter=2000, step=0.5, step_tol=1e-9, disp=False)
+    p.setup()
+    p.run_driver()
+    assert p.driver.result.success, p.driver.message
+    assert p.get_val("x")[0] == pytest.approx(3.0, abs=1e-4) and p.get_val("y")[0] == pytest.approx(-1.0, abs=1e-4)
+
+
+def _exact_q_f(prob):
+    """The exact frequency-domain flutter point of the problem's current design (its structure and gains, the
+    case's tables): omase.om.verify_design."""
+    from omase.om import verify_design
+
+    return verify_design(prob).q_f_exact
+
+
+# ase2 at q_d = 75 kPa, beyond the nominal design's flutter point (62.7 kPa): unstable at the start, every output
+# with a slope back to stability. Within +-10 % pitch stiffness no stable design exists; within 0.5..2 one does.
+UNSTABLE = dict(SPEC, q_design=75000.0)
+
+
+def test_steepest_descent_from_an_unstable_start_fails_with_the_reason_when_no_stable_design_is_reachable():
+    drv = SteepestDescentDriver(maxiter=40, disp=False)
+    p = problem_from_case(CASES / "ase2.yaml", driver=drv, **UNSTABLE)
+    p.run_model()
+    FM0 = p.get_val("FM")[0]
+    assert FM0 < 0
+    p.run_driver()
+    assert not drv.result.success and "unstable at q_d" in drv.message
+    assert p.get_val("FM")[0] > FM0  # it moved towards stability
+    assert _exact_q_f(p) < 75000.0  # the exact solution agrees: still flutters below q_d
+
+
+@pytest.mark.parametrize("driver", ["steepest descent", "SLSQP"])
+def test_drivers_from_an_unstable_start_reach_a_stable_design(driver):
+    spec = dict(UNSTABLE, struct_bounds=(0.5, 2.0))
+    if driver == "SLSQP":
+        drv = om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=40, disp=False)
+        spec |= dict(roll_constraint=True, constraints={"FM": {"lower": 0.0}})
+    else:
+        drv = SteepestDescentDriver(maxiter=40, disp=False)
+    p = problem_from_case(CASES / "ase2.yaml", driver=drv, **spec)
+    p.run_driver()
+    assert p.get_val("FM")[0] > 0 and np.all(p.get_val("gm_pos_db") > 0)
+    q_f = _exact_q_f(p)
+    assert q_f is None or q_f > 75000.0  # stable at q_d in the exact solution too (None: no flutter below q_max)
+
+
+def test_slsqp_from_an_unstable_start_reports_an_infeasible_problem():
+    drv = om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=40, disp=False)
+    spec = dict(UNSTABLE, roll_constraint=True, constraints={"FM": {"lower": 0.0}})
+    p = problem_from_case(CASES / "ase2.yaml", driver=drv, **spec)
+    p.run_driver()
+    assert not drv.result.success and p.get_val("FM")[0] < 0
+
+
+@pytest.mark.parametrize("driver", ["steepest descent", "SLSQP"])
+def test_afw_like_start_law_unstable_at_q_d_is_left_for_a_stable_design(driver):
+    """The AFW-like start law flutters at 0.86 psi < q_d = 1.5 psi (like the paper's AFW, 1.382 psi)."""
+    from omase.case import load_case
+    from omase_test_support import ROOT
+
+    gen = load_script(ROOT / "cases" / "afw_like" / "generate.py", "afw_like_generate")
+    case = load_case(ROOT / "cases" / "afw_like" / "afw_like.yaml")
+    spec = dict(
+        gains=[("TE_in", "roll_rate"), ("TE_out", "roll_rate")],
+        dependent="TE_in",
+        roll=gen.roll_spec(case),
+        loops=[(1, 0), (3, 0)],
+    )
+    if driver == "SLSQP":
+        drv = om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=20, disp=False)
+        spec |= dict(roll_constraint=True, constraints={"FM": {"lower": 0.0}})
+    else:
+        drv = SteepestDescentDriver(maxiter=15, disp=False)
+    p = problem_from_case(case, driver=drv, **spec)
+    p.run_model()
+    assert p.get_val("FM")[0] < 0
+    p.run_driver()
+    assert drv.result.success, getattr(drv, "message", "")
+    assert p.get_val("FM")[0] > 0 and np.all(p.get_val("gm_pos_db") > 0)
+    assert _exact_q_f(p) > case.q_design

@@ -3,7 +3,6 @@ here, one point per rank under MPI), each point's q_f that of its own case."""
 
 from __future__ import annotations
 
-import numpy as np
 import openmdao.api as om
 import pytest
 
@@ -12,6 +11,7 @@ from omase.case import load_case
 from omase.om import ASEDesignGroup
 from omase.om.group import DesignSpec
 from omase.stability.flutter import flutter
+from omase.stability.margins import margins
 from omase_test_support import CASES
 
 
@@ -27,8 +27,13 @@ def test_parallel_group_of_design_points():
     for name, m in models.items():
         for k in ("Ms_gen", "Ks_gen", "Mc_gen"):
             prob.set_val(f"points.{name}.{k}", getattr(m, k[:2] if k != "Mc_gen" else "Mc"))
+        prob.set_val(f"points.{name}.q_design", load_case(CASES / f"{name}.yaml").q_design)
     prob.run_model()
     for name, m in models.items():
         q_max = float(load_case(CASES / f"{name}.yaml").q_max)
         assert prob.get_val(f"points.{name}.q_f")[0] == pytest.approx(flutter(m, q_max).q_f, rel=1e-12)
-    assert np.isfinite(prob.get_val("points.ase.gm_pos_db")).all()
+    # Each point's margins are those of its own case at its own q_d (the core's, one path).
+    q_d = load_case(CASES / "ase.yaml").q_design
+    assert prob.get_val("points.ase.gm_pos_db")[0] == pytest.approx(
+        margins(models["ase"], q_d).loops[0].gm_pos.value, rel=1e-12
+    )

@@ -6,15 +6,14 @@ import json
 import shutil
 import subprocess
 
-import pytest
-
 from omase.om import SteepestDescentDriver, problem_from_case
 from omase_test_support import CASES
 
-NEEDS_OPENMDAO_CLI = pytest.mark.skipif(shutil.which("openmdao") is None, reason="openmdao command not on PATH")
+
+def test_openmdao_command_is_installed():
+    assert shutil.which("openmdao") is not None, "the openmdao command comes with openmdao"
 
 
-@NEEDS_OPENMDAO_CLI
 def test_list_installed_shows_the_omase_plugins():
     out = subprocess.run(["openmdao", "list_installed"], capture_output=True, text=True).stdout
     for name in (
@@ -28,9 +27,21 @@ def test_list_installed_shows_the_omase_plugins():
         "omase.om.report",
     ):
         assert name in out, name
+    # The report is listed under the name reports= takes (the README's).
+    assert any(line.split()[:2] == ["omase_ase", "omase.om.report"] for line in out.splitlines())
 
 
-@NEEDS_OPENMDAO_CLI
+def test_openmdao_omase_help_lists_the_commands():
+    out = subprocess.run(["openmdao", "omase", "--help"], capture_output=True, text=True).stdout
+    import argparse
+
+    from omase.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    names = [c.dest for c in sub._choices_actions]  # the commands (choices also holds aliases)
+    assert len(names) == 10 and all(f"  {name} " in out for name in names)
+
+
 def test_openmdao_omase_runs_the_cli():
     res = subprocess.run(
         ["openmdao", "omase", "flutter", str(CASES / "ase.yaml"), "--json"],
@@ -45,10 +56,10 @@ def test_openmdao_omase_runs_the_cli():
 def test_report_plugin_writes_root_loci_and_margins(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.delenv("OPENMDAO_REPORTS", raising=False)
-    from omase.om.report import register
+    from omase.om.report import omase_ase
 
     try:
-        register()
+        omase_ase()
     except ValueError:
         pass  # already registered by OpenMDAO's plugin loader
     p = problem_from_case(

@@ -41,19 +41,20 @@ def test_totals_agree_with_central_differences(prob, g_out, p_struct):
     data = prob.check_totals(
         of=OF, wrt=WRT, method="fd", form="central", step=1e-4, step_calc="rel_element", out_stream=None
     )
-    worst = []
+    worst = 0.0
     for (of, wrt), d in data.items():
-        J, fd = np.asarray(d["J_fwd"]), np.asarray(d["J_fd"])
+        J, fd = np.atleast_2d(d["J_fwd"]), np.atleast_2d(d["J_fd"])
         if of == "roll_moment":  # held by the dependent gain: every total vanishes (Eq. 41)
             assert np.abs(J).max() < 1e-6 and np.abs(fd).max() < 1e-6, (wrt, J, fd)
             continue
-        scale = np.abs(fd).max()
-        if scale == 0:  # e.g. roll_moment, held by the dependent gain: zero to round-off
-            assert np.abs(J).max() < 1e-8, (of, wrt)
-            continue
-        worst.append((np.abs(J - fd).max() / scale, of, wrt))
-    worst.sort()
-    assert worst[-1][0] < 1e-5, worst[-4:]
+        # Entry by entry, d(of_i)/d(wrt_j) against its own FD, with an absolute floor of 1e-9 of the output per
+        # unit of the variable (round-off).
+        y = np.abs(np.ravel(prob.get_val(of)))[:, None]
+        x = np.maximum(np.abs(np.ravel(prob.get_val(wrt))), 1e-3)[None, :]
+        ratio = np.abs(J - fd) / (np.abs(fd) + 1e-4 * y / x)
+        worst = max(worst, float(ratio.max()))
+    # Seen: 2.3e-7, 2.5e-6, 3.5e-7 at the three points (FD step 1e-4 truncation); limit 1e-5.
+    assert worst < 1e-5, worst
     # Structure and control both matter: nonzero totals of q_f with respect to each group.
     for wrt in WRT[:-1]:
         assert np.abs(np.asarray(data["q_f", wrt]["J_fwd"])).max() > 0, wrt
@@ -78,3 +79,21 @@ def test_problem_without_spec_is_the_case_analysis():
     assert p.get_val("pm_neg_deg")[0] == pytest.approx(mr.loops[0].pm_neg.value, rel=1e-12)
     assert p.get_val("J")[0] == pytest.approx(0.1 / p.get_val("FM")[0] + 1 / mr.loops[0].gm_pos.value, rel=1e-12)
     assert p.get_val("q_f", units="kPa")[0] == pytest.approx(fr.q_f / 1000)  # units on the outputs
+
+
+def test_every_output_family_against_every_variable_family():
+    """The coverage matrix on one design point where every output exists (ase2 at 60 kPa: the inner loop has GM+,
+    GM-, PM+ and PM-; the outer one GM+, PM+ and PM-): q_f, omega_f, FM, the four margins, KS damping, KS margins,
+    J and the roll moment against gains, actuators, sensors, structure and q_d, entry by entry with a step-size
+    study (fd_check)."""
+    from omase_test_support import fd_check
+
+    p = problem_from_case(CASES / "ase2.yaml", q_design=60000.0, ks_damping={}, ks_margins={}, **SPEC)
+    p.set_val("G", np.array([[0.06], [0.015]]))
+    p.run_model()
+    of = ["q_f", "omega_f", "FM", "gm_pos_db", "gm_neg_db", "pm_pos_deg", "pm_neg_deg", "ks_damping", "ks_margins"]
+    of += ["J", "roll_moment"]
+    for key in ("gm_pos_db", "gm_neg_db", "pm_pos_deg", "pm_neg_deg"):  # not saturated: the margin exists
+        assert abs(p.get_val(key)[0]) < (40.0 if key.startswith("gm") else 180.0), key
+    worst, report = fd_check(p, of, [*WRT, "sensor_c"])
+    assert worst <= 1.0, report
