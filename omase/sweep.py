@@ -365,7 +365,9 @@ def _cell(v):
     if v is None:
         return ""
     if isinstance(v, float):
-        return repr(v)
+        # 10 significant digits: the last digits of a full repr differ between runs (BLAS and process-pool
+        # round-off at 1e-14), and a committed table must reproduce byte for byte.
+        return f"{v:.10g}"
     return v
 
 

@@ -93,7 +93,9 @@ def main() -> int:
     out = ROOT / "reports" / "typical_section"
     work = out / "_work"
     work.mkdir(parents=True, exist_ok=True)
-    sd_run, s0, s1, sd_path = run(lambda: SteepestDescentDriver(maxiter=40, disp=False), SPEC, work, "steepest_descent")
+    sd_run, s0, s1, sd_path = run(
+        lambda: SteepestDescentDriver(maxiter=100, disp=False), SPEC, work, "steepest_descent"
+    )
     sq_run, q0, q1, sq_path = run(
         lambda: om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=50, tol=1e-7, disp=False),
         dict(SPEC, roll_constraint=True),
