@@ -45,9 +45,10 @@ _KEYS: dict[str, tuple[str, ...]] = {
         "fit",
         "k_max",
     ),
-    "control": ("surfaces", "actuators", "sensors", "gains"),
+    "control": ("surfaces", "actuators", "sensors", "gains", "law"),
     "control.actuators[]": ("surface", "a", "omega", "zeta"),
     "control.sensors[]": ("name", "kind", "modal", "location", "modal_d"),
+    "control.law[]": ("name", "actuator", "sensor", "blocks"),
     "analysis": ("q_design", "q_max", "density", "densities", "tolerance"),
     "analysis.tolerance": ("q_f", "omega_f", "gm_db", "pm_deg"),
 }
@@ -61,6 +62,7 @@ _REQUIRED: dict[str, tuple[str, ...]] = {
     "control": ("surfaces", "actuators", "sensors", "gains"),
     "control.actuators[]": ("surface", "a", "omega", "zeta"),
     "control.sensors[]": ("name", "kind", "modal"),
+    "control.law[]": ("actuator", "sensor", "blocks"),
 }
 
 
@@ -122,6 +124,7 @@ class Case:
     design: dict[str, np.ndarray] | None = None  # structural design variables (Eq. 25-26), see load_case
     design_file: str | None = None
     input_files: list[str] = field(default_factory=list)  # the NPZ files the YAML names (relative to it)
+    law: Any = None  # control.law: filter chains on loops of G (omase.control_law.ControlLaw), None: u = G y
 
     @property
     def n(self) -> int:
@@ -418,6 +421,7 @@ def load_case(path: str | os.PathLike) -> Case:
         raise CaseError(afile, "W", "missing (aerodynamics.rfa.weights is 'user')")
 
     G = np.zeros((0, 0))
+    law = None
     if ctl is not None:
         acts = ctl["actuators"]
         if not isinstance(acts, list) or not acts:
@@ -475,6 +479,8 @@ def load_case(path: str | os.PathLike) -> Case:
         for row in gains:
             _real_list(file, "control.gains", row)
         G = _array(file, "control.gains", gains, (len(actuators), len(sensors)))
+        if "law" in ctl:
+            law = _law(file, ctl["law"], [a.surface for a in actuators], [x.name for x in sensors])
 
     an = top.get("analysis") or {}
     an = _check_keys(file, "analysis", an, "analysis")
@@ -519,7 +525,55 @@ def load_case(path: str | os.PathLike) -> Case:
         design=design,
         design_file=design_file,
         input_files=sorted({st["npz"], ae["npz"]} | ({design_file} if design_file else set())),
+        law=law,
     )
+
+
+def _law(file: str, spec: Any, actuators: list[str], sensors: list[str]):
+    """``control.law``: filter chains on loops of the gains, ``[{actuator, sensor, name?, blocks: [{kind:
+    {param: value}}, ...]}, ...]`` (docs/conventions.md), validated like the rest of the case."""
+    from .control_law import BLOCKS, Block, ControlLaw, LawError, Loop, validate
+
+    if not isinstance(spec, list) or not spec:
+        raise CaseError(file, "control.law", "expected a non-empty list of loops {actuator, sensor, blocks}")
+    loops = []
+    for li, lp in enumerate(spec):
+        w = f"control.law[{li}]"
+        _check_keys(file, w, lp, "control.law[]")
+        for key, names in (("actuator", actuators), ("sensor", sensors)):
+            if lp[key] not in names:
+                raise CaseError(file, f"{w}.{key}", f"unknown {key} {short(lp[key])} (known: {', '.join(names)})")
+        name = lp.get("name", "")
+        if not isinstance(name, str):
+            raise CaseError(file, f"{w}.name", f"expected a string, got {short(name)}")
+        blocks = lp["blocks"]
+        if not isinstance(blocks, list) or not blocks:
+            raise CaseError(file, f"{w}.blocks", "expected a non-empty list of blocks, e.g. [{notch: {omega: ...}}]")
+        out = []
+        for bi, b in enumerate(blocks):
+            wb = f"{w}.blocks[{bi}]"
+            if not isinstance(b, dict) or len(b) != 1:
+                raise CaseError(file, wb, f"expected one block {{kind: {{parameters}}}}, kinds: {', '.join(BLOCKS)}")
+            kind, params = next(iter(b.items()))
+            if kind not in BLOCKS:
+                raise CaseError(file, wb, f"unknown block {short(kind)} (known: {', '.join(BLOCKS)})")
+            if not isinstance(params, dict):
+                raise CaseError(file, f"{wb}.{kind}", f"expected a mapping of {', '.join(BLOCKS[kind])}")
+            p = {}
+            for k, v in params.items():
+                if kind == "tf" and k in ("num", "den"):
+                    _real_list(file, f"{wb}.tf.{k}", v)
+                    p[k] = [_real(file, f"{wb}.tf.{k}", x) for x in v]
+                else:
+                    p[k] = _real(file, f"{wb}.{kind}.{k}", v)
+            out.append(Block(kind, p))
+        loops.append(Loop(actuators.index(lp["actuator"]), sensors.index(lp["sensor"]), out, name))
+    law = ControlLaw(loops)
+    try:
+        validate(law, "control.law")
+    except LawError as e:
+        raise CaseError(file, e.field, e.message) from None
+    return law
 
 
 DESIGN_ARRAYS = ("names", "Ms0", "Ks0", "Mc0", "dMs", "dKs", "dMc")
@@ -643,6 +697,12 @@ def case_to_dict(case: Case, npz_name: str) -> dict[str, Any]:
             "sensors": [_sensor_dict(s) for s in case.sensors],
             "gains": [[float(v) for v in row] for row in case.G],
         }
+        if case.law is not None:
+            from .control_law import to_spec
+
+            out["control"]["law"] = to_spec(
+                case.law, [a.surface for a in case.actuators], [s.name for s in case.sensors]
+            )
     an = {}
     for key in ("q_design", "q_max", "density"):
         val = getattr(case, key)

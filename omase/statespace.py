@@ -13,6 +13,11 @@ For an eigen-triplet ``(lambda, x, y)`` of the closed-loop pencil,
 ``M_bar_s`` (it equals Eq. 15 with ``A_bar = E^-1 F``). :func:`eigen_derivatives` evaluates it for
 every design variable at once from the structure of ``dF/dp`` and ``dE/dp`` (rank one or a single
 block per variable), never forming an N x N matrix per variable.
+
+A dynamic control law (:mod:`omase.control_law`: filter chains ``K_ij(s) = G_ij F_ij(s)``) adds the filters'
+states ``x_f`` after the actuators and one filtered output ``z_l`` per filtered loop as an extra row of Cv / Ca;
+the closed loop uses the augmented gains ``G_aug = [G with the filtered entries removed, G_ij at z_l]``
+(:class:`LawPlacement`), so the pencil stays linear in q and G and every solver works on it unchanged.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .case import Actuator, Case, Sensor
+from .control_law import ControlLaw
 from .rfa import RFA
 
 
@@ -56,6 +62,7 @@ class ASEModel:
     modes: list[str] | None = None
     design: dict | None = None  # structural design variables of the case (Eq. 25-26)
     gaf: object | None = None  # the tabulated Q(ik) the RFA approximates (frequency_domain.GAF), for verification
+    law: ControlLaw | None = None  # filter chains on loops of G (omase.control_law); None: the static law u = G y
 
     @classmethod
     def from_case(cls, case: Case, rfa: RFA) -> ASEModel:
@@ -76,6 +83,7 @@ class ASEModel:
             modes=case.modes,
             design=case.design,
             gaf=case_gaf(case),
+            law=getattr(case, "law", None),
         )
 
     @property
@@ -100,6 +108,41 @@ class ASEModel:
 
 
 @dataclass
+class LawPlacement:
+    """Where the static gains go in a dynamic law's augmented gain matrix (na, ns + n_filtered): the gain of a
+    filtered loop (i, j) multiplies its filter output ``z_l`` (column ns + l) instead of the sensor."""
+
+    ns: int
+    pairs: list[tuple[int, int]]
+
+    @property
+    def n_aug(self) -> int:
+        return self.ns + len(self.pairs)
+
+    def aug(self, G: np.ndarray) -> np.ndarray:
+        G = np.asarray(G)
+        if G.shape[1] == self.n_aug and self.pairs:
+            return G  # already augmented
+        Ga = np.zeros((G.shape[0], self.n_aug), dtype=G.dtype)
+        Ga[:, : self.ns] = G
+        for l, (i, j) in enumerate(self.pairs):
+            Ga[i, self.ns + l] = G[i, j]
+            Ga[i, j] = 0.0
+        return Ga
+
+    def column(self, i: int, j: int) -> int:
+        """The column of the augmented gains where ``G[i, j]`` acts."""
+        return self.ns + self.pairs.index((i, j)) if (i, j) in self.pairs else j
+
+    def grad(self, dGa: np.ndarray) -> np.ndarray:
+        """``d/dG`` from ``d/dG_aug`` (the transpose of :meth:`aug`)."""
+        dG = np.array(dGa[:, : self.ns], copy=True)
+        for l, (i, j) in enumerate(self.pairs):
+            dG[i, j] = dGa[i, self.ns + l]
+        return dG
+
+
+@dataclass
 class Pencil:
     """``E(q) x_dot = F(q) x + B u``; ``y = Cv x + Ca x_dot`` (dense arrays) and state slices."""
 
@@ -115,14 +158,21 @@ class Pencil:
     xa: slice
     xac: slice
     model: ASEModel
+    xl: slice = field(default_factory=lambda: slice(0, 0))  # the control law's filter states
+    place: LawPlacement | None = None  # G (na, ns) -> the augmented gains of a dynamic law
 
     @property
     def N(self) -> int:
         return self.F0.shape[0]
 
+    def gains(self, G: np.ndarray | None = None) -> np.ndarray:
+        """The gains the closed loop uses: ``G`` itself, or for a dynamic law its augmented form."""
+        G = self.model.G if G is None else G
+        return G if self.place is None else self.place.aug(G)
+
     def closed(self, q: float, G: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Closed-loop ``(F, E)`` at dynamic pressure q with gains G (default: the model's)."""
-        G = self.model.G if G is None else G
+        G = self.gains(G)
         F = self.F0 + q * self.F1
         E = self.E0 + q * self.E1
         if G.size:
@@ -218,7 +268,41 @@ def assemble(model: ASEModel) -> Pencil:
     Ca = np.zeros((ns, N), dtype=dtype)
     for j, s in enumerate(model.sensors):
         (Cv if s.kind == "rate" else Ca)[j, xd] = s.modal
-    return Pencil(E0, E1, F0, F1, B, Cv, Ca, xi, xd, xa, xac, model)
+    if model.law is None or not model.law.loops:
+        return Pencil(E0, E1, F0, F1, B, Cv, Ca, xi, xd, xa, xac, model)
+    return _with_law(Pencil(E0, E1, F0, F1, B, Cv, Ca, xi, xd, xa, xac, model), model.law)
+
+
+def _with_law(P: Pencil, law: ControlLaw) -> Pencil:
+    """The plant pencil with the filter chains of ``law``: per filtered loop l (sensor j, states s_l),
+    ``x_l' = A_l x_l + B_l y_j`` (rows ``F0[s_l] = [B_l Cv_j, A_l]``, ``E0[s_l] = [-B_l Ca_j, I]``) and the output
+    ``z_l = C_l x_l + D_l y_j`` (rows ``Cv[ns + l] = [D_l Cv_j, C_l]``, ``Ca[ns + l] = [D_l Ca_j, 0]``)."""
+    N, ns, na = P.N, P.Cv.shape[0], P.B.shape[1]
+    nl, nz = law.n_states, len(law.loops)
+    Na = N + nl
+    dtype = np.result_type(P.F0, P.E0, P.Cv, P.Ca)
+
+    def grow(M, rows, cols, dt=dtype):
+        out = np.zeros((rows, cols), dtype=dt)
+        out[: M.shape[0], : M.shape[1]] = M
+        return out
+
+    E0, F0 = grow(P.E0, Na, Na), grow(P.F0, Na, Na)
+    E1, F1 = grow(P.E1, Na, Na, float), grow(P.F1, Na, Na, float)
+    B = grow(P.B, Na, na, np.result_type(P.B))
+    Cv, Ca = grow(P.Cv, ns + nz, Na), grow(P.Ca, ns + nz, Na)
+    for l, (lp, sl) in enumerate(zip(law.loops, law.state_slices(N))):
+        A_l, B_l, C_l, D_l = lp.realise()
+        j = lp.sensor
+        E0[sl, sl] = np.eye(A_l.shape[0])
+        F0[sl, sl] = A_l
+        F0[sl, :N] = B_l @ P.Cv[j : j + 1]
+        E0[sl, :N] = -B_l @ P.Ca[j : j + 1]
+        Cv[ns + l, :N] = D_l[0, 0] * P.Cv[j]
+        Cv[ns + l, sl] = C_l[0]
+        Ca[ns + l, :N] = D_l[0, 0] * P.Ca[j]
+    place = LawPlacement(ns, [(lp.actuator, lp.sensor) for lp in law.loops])
+    return replace(P, E0=E0, E1=E1, F0=F0, F1=F1, B=B, Cv=Cv, Ca=Ca, xl=slice(N, Na), place=place)
 
 
 @dataclass
@@ -239,6 +323,7 @@ class EigenDerivatives:
     omega: np.ndarray
     zeta: np.ndarray
     sensor: np.ndarray
+    law: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))  # per filter parameter (ControlLaw)
 
 
 def eigen_derivatives(
@@ -252,6 +337,7 @@ def eigen_derivatives(
     """
     m = pencil.model
     F, E = pencil.closed(q, G)
+    Ga = pencil.gains(G)
     yc = np.conj(y)
     den = yc @ E @ x
     xd = pencil.xd
@@ -259,14 +345,16 @@ def eigen_derivatives(
     y_xd = yc[xd]
     dq = (yc @ (pencil.F1 @ x) - lam * (yc @ (pencil.E1 @ x))) / den
     yB = yc @ pencil.B  # (na,)
-    z = pencil.Cv @ x + lam * (pencil.Ca @ x)  # sensor outputs of the mode (ns,)
+    z = pencil.Cv @ x + lam * (pencil.Ca @ x)  # sensor (and filter) outputs of the mode (ns [+ nz],)
     dG = np.outer(yB, z) / den
+    if pencil.place is not None:
+        dG = pencil.place.grad(dG)
     dMs = -lam * np.outer(y_xd, x_xd) / den
     dKs = -np.outer(y_xd, x_xi) / den
     dBs = -np.outer(y_xd, x_xd) / den
     nc = m.Mc.shape[1]
     dMc = np.zeros((m.n, nc), dtype=complex)
-    Gz = G @ z if G.size else np.zeros(m.n_act, complex)
+    Gz = Ga @ z if Ga.size else np.zeros(m.n_act, complex)
     da = np.zeros(m.n_act, complex)
     dw = np.zeros(m.n_act, complex)
     dz = np.zeros(m.n_act, complex)
@@ -277,11 +365,21 @@ def eigen_derivatives(
         r2 = yc[rows.start + 2]
         derivs = actuator_coefficient_derivatives(act.a, act.omega, act.zeta)
         da[i], dw[i], dz[i] = (r2 * (derivs[p][0] @ x_ac + derivs[p][1] * Gz[i]) / den for p in ("a", "omega", "zeta"))
-    yBG = yB @ G if G.size else np.zeros(m.n_sens, complex)
+    yBG = yB @ Ga if Ga.size else np.zeros(pencil.Cv.shape[0], complex)
+    # A sensor row enters its own output and, through each filter on its loops, the filter's input B_l y_j and
+    # feedthrough D_l y_j (Eq. 30 with the law).
+    w = yBG[: m.n_sens].astype(complex)
+    law_d = np.zeros(0, complex)
+    if m.law is not None and m.law.loops:
+        ns = m.n_sens
+        for l, (lp, sl) in enumerate(zip(m.law.loops, m.law.state_slices(pencil.xl.start))):
+            A_l, B_l, C_l, D_l = lp.realise()
+            w[lp.sensor] += yBG[ns + l] * D_l[0, 0] + yc[sl] @ B_l[:, 0]
+        law_d = _law_derivatives(pencil, m.law, lam, x, yc, yBG, den)
     dS = np.zeros((m.n_sens, m.n), dtype=complex)
     for j, s in enumerate(m.sensors):
-        dS[j] = yBG[j] * x_xd * (1.0 if s.kind == "rate" else lam) / den
-    return EigenDerivatives(dq, dG, dMs, dKs, dBs, dMc, da, dw, dz, dS)
+        dS[j] = w[j] * x_xd * (1.0 if s.kind == "rate" else lam) / den
+    return EigenDerivatives(dq, dG, dMs, dKs, dBs, dMc, da, dw, dz, dS, law_d)
 
 
 PENCIL_ARRAYS = ("E0", "F0", "B", "Cv", "Ca")  # the design-dependent arrays (E1, F1 hold the RFA only)
@@ -351,21 +449,39 @@ def pencil_eigen_derivatives(
     this gives exactly :func:`eigen_derivatives` (the paper's Eq. 15 with Eq. 24-30).
     """
     F, E = pencil.closed(q, G)
+    Ga = pencil.gains(G)
     yc = np.conj(y)
     den = yc @ E @ x
     outer = np.outer(yc, x) / den
     z = pencil.Cv @ x + lam * (pencil.Ca @ x)
     yB = yc @ pencil.B
-    yBG = yB @ G if G.size else np.zeros(pencil.Cv.shape[0], complex)
+    yBG = yB @ Ga if Ga.size else np.zeros(pencil.Cv.shape[0], complex)
+    dG = np.outer(yB, z) / den
     return {
         "E0": -lam * outer,
         "F0": outer,
-        "B": np.outer(yc, G @ z if G.size else np.zeros(pencil.B.shape[1])) / den,
+        "B": np.outer(yc, Ga @ z if Ga.size else np.zeros(pencil.B.shape[1])) / den,
         "Cv": np.outer(yBG, x) / den,
         "Ca": lam * np.outer(yBG, x) / den,
-        "G": np.outer(yB, z) / den,
+        "G": dG if pencil.place is None else pencil.place.grad(dG),
         "q": (yc @ (pencil.F1 @ x) - lam * (yc @ (pencil.E1 @ x))) / den,
     }
+
+
+def _law_derivatives(pencil: Pencil, law: ControlLaw, lam, x, yc, yBG, den) -> np.ndarray:
+    """``dlambda/dp`` for every filter parameter p (in the order of :meth:`ControlLaw.parameters`): with the loop's
+    realisation derivatives ``(dA, dB, dC, dD)``, states ``s_l``, sensor output ``z_j = Cv_j x + lambda Ca_j x``,
+    ``dlambda = [y_l^H dA x_l + (y_l^H dB) z_j + (y^H B G_aug)_l (dD z_j + dC x_l)] / (y^H E x)``."""
+    N = pencil.xl.start
+    ns = pencil.place.ns
+    out = []
+    for l, (lp, sl) in enumerate(zip(law.loops, law.state_slices(N))):
+        j = lp.sensor
+        zj = pencil.Cv[j, :N] @ x[:N] + lam * (pencil.Ca[j, :N] @ x[:N])
+        for _, (dA, dB, dC, dD) in lp.derivatives().items():
+            v = yc[sl] @ dA @ x[sl] + (yc[sl] @ dB[:, 0]) * zj + yBG[ns + l] * (dD[0, 0] * zj + dC[0] @ x[sl])
+            out.append(v / den)
+    return np.array(out, complex)
 
 
 def model_inputs(model: ASEModel) -> dict[str, np.ndarray]:

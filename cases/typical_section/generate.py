@@ -154,9 +154,25 @@ def ase2(g_in: float = 2 * ASE_GAIN, g_out: float = 0.0, q_design: float = ASE_Q
     return c
 
 
+# The filtered ASE section's roll-off: a second-order low-pass at 600 rad/s (an anti-aliasing or sensor filter).
+ROLL_OFF = {"omega": 600.0, "zeta": 0.7}
+
+
+def ase_filtered(q_design: float = ASE_Q_DESIGN) -> Case:
+    """The ASE section with a dynamic control law: the pitch-rate loop through a second-order roll-off,
+    ``K(s) = G omega^2/(s^2 + 2 zeta omega s + omega^2)`` (omase.control_law)."""
+    from omase.control_law import Block, ControlLaw, Loop
+
+    c = ase(q_design=q_design)
+    c.name = "ASE typical section, pitch-rate loop through a second-order roll-off"
+    c.law = ControlLaw([Loop(0, 0, [Block("lowpass2", dict(ROLL_OFF))])])
+    return c
+
+
 def main(argv: list[str]) -> int:
     out = Path(argv[0]) if argv else HERE
-    for name, make in (("hp1", hp1), ("karpel3", karpel3), ("ase", ase), ("ase2", ase2)):
+    cases = (("hp1", hp1), ("karpel3", karpel3), ("ase", ase), ("ase2", ase2), ("ase_filtered", ase_filtered))
+    for name, make in cases:
         path = save_case(make(), out / f"{name}.yaml")
         case = load_case(path)
         fit = save_fit(case, fit_case(case))

@@ -125,6 +125,7 @@ class FDSystem:
     sensors: list[Sensor]
     G: np.ndarray
     neutral: np.ndarray = field(default=None)  # rigid-body modes with no stiffness and no steady aerodynamics
+    law: object = None  # filter chains on loops of G (omase.control_law.ControlLaw): K(s) = G o F(s)
 
     def __post_init__(self):
         if not isinstance(self.Q, GAF):
@@ -157,6 +158,7 @@ class FDSystem:
             list(model.surface_of),
             list(model.sensors),
             np.asarray(model.G if G is None else G, float),
+            law=model.law,
         )
 
     @classmethod
@@ -174,6 +176,7 @@ class FDSystem:
             [case.surfaces.index(a.surface) for a in case.actuators],
             list(case.sensors),
             np.array(case.G if G is None else G, float),
+            law=case.law,
         )
 
     @property
@@ -208,17 +211,33 @@ class FDSystem:
         """(ns, n): sensor readings per generalized coordinate (Eq. 8)."""
         return s * self.Cr + s * s * self.Ca
 
+    def filters(self, s: complex) -> tuple[np.ndarray, np.ndarray]:
+        """``F(s)`` and ``dF/ds`` (na, ns): each loop's filter chain (1 and 0 without a law)."""
+        shape = (len(self.actuators), len(self.sensors))
+        if self.law is None:
+            return np.ones(shape), np.zeros(shape)
+        return self.law.response(s, shape), self.law.dresponse(s, shape)
+
+    def K(self, s: complex, G: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The control law at s, ``K = G o F(s)`` (elementwise), and ``dK/ds``."""
+        G = self.G if G is None else G
+        if self.law is None:
+            return G, np.zeros_like(G)
+        F, dF = self.filters(s)
+        return G * F, G * dF
+
     def loop(self, s: complex, G: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """``L = T G C`` (nc, n) and ``dL/ds``."""
+        """``L = T K C`` (nc, n) and ``dL/ds``."""
         G = self.G if G is None else G
         nc = self.Mc.shape[1]
         if not G.size or not np.any(G):
             z = np.zeros((nc, self.n), complex)
             return z, z
         T, dT = self._T(s)
+        K, dK = self.K(s, G)
         C = s * self.Cr + s * s * self.Ca
         dC = self.Cr + 2 * s * self.Ca
-        return T @ G @ C, dT @ G @ C + T @ G @ dC
+        return T @ K @ C, dT @ K @ C + T @ dK @ C + T @ K @ dC
 
     # The boundary matrices ------------------------------------------------------------------------
     def parts(self, omega: float, G: np.ndarray | None = None, V: float | None = None, derivs: bool = False):
@@ -266,14 +285,16 @@ class FDSystem:
             T0[self.surface_of[i], i] = 1.0  # unit DC gain
             dT0[self.surface_of[i], i] = -(1.0 / a.a + 2 * a.zeta / a.omega)
         Gm = G if G.size else np.zeros((len(self.actuators), len(self.sensors)))
+        K0, dK0 = self.K(0.0, Gm)
+        Gm, dGm = np.real(K0), np.real(dK0)  # the law at p = 0 and its p-derivative (real: filters are real)
         Qc0, Qc1 = Q0[:, n:], Q1[:, n:]
-        loop_r = Qc0 @ T0 @ Gm @ self.Cr  # q Qc T(0) G Cr: the rate loop as p -> 0
+        loop_r = Qc0 @ T0 @ Gm @ self.Cr  # q Qc T(0) K(0) Cr: the rate loop as p -> 0
         nu = self.neutral
         S0, S1, S2 = self.Ks.astype(float).copy(), Q0[:, :n].copy(), np.zeros((n, n))
         P0, Pa, Pb, Pc = self.Bs.astype(float).copy(), loop_r.copy(), Q1[:, :n].copy(), np.zeros((n, n))
         S0[:, nu], S1[:, nu], S2[:, nu] = self.Bs[:, nu], loop_r[:, nu], Q1[:, :n][:, nu]
         P0[:, nu] = self.Ms[:, nu]
-        Pa[:, nu] = (Qc0 @ dT0 @ Gm @ self.Cr + Qc0 @ T0 @ Gm @ self.Ca)[:, nu]
+        Pa[:, nu] = (Qc0 @ dT0 @ Gm @ self.Cr + Qc0 @ T0 @ dGm @ self.Cr + Qc0 @ T0 @ Gm @ self.Ca)[:, nu]
         Pb[:, nu] = (Qc1 @ T0 @ Gm @ self.Cr)[:, nu]
         Pc[:, nu] = 0.5 * Q2[:, :n][:, nu]
         return {"S0": S0, "S1": S1, "S2": S2, "P0": P0, "Pa": Pa, "Pb": Pb, "Pc": Pc}
@@ -461,9 +482,24 @@ class _MatchedFamily:
             A[r, r] = np.array([[0, 1, 0], [0, 0, 1], row])
             B[3 * i + 2, i] = g
             P[sys.surface_of[i], 3 * i] = 1.0
-        self.A_ac, self.B_ac, self.P = A, B, P
         Gm = G if G.size else np.zeros((na, len(sys.sensors)))
-        self.BGCr, self.BGCa = B @ Gm @ sys.Cr, B @ Gm @ sys.Ca
+        BG = B @ Gm
+        if sys.law is not None and sys.law.loops:
+            # The filters' states join the actuators': s x_f = A_f x_f + B_f y, z = C_f x_f + D_f y, and
+            # u = G_y y + G_z z, so the controller is s c = A_c c + B_c y with c = (x_ac, x_f).
+            from ..control_law import stacked
+
+            A_f, B_f, C_f, D_f, pairs = stacked(sys.law, len(sys.sensors))
+            G_y, G_z = Gm.copy(), np.zeros((na, len(pairs)))
+            for l, (i, j) in enumerate(pairs):
+                G_z[i, l], G_y[i, j] = Gm[i, j], 0.0
+            nl = A_f.shape[0]
+            A = np.block([[A, B @ G_z @ C_f], [np.zeros((nl, A.shape[0])), A_f]])
+            BG = np.vstack([B @ (G_y + G_z @ D_f), B_f])
+            P = np.hstack([P, np.zeros((P.shape[0], nl))])
+            self.Nz = n + A.shape[0]
+        self.A_ac, self.B_ac, self.P = A, B, P
+        self.BGCr, self.BGCa = BG @ sys.Cr, BG @ sys.Ca
 
     def K(self, k: float, derivs: bool = False):
         s, n, Nz = self.sys, self.n, self.Nz
@@ -593,7 +629,7 @@ def _broken_loop(sys: FDSystem, q: float, i: int, j: int, omega: float) -> compl
     n = sys.n
     Qc = sys.Q(omega * sys.b / sys.V)[:, n:]
     u = (-(omega**2) * sys.Mc + q * Qc) @ sys.T(s)[:, i]
-    v = sys.C(s)[j]
+    v = sys.C(s)[j] * sys.filters(s)[0][i, j]  # the loop's filter chain is part of the broken loop
     return complex(v @ np.linalg.solve(Z0 + q * Z1, u))
 
 
@@ -607,7 +643,7 @@ def _broken_loop_origin(sys: FDSystem, q: float, i: int, j: int) -> complex | No
     n = sys.n
     Qc0 = np.real(sys.Q(0.0))[:, n:]
     u = q * Qc0[:, sys.surface_of[i]]
-    v = np.where(sys.neutral, sys.Cr[j], 0.0)
+    v = np.where(sys.neutral, sys.Cr[j], 0.0) * np.real(sys.filters(0.0)[0][i, j])
     if not np.any(v) or not np.any(u):
         return None
     try:

@@ -36,7 +36,8 @@ class GainFamily:
         self.real = kind == "gain"
         self.Gn = G[i, j]
         self.Bi = pencil.B[:, i]
-        self.Cvj, self.Caj = pencil.Cv[j], pencil.Ca[j]
+        c = j if pencil.place is None else pencil.place.column(i, j)  # a filtered loop acts on its filter output
+        self.Cvj, self.Caj = pencil.Cv[c], pencil.Ca[c]
 
     def factor(self, t: float) -> complex:
         return np.exp(t) if self.kind == "gain" else np.exp(1j * t)

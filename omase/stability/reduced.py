@@ -103,6 +103,7 @@ def lift(pencil: Pencil, reduced: Pencil, Phi: np.ndarray, z: np.ndarray) -> np.
     x[pencil.xd] = Phi @ z[reduced.xd]
     x[pencil.xa] = z[reduced.xa]
     x[pencil.xac] = z[reduced.xac]
+    x[pencil.xl] = z[reduced.xl]  # the control law's filter states
     return x
 
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..statespace import ASEModel, EigenDerivatives
 
-GROUPS = ("G", "Ms", "Ks", "Bs", "Mc", "a", "omega", "zeta", "sensor")
+GROUPS = ("G", "Ms", "Ks", "Bs", "Mc", "a", "omega", "zeta", "sensor", "law")
 
 
 @dataclass
@@ -22,7 +22,8 @@ class Derivatives:
     """Real derivatives of one output with respect to every design variable group.
 
     ``G`` (na, ns); ``Ms, Ks, Bs`` (n, n); ``Mc`` (n, nc); ``a, omega, zeta`` (na,) per actuator;
-    ``sensor`` (ns, n) sensor-row entries; ``q_design`` where the output depends on it.
+    ``sensor`` (ns, n) sensor-row entries; ``law`` the filter parameters of a dynamic law (empty for a static
+    one); ``q_design`` where the output depends on it.
     """
 
     G: np.ndarray
@@ -34,6 +35,7 @@ class Derivatives:
     omega: np.ndarray
     zeta: np.ndarray
     sensor: np.ndarray
+    law: np.ndarray = None  # per filter parameter of a dynamic law (ControlLaw.parameters order)
     q_design: float | None = None
 
 
@@ -57,7 +59,8 @@ def named(d: Derivatives, model: ASEModel, structural: bool = True) -> dict[str,
 
     ``G[i,j]``, ``actuator[<surface>].a|omega|zeta``, ``struct[<name>]`` for a case's declared
     structural design variables, else ``struct[Ms[k,l]]`` (and Ks, Bs, Mc; entries that are
-    nonzero in the model, i.e. the structural pattern), ``sensor[<name>].c[k]`` and ``q_design``.
+    nonzero in the model, i.e. the structural pattern), ``sensor[<name>].c[k]``, the filter parameters
+    ``law[<loop>].<block>.<param>`` of a dynamic law and ``q_design``.
     """
     out: dict[str, float] = {}
     for i in range(d.G.shape[0]):
@@ -87,6 +90,10 @@ def named(d: Derivatives, model: ASEModel, structural: bool = True) -> dict[str,
         # Sensor location (Eq. 30): the modal row moves with the sensor, d/dp = sum_k d/dc_k dc_k/dp.
         for coord, row in (s.modal_d or {}).items():
             out[f"sensor[{s.name}].{coord}"] = float(d.sensor[j] @ row)
+    if model.law is not None and d.law is not None:
+        acts, sens = [a.surface for a in model.actuators], [x.name for x in model.sensors]
+        for k, (name, _, _) in enumerate(model.law.parameters(acts, sens)):
+            out[name] = float(d.law[k])
     if d.q_design is not None:
         out["q_design"] = float(d.q_design)
     return out
