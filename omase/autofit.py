@@ -57,6 +57,7 @@ class Condition:
     Ks: np.ndarray | None = None
     Mc: np.ndarray | None = None
     loops: list[tuple[int, int]] | None = None
+    law: object = None  # a design's filter parameters (omase.control_law.ControlLaw); None: the case's law
 
     def structure(self) -> dict:
         return {k: v for k, v in (("Ms", self.Ms), ("Ks", self.Ks), ("Mc", self.Mc)) if v is not None}
@@ -116,6 +117,8 @@ def critical_reduced_frequencies(case, conditions: list[Condition]) -> list[floa
     ks: list[float] = []
     for c in conditions:
         s = replace(sysx, G=np.asarray(c.G, float), **{k: np.asarray(v, float) for k, v in c.structure().items()})
+        if c.law is not None:
+            s = replace(s, law=c.law)
         if c.density is not None:
             ex = exact_matched(s, c.density, c.q_max)
             if ex.q_f is not None:

@@ -120,7 +120,8 @@ def _coefficients(kind: str, p: dict) -> tuple[np.ndarray, np.ndarray, dict[str,
 def _realise(num: np.ndarray, den: np.ndarray):
     """Controllable canonical ``(A, B, C, D)`` of ``num/den`` (monic ``den``, ``num`` of the same length)."""
     n = den.size - 1
-    A = np.zeros((n, n))
+    dt = np.result_type(num, den, float)  # complex parameters (a complex-step check) give a complex realisation
+    A = np.zeros((n, n), dtype=dt)
     if n:
         A[:-1, 1:] = np.eye(n - 1)
         A[-1] = -den[::-1][:-1]  # -a_0 ... -a_{n-1}
@@ -135,7 +136,7 @@ def _realise(num: np.ndarray, den: np.ndarray):
 def _drealise(dnum: np.ndarray, dden: np.ndarray, num: np.ndarray, den: np.ndarray):
     """Derivative of :func:`_realise` for coefficient derivatives ``(dnum, dden)``."""
     n = den.size - 1
-    dA = np.zeros((n, n))
+    dA = np.zeros((n, n), dtype=np.result_type(dden, float))
     if n:
         dA[-1] = -dden[::-1][:-1]
     bn, dbn = num[0], dnum[0]
@@ -158,11 +159,11 @@ class Block:
             ]
         return list(BLOCKS[self.kind])
 
-    def value(self, name: str) -> float:
+    def value(self, name: str):
         if self.kind == "tf" and "[" in name:
             key, k = name[:-1].split("[")
-            return float(self.params[key][int(k)])
-        return float(self.params[name])
+            return self.params[key][int(k)]
+        return self.params[name]
 
     def with_value(self, name: str, v: float) -> Block:
         p = {k: (list(x) if isinstance(x, (list, tuple, np.ndarray)) else x) for k, x in self.params.items()}
@@ -213,7 +214,8 @@ def _series(blocks, k):
     sizes = [b[0].shape[0] for b in blocks]
     off = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
     n = int(off[-1])
-    A, B, C = np.zeros((n, n)), np.zeros((n, 1)), np.zeros((1, n))
+    dt = np.result_type(*[x for b in blocks for x in b], float)
+    A, B, C = np.zeros((n, n), dtype=dt), np.zeros((n, 1), dtype=dt), np.zeros((1, n), dtype=dt)
     m = len(blocks)
 
     def involves(lo: int, hi: int) -> bool:  # the term's factors come from blocks lo..hi
@@ -235,7 +237,7 @@ def _series(blocks, k):
             h = h @ blocks[j][3]
         if involves(i, m - 1):
             C[:, si] = h @ Ci
-    D = np.array([[1.0]])
+    D = np.array([[1.0]], dtype=dt)
     for b in blocks:
         D = b[3] @ D
     return A, B, C, D
@@ -332,12 +334,12 @@ class ControlLaw:
 
     def vector(self, actuators: list[str], sensors: list[str]) -> np.ndarray:
         """Every block parameter's value, in the order of :meth:`parameters`."""
-        return np.array([self.value(li, key) for _, li, key in self.parameters(actuators, sensors)], float)
+        return np.array([self.value(li, key) for _, li, key in self.parameters(actuators, sensors)])
 
     def with_vector(self, x, actuators: list[str], sensors: list[str]) -> ControlLaw:
         law = self
-        for (_, li, key), v in zip(self.parameters(actuators, sensors), np.asarray(x, float)):
-            law = law.with_value(li, key, float(v))
+        for (_, li, key), v in zip(self.parameters(actuators, sensors), np.asarray(x)):
+            law = law.with_value(li, key, v.item())
         return law
 
     def response(self, s: complex, shape: tuple[int, int]) -> np.ndarray:

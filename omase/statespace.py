@@ -280,7 +280,8 @@ def _with_law(P: Pencil, law: ControlLaw) -> Pencil:
     N, ns, na = P.N, P.Cv.shape[0], P.B.shape[1]
     nl, nz = law.n_states, len(law.loops)
     Na = N + nl
-    dtype = np.result_type(P.F0, P.E0, P.Cv, P.Ca)
+    real = [x for lp in law.loops for x in lp.realise()]
+    dtype = np.result_type(P.F0, P.E0, P.Cv, P.Ca, *real)
 
     def grow(M, rows, cols, dt=dtype):
         out = np.zeros((rows, cols), dtype=dt)
@@ -436,7 +437,55 @@ def pencil_partials(model: ASEModel) -> dict[tuple[str, str], tuple[np.ndarray, 
         r = [j * N + xd0 + kk for j in js for kk in range(n)]
         c = [j * n + kk for j in js for kk in range(n)]
         out[(arr, "sensor_c")] = (np.array(r, int), np.array(c, int), np.ones(len(r)))
+    if model.law is not None and model.law.loops:
+        _law_partials(model, P, out)
     return out
+
+
+def _law_partials(model: ASEModel, P: Pencil, out: dict) -> None:
+    """The filters' entries of :func:`pencil_partials`: the sensor rows through each filter's input ``B_l y_j``
+    and feedthrough ``D_l y_j``, and every block parameter through ``(dA, dB, dC, dD)`` of its loop. The pattern
+    is the whole of each filter's blocks (values may be zero at a point, the sparsity is fixed)."""
+    N, n, ns = P.N, model.n, model.n_sens
+    xd = np.arange(P.xd.start, P.xd.stop)
+    law = model.law
+    acc: dict[tuple[str, str], list] = {}
+
+    def add(arr, inp, rows, cols, vals):
+        r, c, v = acc.setdefault((arr, inp), ([], [], []))
+        r.append(np.asarray(rows, int).ravel())
+        c.append(np.asarray(cols, int).ravel())
+        v.append(np.asarray(vals).ravel())
+
+    col = 0
+    for l, (lp, sl) in enumerate(zip(law.loops, law.state_slices(P.xl.start))):
+        A_l, B_l, C_l, D_l = lp.realise()
+        j, st = lp.sensor, np.arange(sl.start, sl.stop)
+        rate = model.sensors[j].kind == "rate"
+        inj, row = ("F0", 1.0) if rate else ("E0", -1.0)  # where B_l c_j sits: F0 (rate) or E0 (acceleration)
+        out_arr = "Cv" if rate else "Ca"
+        kk = np.arange(n)
+        # sensor_c[j, k]: B_l at (s_l, xd_k) of F0/E0, D_l at (ns + l, xd_k) of Cv/Ca
+        add(
+            inj,
+            "sensor_c",
+            (st[:, None] * N + xd[None, :]),
+            np.broadcast_to(j * n + kk, (st.size, n)),
+            row * np.broadcast_to(B_l, (st.size, n)),
+        )
+        add(out_arr, "sensor_c", (ns + l) * N + xd, j * n + kk, np.full(n, D_l[0, 0]))
+        cj = np.asarray(model.sensors[j].modal)
+        for _, (dA, dB, dC, dD) in lp.derivatives().items():
+            add("F0", "law", (st[:, None] * N + st[None, :]), np.full((st.size, st.size), col), dA)
+            add(inj, "law", (st[:, None] * N + xd[None, :]), np.full((st.size, n), col), row * np.outer(dB[:, 0], cj))
+            add("Cv", "law", (ns + l) * N + st, np.full(st.size, col), dC[0])
+            add(out_arr, "law", (ns + l) * N + xd, np.full(n, col), dD[0, 0] * cj)
+            col += 1
+    for (arr, inp), (r, c, v) in acc.items():
+        if (arr, inp) in out:
+            r0, c0, v0 = out[(arr, inp)]
+            r, c, v = [r0, *r], [c0, *c], [v0, *v]
+        out[(arr, inp)] = (np.concatenate(r), np.concatenate(c), np.concatenate(v))
 
 
 def pencil_eigen_derivatives(
@@ -496,7 +545,7 @@ def model_inputs(model: ASEModel) -> dict[str, np.ndarray]:
         "actuator_omega": np.array([a.omega for a in model.actuators], float),
         "actuator_zeta": np.array([a.zeta for a in model.actuators], float),
         "sensor_c": np.array([s.modal for s in model.sensors], float).reshape(model.n_sens, model.n),
-    }
+    } | ({"law": law_vector(model)} if model.law is not None and model.law.loops else {})
 
 
 def model_with_inputs(model: ASEModel, values: dict[str, np.ndarray]) -> ASEModel:
@@ -519,4 +568,13 @@ def model_with_inputs(model: ASEModel, values: dict[str, np.ndarray]) -> ASEMode
         changes["sensors"] = [
             Sensor(s.name, s.kind, c[j].copy(), s.location, s.modal_d) for j, s in enumerate(model.sensors)
         ]
+    if "law" in values and model.law is not None:
+        acts, sens = [a.surface for a in model.actuators], [s.name for s in model.sensors]
+        changes["law"] = model.law.with_vector(np.asarray(values["law"]), acts, sens)
     return model.with_(**changes)
+
+
+def law_vector(model: ASEModel) -> np.ndarray:
+    """The filter parameters of a dynamic law in :meth:`ControlLaw.parameters` order (the ``law`` input)."""
+    acts, sens = [a.surface for a in model.actuators], [s.name for s in model.sensors]
+    return np.array(model.law.vector(acts, sens), float)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import scipy.linalg as sla
 
 from omase.case import Sensor
@@ -82,8 +83,12 @@ def test_state_count_matches_the_paper_layout(ase_model):
     assert set(rows) <= set(range(P.xd.start, P.xd.stop))
 
 
-def test_pencil_partials_chained_with_pencil_eigen_derivatives_equal_eigen_derivatives(ase_model):
-    """The OpenMDAO route (d pencil / d input, then d lambda / d pencil) is Eq. 15 with Eq. 24-30."""
+@pytest.mark.parametrize("filtered", [False, True], ids=["static law", "filtered loops"])
+def test_pencil_partials_chained_with_pencil_eigen_derivatives_equal_eigen_derivatives(ase_model, filtered):
+    """The OpenMDAO route (d pencil / d input, then d lambda / d pencil) is Eq. 15 with Eq. 24-30; with filters on
+    both loops (a rate and an acceleration sensor) also for the sensor rows through the filters and every filter
+    parameter."""
+    from omase.control_law import Block, ControlLaw, Loop
     from omase.stability.flutter import flutter
     from omase.statespace import PENCIL_ARRAYS, eigen_derivatives, pencil_eigen_derivatives, pencil_partials
 
@@ -91,6 +96,19 @@ def test_pencil_partials_chained_with_pencil_eigen_derivatives_equal_eigen_deriv
         sensors=ase_model.sensors + [Sensor("plunge_acc", "acceleration", np.array([1.0, 0.3]))],
         G=np.array([[0.03, 0.0002]]),
     )
+    if filtered:
+        m = m.with_(
+            law=ControlLaw(
+                [
+                    Loop(0, 0, [Block("lowpass2", {"omega": 600.0, "zeta": 0.7})]),
+                    Loop(
+                        0,
+                        1,
+                        [Block("washout", {"omega": 3.0}), Block("leadlag", {"omega_zero": 20.0, "omega_pole": 60.0})],
+                    ),
+                ]
+            )
+        )
     res = flutter(m, 3e5)
     c = res.critical
     direct = eigen_derivatives(res.pencil, res.q_f, res.G, c.lam, c.x, c.y)
@@ -105,7 +123,7 @@ def test_pencil_partials_chained_with_pencil_eigen_derivatives_equal_eigen_deriv
         "actuator_omega": 1,
         "actuator_zeta": 1,
         "sensor_c": 4,
-    }
+    } | ({"law": 5} if filtered else {})
     chained = {k: np.zeros(v, complex) for k, v in sizes.items()}
     for (arr, inp), (rows, cols, vals) in parts.items():
         assert arr in PENCIL_ARRAYS
@@ -119,7 +137,7 @@ def test_pencil_partials_chained_with_pencil_eigen_derivatives_equal_eigen_deriv
         "actuator_omega": direct.omega,
         "actuator_zeta": direct.zeta,
         "sensor_c": direct.sensor,
-    }
+    } | ({"law": direct.law} if filtered else {})
     for k, v in want.items():
         assert np.allclose(chained[k], v.ravel(), rtol=1e-10, atol=1e-14 * np.abs(v).max()), k
     assert np.allclose(dp["G"], direct.G) and np.isclose(dp["q"], direct.q)

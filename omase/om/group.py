@@ -46,7 +46,9 @@ class DesignSpec:
     ``omega_ref``); ``struct_bounds`` may
     hold arrays (one bound per structural variable); ``mass_penalty`` ``w``: add the output
     ``J_mass = J + w (m - m0)/m0`` with ``m`` the basis's structural mass ``mass_struct``;
-    ``fm_weight``: the 0.1 of J (0: J = 1/GM_m, when flutter is a constraint).
+    ``fm_weight``: the 0.1 of J (0: J = 1/GM_m, when flutter is a constraint); ``law``: filter parameters of
+    the case's dynamic law that are design variables (their names, ``law[<loop>].<block>.<param>``, or True for
+    all), within ``law_bounds`` times their starting values.
     """
 
     gains: list[tuple[int, int]] = field(default_factory=list)
@@ -69,6 +71,8 @@ class DesignSpec:
     ks_margins: dict | None = None
     mass_penalty: float | None = None
     fm_weight: float = 0.1
+    law: list[str] | bool | None = None
+    law_bounds: tuple = (0.5, 2.0)
 
 
 def _g_units(model: ASEModel) -> str | None:
@@ -257,6 +261,9 @@ def problem_from_case(
             prob.model.add_design_var("G", indices=flat, lower=-s.gain_bound, upper=s.gain_bound)
         if s.struct or s.basis is not None:
             prob.model.add_design_var("p_struct", lower=s.struct_bounds[0], upper=s.struct_bounds[1])
+        if s.law:
+            idx, lo, hi = _law_design(model, s, file)
+            prob.model.add_design_var("law", indices=idx, lower=lo, upper=hi)
         prob.model.add_objective(objective)
         if s.roll_constraint and s.roll is not None:
             prob.model.add_constraint("roll_moment", equals=s.L_req)
@@ -286,6 +293,22 @@ def problem_from_case(
     prob.model_path = Path(case.path) if case.path is not None else None
     prob.omase_case, prob.omase_spec, prob.omase_q_max = case, s, float(q_max)
     return prob
+
+
+def _law_design(model: ASEModel, s: DesignSpec, file: str):
+    """Indices and bounds of the filter parameters that are design variables."""
+    if model.law is None or not model.law.loops:
+        raise CaseError(file, "control.law", "missing: the spec designs filter parameters, the case has no law")
+    acts, sens = [a.surface for a in model.actuators], [x.name for x in model.sensors]
+    names = [n for n, _, _ in model.law.parameters(acts, sens)]
+    want = names if s.law is True else list(s.law)
+    for n in want:
+        if n not in names:
+            raise CaseError(file, "control.law", f"unknown filter parameter {n!r} (known: {', '.join(names)})")
+    idx = [names.index(n) for n in want]
+    v = model.law.vector(acts, sens).astype(float)[idx]
+    a, b = s.law_bounds[0] * v, s.law_bounds[1] * v  # factors of the starting value (either sign)
+    return idx, np.minimum(a, b), np.maximum(a, b)
 
 
 def stability_at_design(prob: om.Problem) -> tuple[bool, str]:

@@ -75,6 +75,10 @@ def design_record(prob, study: str, design: str, v: Verification | None = None, 
     vals = design_values(prob)
     if "p_struct" in vals:
         extra = {"p_struct": vals["p_struct"].tolist(), **extra}
+    m = prob.model.ase.options["model"]
+    if "law" in vals and m.law is not None:
+        names = [n for n, _, _ in m.law.parameters([a.surface for a in m.actuators], [x.name for x in m.sensors])]
+        extra = {"law": dict(zip(names, vals["law"].tolist())), **extra}
         comp = getattr(prob.model.ase, "structure", None)
         if comp is not None and "basis" in comp.options:
             extra["struct_names"] = list(comp.options["basis"].names)
@@ -95,16 +99,18 @@ def design_condition(prob, label: str) -> Condition:
         np.array(m.Ks, float),
         np.array(m.Mc, float),
         [tuple(map(int, ij)) for ij in prob.model.ase.loops],
+        m.law,
     )
 
 
 def design_values(prob) -> dict[str, np.ndarray]:
     """The design-variable inputs at the current point (to start the next round from)."""
     out = {"G": np.array(prob.get_val("G"), float)}
-    try:
-        out["p_struct"] = np.array(prob.get_val("p_struct"), float)
-    except KeyError:
-        pass
+    for name in ("p_struct", "law"):
+        try:
+            out[name] = np.array(prob.get_val(name), float)
+        except KeyError:
+            pass
     return out
 
 

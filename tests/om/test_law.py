@@ -1,0 +1,60 @@
+"""A dynamic control law in OpenMDAO: the filter parameters are an input of StateSpaceComp (complex-step
+partials), every output's total derivative with respect to them is the finite difference of the whole
+problem, and a driver designs them with the gains, the final design verified."""
+
+from __future__ import annotations
+
+import numpy as np
+import openmdao.api as om
+import pytest
+from openmdao.utils.assert_utils import assert_check_partials
+
+from omase.analysis import model_of
+from omase.case import load_case
+from omase.om import StateSpaceComp, problem_from_case, verify_design
+from omase.statespace import model_inputs
+from omase_test_support import CASES, fd_check
+
+CASE = CASES / "ase_filtered.yaml"
+
+
+def test_statespace_partials_with_respect_to_the_filter_parameters_are_exact():
+    m = model_of(load_case(CASE))
+    p = om.Problem(reports=None)
+    p.model.add_subsystem("c", StateSpaceComp(model=m), promotes=["*"])
+    p.setup(force_alloc_complex=True)
+    for k, v in model_inputs(m).items():
+        p.set_val(k, v)
+    p.run_model()
+    assert np.array_equal(p.get_val("law"), [600.0, 0.7])  # the roll-off's omega and zeta
+    data = p.check_partials(out_stream=None)
+    assert ("F0", "law") in data["c"] and ("Cv", "law") in data["c"]
+    assert_check_partials(data, atol=1e-8, rtol=1e-10)  # complex step: exact to round-off
+
+
+def test_totals_with_respect_to_the_filter_parameters_match_finite_differences():
+    p = problem_from_case(CASE)
+    p.run_model()
+    of = ["q_f", "omega_f", "FM", "gm_pos_db", "pm_pos_deg", "pm_neg_deg", "J"]
+    worst, report = fd_check(p, of, ["law", "G", "sensor_c", "q_design"])
+    assert worst <= 1.0, report
+
+
+def test_slsqp_designs_the_gain_and_the_filter_together():
+    drv = om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=40, disp=False)
+    p = problem_from_case(CASE, driver=drv, gains=[("flap", "pitch_rate")], law=True, law_bounds=(0.5, 2.0))
+    p.run_model()
+    J0 = p.get_val("J")[0]
+    p.run_driver()
+    assert drv.result.success and p.get_val("J")[0] < J0 - 0.1
+    law = p.get_val("law")
+    assert np.all(law >= 0.5 * np.array([600.0, 0.7]) - 1e-9) and np.all(law <= 2.0 * np.array([600.0, 0.7]) + 1e-9)
+    v = verify_design(p)
+    assert v.ok and v.q_f_exact == pytest.approx(p.get_val("q_f")[0], rel=1e-2)
+
+
+def test_an_unknown_filter_parameter_is_refused():
+    from omase.case import CaseError
+
+    with pytest.raises(CaseError, match="unknown filter parameter"):
+        problem_from_case(CASE, driver=om.ScipyOptimizeDriver(), gains=[("flap", "pitch_rate")], law=["law[x].y.z"])
