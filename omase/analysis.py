@@ -145,7 +145,26 @@ def sensitivity_results(
                 dm = margin_derivatives(mr, lp, key)
                 if dm is not None:
                     out["d"][f"{name}[{lp.i},{lp.j}]"] = named(dm, model)
+        if mr.stable:
+            out["d"] |= disk_sensitivities(model, q_design, fr.pencil)
     return out, fr, mr
+
+
+def disk_sensitivities(model: ASEModel, q_design: float, pencil=None) -> dict[str, dict[str, float]]:
+    """Derivatives of the disk sizes (``disk_alpha[i,j]``: the loop at actuator i, j its sensor, the first when it
+    has several; ``disk_alpha``: all loops at once) with respect to every design variable, from one linear solve
+    per peak chained through the pencil arrays (docs/conventions.md)."""
+    from .stability.disk import disk_analysis, disk_margin_derivatives
+    from .stability.sensitivity import from_pencil
+
+    dres = disk_analysis(model, q_design, pencil=pencil)
+    out = {}
+    for d in dres.loops:
+        dp = disk_margin_derivatives(dres.system, d)
+        out[f"disk_alpha[{d.loop},{dres.sensors[d.loop][0]}]"] = named(from_pencil(dp, model), model)
+    if dres.multi is not None:
+        out["disk_alpha"] = named(from_pencil(disk_margin_derivatives(dres.system, dres.multi), model), model)
+    return out
 
 
 @dataclass

@@ -237,9 +237,23 @@ def cmd_margins(args) -> int:
         # The exact nominal stability at q_d comes from the flutter crossings below it.
         fr = flutter(model, max(q_d * 1.5, case.q_max or 0.0))
     v = checked(case, model, fr, res, not args.no_verify)
+    dres, ditems = None, []
+    if args.disk:
+        from .stability.disk import disk_analysis
+        from .verification import check_disk
+
+        if not (math.isfinite(args.skew) and -1 < args.skew < 1):
+            raise CaseError("--skew", "", f"must be between -1 and 1 (0: balanced), got {args.skew:g}")
+        dres = disk_analysis(model, q_d, sigma=args.skew)
+        if v.checked:
+            ditems, dprob = check_disk(model, dres, v.tolerance)
+            v.problems += dprob
+            v.ok = v.ok and not dprob
     _warn_verification(v, case, model, q_design=q_d)
     if args.json:
         js = res.to_json() | {"verification": v.to_json()}
+        if dres is not None:
+            js["disk"] = _disk_json(dres, model, ditems)
         print(json.dumps(js))
         return 0
     u = UNITS[case.units]
@@ -259,8 +273,48 @@ def cmd_margins(args) -> int:
         )
     print("  '-': no crossing in the searched range (gain 0.01x..100x, phase +-180 deg)")
     print("  [exact]: the broken-loop margin of the tabulated Q(ik)" if v.checked else f"  {v.reason}")
+    if dres is not None:
+        _print_disk(dres, model, ditems, u)
     print(f"  verification: {_verified_line(v, 'margins')}")
     return 0
+
+
+def _disk_json(dres, model, items: list[dict]) -> dict:
+    """The ``disk`` object with the exact disk sizes beside each (``alpha_exact``, null when not checked)."""
+    js = dres.to_json(model)
+    ex = {x["loop"]: x for x in items}
+    for lp in js["loops"]:
+        lp["alpha_exact"] = ex.get(f"loop {lp['actuator']}", {}).get("alpha_exact")
+    if js["multiloop"] is not None:
+        js["multiloop"]["alpha_exact"] = ex.get("all loops at once", {}).get("alpha_exact")
+    return js
+
+
+def _print_disk(dres, model, items: list[dict], u: dict) -> None:
+    names = [a.surface for a in model.actuators]
+    print(
+        f"disk margins at q_d = {dres.q_design:g} {u['q']}, skew {dres.sigma:g} (loops broken at the actuator "
+        "commands; [exact] from the tabulated Q(ik)):"
+    )
+    if not dres.stable:
+        print("  the nominal closed loop is UNSTABLE at q_d: no disk margin")
+        return
+    ex = {x["loop"]: x for x in items}
+
+    def row(label, d, key):
+        e = ex.get(key, {}).get("alpha_exact")
+        gm = "inf" if d.gm_hi_db is None else f"{d.gm_hi_db:.2f}"
+        lo = "-inf" if d.gm_lo_db is None else f"{d.gm_lo_db:.2f}"
+        pm = "any" if d.pm_deg is None else f"{d.pm_deg:.2f}"
+        tail = "" if e is None else f" [{e:.4f}]"
+        print(
+            f"  {label:<28} alpha {d.alpha:.4f}{tail}  gain {lo} .. {gm} dB  phase +-{pm} deg  at {d.omega:.4g} rad/s"
+        )
+
+    for d in dres.loops:
+        row(f"loop {names[d.loop]}", d, f"loop {names[d.loop]}")
+    if dres.multi is not None:
+        row("all loops at once (mu bound)", dres.multi, "all loops at once")
 
 
 def cmd_sensitivities(args) -> int:
@@ -859,6 +913,17 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--q-design", type=float, help=qd_help)
     m.add_argument("--json", action="store_true", help=json_help)
     m.add_argument("--no-verify", action="store_true", help=nv_help)
+    m.add_argument(
+        "--disk",
+        action="store_true",
+        help="also the disk margins: each loop broken at its actuator command and all loops at once (default: off)",
+    )
+    m.add_argument(
+        "--skew",
+        type=float,
+        default=0.0,
+        help="skew sigma of the disk margins, between -1 and 1 (default 0: balanced; > 0 favours gain increase)",
+    )
     m.set_defaults(func=cmd_margins)
 
     s = sub.add_parser(

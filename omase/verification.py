@@ -411,6 +411,47 @@ def verify(
     return v
 
 
+def check_disk(model, dres, tol: dict, system: FDSystem | None = None) -> tuple[list[dict], list[str]]:
+    """The exact check of disk margins: each loop's and the multiloop disk size from the tabulated Q(ik)
+    (:func:`omase.stability.frequency_domain.exact_disk_margins`); the disk-based gain margin within the gain
+    tolerance and the phase margin within the phase tolerance. Returns ``(items, problems)``."""
+    from .stability.disk import disk_geometry
+    from .stability.frequency_domain import exact_disk_margins
+
+    if not dres.stable:
+        return [], []
+    sysx = system if system is not None else exact_system(model, dres.G)
+    if sysx is None:
+        return [], ["disk margins: no tabulated or analytic Q(ik) to check against"]
+    acts = [d.loop for d in dres.loops]
+    try:
+        ea, em = exact_disk_margins(sysx, dres.q_design, acts, dres.sigma)
+    except (ExactSolveError, np.linalg.LinAlgError) as e:
+        return [], [f"disk margins: not checked: {e}"]
+    names = [a.surface for a in model.actuators]
+    items, problems = [], []
+    pairs = [(f"loop {names[d.loop]}", d, a) for d, a in zip(dres.loops, ea)]
+    if dres.multi is not None and em is not None:
+        pairs.append(("all loops at once", dres.multi, em))
+    for label, d, a in pairs:
+        _, hi, pm = disk_geometry(a, dres.sigma)
+        item = {"loop": label, "alpha_exact": a, "gm_high_db_exact": hi, "pm_deg_exact": pm, "ok": True}
+        if d.gm_hi_db is not None and hi is not None and abs(d.gm_hi_db - hi) > tol["gm_db"]:
+            item["ok"] = False
+            problems.append(
+                f"disk margin, {label}: {d.gm_hi_db:.3f} dB (state space) vs {hi:.3f} dB (exact), "
+                f"tolerance {tol['gm_db']:g} dB"
+            )
+        if d.pm_deg is not None and pm is not None and abs(d.pm_deg - pm) > tol["pm_deg"]:
+            item["ok"] = False
+            problems.append(
+                f"disk phase margin, {label}: {d.pm_deg:.2f} deg (state space) vs {pm:.2f} deg (exact), "
+                f"tolerance {tol['pm_deg']:g} deg"
+            )
+        items.append(item)
+    return items, problems
+
+
 def design_record(study: str, design: str, model, flutter_result, margins_result, v: Verification, **extra) -> dict:
     """One final design as ``designs.json`` lists it: the gains, the state-space and the exact q_f and omega_f,
     every margin beside its exact value, whether the exact check passed (and why not)."""

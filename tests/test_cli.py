@@ -88,7 +88,7 @@ def test_margins_and_sensitivities_json(workdir, capsys, ase_exact):
     code, out, _ = run(capsys, ["sensitivities", str(workdir / "ase.yaml"), "--json"])
     js = json.loads(out)
     assert code == 0 and {"q_f", "omega_f", "d"} <= set(js)
-    assert {"q_f", "omega_f", "gm_pos_db[0,0]", "pm_pos_deg[0,0]", "pm_neg_deg[0,0]"} == set(js["d"])
+    assert {"q_f", "omega_f", "gm_pos_db[0,0]", "pm_pos_deg[0,0]", "pm_neg_deg[0,0]", "disk_alpha[0,0]"} == set(js["d"])
     names = set(js["d"]["q_f"])
     assert {
         "G[0,0]",

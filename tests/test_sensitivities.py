@@ -26,12 +26,19 @@ STEP = 1e-5
 
 
 def outputs(model, q_d=Q_D):
-    """q_f, omega_f and all margins of a model, by the full solver."""
+    """q_f, omega_f, all margins and the disk margins of a model, by the full solver."""
+    from omase.stability.disk import disk_analysis
+
     fr = flutter(model, Q_MAX)
     out = {"q_f": fr.q_f, "omega_f": fr.omega_f}
     for lp in margins(model, q_d).loops:
         for key, name in MARGIN_KEYS:
             out[f"{name}[{lp.i},{lp.j}]"] = getattr(lp, key).value
+    dres = disk_analysis(model, q_d)
+    for d in dres.loops:
+        out[f"disk_alpha[{d.loop},{dres.sensors[d.loop][0]}]"] = d.alpha
+    if dres.multi is not None:
+        out["disk_alpha"] = dres.multi.alpha
     return out
 
 

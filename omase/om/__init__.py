@@ -7,6 +7,7 @@ The components hold no numerics of their own: they map core functions and core d
 
 from .control import ControlEffectivenessComp, DependentGainComp, RollMomentComp
 from .damping import DampingKSComp, MarginDampingKSComp
+from .disk import DiskMarginsComp
 from .driver import SteepestDescentDriver
 from .flutter import FlutterComp
 from .group import ASEDesignGroup, problem_from_case
@@ -25,6 +26,7 @@ __all__ = [
     "GeneralizedStructureComp",
     "MarginsComp",
     "MarginDampingKSComp",
+    "DiskMarginsComp",
     "ObjectiveComp",
     "RollMomentComp",
     "StateSpaceComp",

@@ -16,6 +16,7 @@ from ..statespace import ASEModel, model_inputs
 from ..structure.modification import ModalBasis
 from .control import ControlEffectivenessComp, DependentGainComp, RollMomentComp
 from .damping import DampingKSComp, MarginDampingKSComp
+from .disk import DiskMarginsComp
 from .driver import SteepestDescentDriver
 from .flutter import FlutterComp
 from .margins import MarginsComp
@@ -43,7 +44,8 @@ class DesignSpec:
     :class:`~omase.om.damping.DampingKSComp`: ``fm_req``, ``rho``, ``n_q``); ``ks_margins``: add the smooth
     margin constraint output ``ks_margins`` over the design's loops (options of
     :class:`~omase.om.damping.MarginDampingKSComp`: ``gm_req``, ``pm_req``, ``rho``, ``n_steps``,
-    ``omega_ref``); ``struct_bounds`` may
+    ``omega_ref``); ``disk``: add the disk margins ``disk_alpha``, ``disk_alpha_multi``, ``disk_alpha_min``
+    (options of :class:`~omase.om.disk.DiskMarginsComp`: ``skew``, ``ks_rho``); ``struct_bounds`` may
     hold arrays (one bound per structural variable); ``mass_penalty`` ``w``: add the output
     ``J_mass = J + w (m - m0)/m0`` with ``m`` the basis's structural mass ``mass_struct``;
     ``fm_weight``: the 0.1 of J (0: J = 1/GM_m, when flutter is a constraint); ``law``: filter parameters of
@@ -69,6 +71,7 @@ class DesignSpec:
     loops: list[tuple[int, int]] | None = None
     ks_damping: dict | None = None
     ks_margins: dict | None = None
+    disk: dict | None = None
     mass_penalty: float | None = None
     fm_weight: float = 0.1
     law: list[str] | bool | None = None
@@ -180,6 +183,15 @@ class ASEDesignGroup(om.Group):
                 "margin_damping",
                 MarginDampingKSComp(
                     model=m, loops=[list(ij) for ij in loops], q_units=qu, g_units=gu, **spec.ks_margins
+                ),
+                promotes_inputs=["E0", "F0", "B", "Cv", "Ca", "q_design"] + closed,
+                promotes_outputs=["*"],
+            )
+        if spec.disk is not None and loops:
+            self.add_subsystem(
+                "disk",
+                DiskMarginsComp(
+                    model=m, actuators=sorted({int(i) for i, _ in loops}), q_units=qu, g_units=gu, **spec.disk
                 ),
                 promotes_inputs=["E0", "F0", "B", "Cv", "Ca", "q_design"] + closed,
                 promotes_outputs=["*"],

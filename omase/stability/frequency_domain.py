@@ -753,3 +753,48 @@ __all__ = [
     "refine_exact",
     "tabulated_gaf",
 ]
+
+
+# Disk margins --------------------------------------------------------------------------------------
+def exact_disk_margins(
+    sys: FDSystem,
+    q: float,
+    acts: list[int],
+    sigma: float = 0.0,
+    omega_max: float | None = None,
+    multiloop: bool = True,
+) -> tuple[list[float], float | None]:
+    """Exact disk sizes ``alpha`` at q of the loops broken at the commands of actuators ``acts`` (loop at a time,
+    then all at once with the D-scaled bound), from the tabulated ``Q(ik)``: ``P = C Z(i omega, q)^-1 (q Qc -
+    omega^2 Mc) T`` with every loop open, ``L = K(i omega) P``, ``S = (I + L)^-1`` over the tabulated range."""
+    from .disk import _peak, mu_upper, perron_bound
+
+    n = sys.n
+    w_hi = sys.omega_max if omega_max is None else min(omega_max, sys.omega_max)
+    k_lo = sys.Q.k_table[1] if sys.Q.tabulated else 1e-3 * w_hi * sys.b / sys.V
+    w_lo = 0.1 * k_lo * sys.V / sys.b
+    G0 = np.zeros_like(sys.G)
+    c0 = 0.5 * (1 - sigma)
+    cache: dict[float, np.ndarray] = {}
+
+    def S(w: float) -> np.ndarray:
+        if w not in cache:
+            s = 1j * w
+            Z0, Z1 = sys.parts(w, G0)
+            Qc = sys.Q(w * sys.b / sys.V)[:, n:]
+            U = (-(w**2) * sys.Mc + q * Qc) @ sys.T(s)[:, acts]
+            P = sys.C(s) @ np.linalg.solve(Z0 + q * Z1, U)
+            K = sys.K(s)[0][acts]
+            # Z holds the loop with a plus sign (Z(G) = Z(0) + U G C), so L = K P here: a root where det(I + L) = 0.
+            cache[w] = np.linalg.inv(np.eye(len(acts)) + K @ P)
+        return cache[w]
+
+    alphas = []
+    for l in range(len(acts)):
+        alphas.append(1.0 / _peak(lambda x, l=l: abs(S(x)[l, l] - c0), w_lo, w_hi)[1])
+    multi = None
+    if multiloop and len(acts) > 1:
+        I = np.eye(len(acts))
+        m = _peak(lambda x: perron_bound(S(x) - c0 * I), w_lo, w_hi, fine=lambda x: mu_upper(S(x) - c0 * I)[0])[1]
+        multi = 1.0 / m
+    return alphas, multi

@@ -97,3 +97,42 @@ def named(d: Derivatives, model: ASEModel, structural: bool = True) -> dict[str,
     if d.q_design is not None:
         out["q_design"] = float(d.q_design)
     return out
+
+
+def from_pencil(dp: dict, model: ASEModel) -> Derivatives:
+    """Real derivatives of an output given with respect to the pencil arrays (``E0, F0, B, Cv, Ca``), ``G`` and
+    ``q`` (``q`` taken as ``q_design``), chained to every design variable group by
+    :func:`omase.statespace.pencil_partials` (the chain rule the OpenMDAO components use)."""
+    from ..statespace import pencil_partials
+
+    shapes = {
+        "Ms": model.Ms.shape,
+        "Ks": model.Ks.shape,
+        "Bs": model.Bs.shape,
+        "Mc": model.Mc.shape,
+        "actuator_a": (model.n_act,),
+        "actuator_omega": (model.n_act,),
+        "actuator_zeta": (model.n_act,),
+        "sensor_c": (model.n_sens, model.n),
+        "law": (0,),
+    }
+    if model.law is not None and model.law.loops:
+        acts, sens = [a.surface for a in model.actuators], [s.name for s in model.sensors]
+        shapes["law"] = (len(model.law.parameters(acts, sens)),)
+    acc = {k: np.zeros(int(np.prod(s))) for k, s in shapes.items()}
+    for (arr, inp), (rows, cols, vals) in pencil_partials(model).items():
+        np.add.at(acc[inp], cols, np.asarray(dp[arr]).ravel()[rows] * np.real(vals))
+    g = {k: acc[k].reshape(shapes[k]) for k in acc}
+    return Derivatives(
+        np.asarray(dp["G"], float),
+        g["Ms"],
+        g["Ks"],
+        g["Bs"],
+        g["Mc"],
+        g["actuator_a"],
+        g["actuator_omega"],
+        g["actuator_zeta"],
+        g["sensor_c"],
+        g["law"],
+        q_design=float(dp["q"]),
+    )

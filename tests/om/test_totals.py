@@ -84,15 +84,15 @@ def test_problem_without_spec_is_the_case_analysis():
 def test_every_output_family_against_every_variable_family():
     """The coverage matrix on one design point where every output exists (ase2 at 60 kPa: the inner loop has GM+,
     GM-, PM+ and PM-; the outer one GM+, PM+ and PM-): q_f, omega_f, FM, the four margins, KS damping, KS margins,
-    J and the roll moment against gains, actuators, sensors, structure and q_d, entry by entry with a step-size
-    study (fd_check)."""
+    J, the roll moment and the disk margins (each loop, all at once, their KS minimum) against gains, actuators,
+    sensors, structure and q_d, entry by entry with a step-size study (fd_check)."""
     from omase_test_support import fd_check
 
-    p = problem_from_case(CASES / "ase2.yaml", q_design=60000.0, ks_damping={}, ks_margins={}, **SPEC)
+    p = problem_from_case(CASES / "ase2.yaml", q_design=60000.0, ks_damping={}, ks_margins={}, disk={}, **SPEC)
     p.set_val("G", np.array([[0.06], [0.015]]))
     p.run_model()
     of = ["q_f", "omega_f", "FM", "gm_pos_db", "gm_neg_db", "pm_pos_deg", "pm_neg_deg", "ks_damping", "ks_margins"]
-    of += ["J", "roll_moment"]
+    of += ["J", "roll_moment", "disk_alpha", "disk_alpha_multi", "disk_alpha_min"]
     for key in ("gm_pos_db", "gm_neg_db", "pm_pos_deg", "pm_neg_deg"):  # not saturated: the margin exists
         assert abs(p.get_val(key)[0]) < (40.0 if key.startswith("gm") else 180.0), key
     worst, report = fd_check(p, of, [*WRT, "sensor_c"])

@@ -1,0 +1,116 @@
+"""DiskMarginsComp: plant pencil, gains and q_d -> disk margins of every loop and of all loops at once."""
+
+from __future__ import annotations
+
+import numpy as np
+import openmdao.api as om
+
+from ..objective import smallest
+from ..stability.disk import disk_analysis, disk_margin_derivatives, loop_actuators
+from ..statespace import PENCIL_ARRAYS, ASEModel
+from .checks import declare_eig_checks
+from .flutter import check_inputs, nonempty_inputs, pencil_of
+from .statespace import pencil_shapes
+
+
+class DiskMarginsComp(om.ExplicitComponent):
+    """Disk sizes ``alpha`` at q_design (:mod:`omase.stability.disk`): ``disk_alpha`` per loop broken at an actuator
+    command (the actuators with a nonzero gain in the model), ``disk_alpha_multi`` all loops at once (the D-scaled
+    upper bound of mu, so a lower bound of the margin; with two loops or more) and ``disk_alpha_min``, a KS lower
+    bound of the smallest of them: the smooth constraint ``disk_alpha_min >= alpha_req`` (alpha = 0.6646 is a
+    disk of +-6 dB, +-36.9 deg at skew 0).
+
+    A disk margin is a distance to instability: it falls to 0 as a root reaches the axis, and at a design
+    unstable at q_d it is 0 with zero partials (the way back is the flutter or ``ks_margins`` constraint).
+    Partials analytic: one linear solve per peak, chained through the pencil arrays.
+    """
+
+    def initialize(self):
+        self.options.declare("model", types=ASEModel, recordable=False)
+        self.options.declare(
+            "actuators",
+            types=list,
+            default=None,
+            allow_none=True,
+            desc="indices of the actuators whose loops are broken (default: those with a nonzero gain in the model)",
+        )
+        self.options.declare("skew", types=float, default=0.0, desc="skew sigma, -1..1 (default 0: balanced)")
+        # rho = 200: the KS bound lies at most ln(n)/200 (0.008 for five margins) below the smallest disk size.
+        self.options.declare("ks_rho", types=float, default=200.0, desc="KS parameter of disk_alpha_min (default 200)")
+        self.options.declare("q_units", default=None, allow_none=True, desc="units of q_design (default none)")
+        self.options.declare("g_units", default=None, allow_none=True, desc="units of the gains (default none)")
+
+    def setup(self):
+        m = self.options["model"]
+        acts = self.options["actuators"]
+        self._acts = loop_actuators(m.G) if acts is None else [int(i) for i in acts]
+        n = len(self._acts)
+        for name, shape in pencil_shapes(m).items():
+            self.add_input(name, shape=shape, desc=f"pencil array {name}")
+        self.add_input("G", val=m.G, units=self.options["g_units"], desc="control gains (actuators x sensors)")
+        self.add_input("q_design", val=1.0, units=self.options["q_units"], desc="design dynamic pressure")
+        self.add_output("disk_alpha", shape=n, desc="disk size of each loop (broken at its actuator command)")
+        self._outs = ["disk_alpha", "disk_alpha_min"]
+        if n > 1:
+            self.add_output("disk_alpha_multi", val=0.0, desc="disk size of all loops at once (mu upper bound)")
+            self._outs.insert(1, "disk_alpha_multi")
+        self.add_output("disk_alpha_min", val=0.0, desc="KS lower bound of the smallest disk size")
+        self._wrt = [*nonempty_inputs(m), "q_design"]
+        self.declare_partials(self._outs, self._wrt)
+        declare_eig_checks(self, m)
+        self._cache = None
+
+    def _solve(self, inputs):
+        key = tuple(np.asarray(inputs[k]).tobytes() for k in [*PENCIL_ARRAYS, "G", "q_design"])
+        if self._cache is None or self._cache[0] != key:
+            check_inputs(self, inputs, [*PENCIL_ARRAYS, "G", "q_design"])
+            m = self.options["model"]
+            G = np.asarray(inputs["G"]).real.copy()
+            res = disk_analysis(
+                m, float(inputs["q_design"][0]), G=G, sigma=self.options["skew"], pencil=pencil_of(m, inputs)
+            )
+            self._cache = (key, res)
+        return self._cache[1]
+
+    def _values(self, res) -> list:
+        """The margins in output order: each loop's (0 where the design is unstable), then the multiloop one."""
+        if not res.stable:
+            return [0.0] * (len(self._acts) + (len(self._acts) > 1))
+        by = {d.loop: d for d in res.loops}
+        vals = [by[i] for i in self._acts if i in by]
+        if len(vals) != len(self._acts):  # a loop of the model's layout has a zero gain now: no disk (infinite)
+            raise om.AnalysisError(f"{self.pathname}: a loop of the layout has no gain at this design")
+        return vals + ([res.multi] if res.multi is not None else [])
+
+    def compute(self, inputs, outputs):
+        res = self._solve(inputs)
+        vals = self._values(res)
+        a = np.array([v if isinstance(v, float) else v.alpha for v in vals])
+        n = len(self._acts)
+        outputs["disk_alpha"] = a[:n]
+        if n > 1:
+            outputs["disk_alpha_multi"] = a[n]
+        outputs["disk_alpha_min"] = smallest(a, self.options["ks_rho"])[0]
+
+    def compute_partials(self, inputs, partials):
+        res = self._solve(inputs)
+        vals = self._values(res)
+        m = self.options["model"]
+        shapes = {**pencil_shapes(m), "G": m.G.shape, "q_design": (1,)}
+        n = len(self._acts)
+        rows = []
+        for v in vals:
+            if isinstance(v, float):
+                rows.append({k: np.zeros(int(np.prod(s))) for k, s in shapes.items()})
+            else:
+                d = disk_margin_derivatives(res.system, v)
+                d["q_design"] = d.pop("q")
+                rows.append({k: np.ravel(d[k]) for k in shapes})
+        a = np.array([v if isinstance(v, float) else v.alpha for v in vals])
+        _, w = smallest(a, self.options["ks_rho"])
+        for k in self._wrt:
+            J = np.array([r[k] for r in rows])
+            partials["disk_alpha", k] = J[:n]
+            if n > 1:
+                partials["disk_alpha_multi", k] = J[n]
+            partials["disk_alpha_min", k] = w @ J

@@ -1,0 +1,316 @@
+"""Disk margins at q_d, loop at a time and all loops at once, with their analytic derivatives.
+
+The loops are broken at the actuator commands u (one loop per actuator with a nonzero gain; docs/conventions.md).
+With every loop broken, the plant from the commands to the sensors (and a dynamic law's filter outputs) is
+``P(s) = W(s) (s E - F)^-1 B_sel``, ``E, F`` the open-loop pencil at q_d (filters inside it), ``B_sel`` the
+actuator columns, ``W = Cv + s Ca``. With positive feedback ``u = G y`` the negative-feedback loop transfer
+matrix is ``L = -K P`` (``K`` the gains of those actuators, on the filter outputs for filtered loops) and the
+sensitivity ``S = (I + L)^-1``; a root crosses the axis at ``i omega`` when ``det(I + L) = 0``.
+
+Disk margins (Seiler, Packard and Gahinet, IEEE Control Systems 40(5), 2020), skew ``sigma``:
+
+- loop at a time (actuator i, the other loops closed): ``alpha_i = 1 / max_omega |S_ii(i omega) - (1 - sigma)/2|``
+  (``S_ii`` is the sensitivity of loop i with the others closed);
+- all loops at once, independent complex perturbations in each: ``alpha = 1 / max_omega mu(S + (sigma - 1)/2 I)``,
+  ``mu`` bounded from above by ``min_D sigma_max(D X D^-1)`` over positive diagonal ``D`` (an upper bound of mu,
+  so the multiloop margin is a lower bound: conservative; ``method`` says so).
+
+The gain range is the disk's real-axis intercepts ``gamma_min = (2 - alpha (1 - sigma)) / (2 + alpha (1 + sigma))``,
+``gamma_max = (2 + alpha (1 - sigma)) / (2 - alpha (1 + sigma))`` (infinite when ``alpha (1 + sigma) >= 2``); the
+phase margin ``acos((1 + gamma_min gamma_max) / (gamma_min + gamma_max))`` (``2 atan(alpha/2)`` for sigma = 0).
+
+Derivatives: at the peak frequency the derivative of the peak is the partial derivative there (the peak
+condition removes ``d omega/dp``; for mu also ``dD/dp``): ``dm = Re(tr(Lambda dS))`` with ``Lambda`` the
+peak's weight, ``dS = -S dL S`` and ``dL`` from the same pencil arrays, so every design variable follows by the
+chain rule of :func:`omase.statespace.pencil_partials` (the OpenMDAO route) from one linear solve per peak.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import minimize, minimize_scalar
+
+from ..statespace import Pencil
+
+N_GRID = 600
+
+
+@dataclass
+class DiskMargin:
+    """One disk margin: ``alpha``, its frequency ``omega`` [rad/s], the gain range ``(gm_lo_db, gm_hi_db)``
+    (``gm_hi_db`` None when the disk reaches infinity), the phase margin ``pm_deg`` (None: every phase), the
+    skew, and for the multiloop margin the scaling ``D`` at the peak."""
+
+    alpha: float
+    omega: float
+    sigma: float
+    gm_lo_db: float | None
+    gm_hi_db: float | None
+    pm_deg: float | None
+    loop: int | None = None  # the actuator whose command the loop is broken at (None: all loops at once)
+    D: np.ndarray | None = None
+    weight: np.ndarray | None = field(default=None, repr=False)  # Lambda at the peak (derivatives)
+
+    def to_json(self) -> dict:
+        return {
+            "alpha": self.alpha,
+            "omega": self.omega,
+            "skew": self.sigma,
+            "gm_low_db": self.gm_lo_db,
+            "gm_high_db": self.gm_hi_db,
+            "pm_deg": self.pm_deg,
+        }
+
+
+def disk_geometry(alpha: float, sigma: float) -> tuple[float | None, float | None, float | None]:
+    """``(gm_lo_db, gm_hi_db, pm_deg)`` of the disk of size ``alpha`` and skew ``sigma``."""
+    g_lo = (2 - alpha * (1 - sigma)) / (2 + alpha * (1 + sigma))
+    finite = alpha * (1 + sigma) < 2
+    g_hi = (2 + alpha * (1 - sigma)) / (2 - alpha * (1 + sigma)) if finite else np.inf
+    lo_db = 20 * np.log10(g_lo) if g_lo > 0 else None
+    hi_db = 20 * np.log10(g_hi) if finite else None
+    if not finite:
+        pm = 90.0 if g_lo <= 0 else float(np.degrees(np.arccos(min(1.0, g_lo))))
+    else:
+        c = (1 + g_lo * g_hi) / (g_lo + g_hi)
+        pm = float(np.degrees(np.arccos(c))) if abs(c) < 1 else None
+    return (None if lo_db is None else float(lo_db)), (None if hi_db is None else float(hi_db)), pm
+
+
+class LoopSystem:
+    """The loops broken at the commands of actuators ``acts`` at q_d: ``P(s)``, ``L(s) = -K P(s)``, ``S(s)`` and
+    the pieces of their derivatives."""
+
+    def __init__(self, pencil: Pencil, q: float, G: np.ndarray, acts: list[int]):
+        self.pencil, self.q, self.acts = pencil, q, list(acts)
+        self.K = pencil.gains(G)[self.acts]  # (n_loops, n_outputs): the gains on sensors and filter outputs
+        self.F, self.E = pencil.closed(q, np.zeros_like(G))  # the open loop (filters included)
+        self.Bs = pencil.B[:, self.acts]
+        self._S: dict[float, np.ndarray] = {}
+
+    def parts(self, omega: float):
+        s = 1j * omega
+        M = s * self.E - self.F
+        R = np.linalg.solve(M, self.Bs)  # (N, n_loops)
+        W = self.pencil.Cv + s * self.pencil.Ca
+        P = W @ R  # (n_outputs, n_loops)
+        S = np.linalg.inv(np.eye(len(self.acts)) - self.K @ P)  # (I + L)^-1, L = -K P
+        return s, M, R, W, P, S
+
+    def S(self, omega: float) -> np.ndarray:
+        """``S(i omega)``, cached: every loop's peak search and the multiloop one share the grid."""
+        key = float(omega)
+        if key not in self._S:
+            self._S[key] = self.parts(key)[-1]
+        return self._S[key]
+
+    def derivatives(self, omega: float, Lam: np.ndarray) -> dict[str, np.ndarray | float]:
+        """``d Re(tr(Lam S)) / d`` every pencil array entry, the gains G (n_act, n_sens) and q: with ``Gam = S Lam
+        S``, ``d tr(Lam S) = tr(Gam dK P) + tr(Gam K dP)`` and ``dP = dW R - W M^-1 dM R + W M^-1 dB_sel``."""
+        P0 = self.pencil
+        s, M, R, W, P, S = self.parts(omega)
+        Gam = S @ Lam @ S
+        Gp = Gam @ self.K  # (n_loops, n_outputs)
+        Lw = np.linalg.solve(M.T, W.T).T  # W M^-1 (n_outputs, N)
+        dM = -(R @ Gp @ Lw).T  # d/dM
+        dW = (R @ Gp).T  # d/dW (n_outputs, N)
+        B = np.zeros(P0.B.shape, complex)
+        B[:, self.acts] = (Gp @ Lw).T
+        dGa = np.zeros((P0.B.shape[1], P0.Cv.shape[0]), complex)
+        dGa[self.acts] = (P @ Gam).T
+        dGa = np.real(dGa)
+        return {
+            "F0": np.real(-dM),
+            "E0": np.real(s * dM),
+            "B": np.real(B),
+            "Cv": np.real(dW),
+            "Ca": np.real(s * dW),
+            "G": dGa if P0.place is None else P0.place.grad(dGa),
+            "q": float(np.real(np.sum(dM * (s * P0.E1 - P0.F1)))),
+        }
+
+
+def omega_range(pencil: Pencil, q: float, G: np.ndarray, omega_max: float | None = None) -> tuple[float, float]:
+    """From a hundredth of the slowest oscillatory closed-loop root to three times the fastest (or ``omega_max``)."""
+    from .eigen import eig_lr
+
+    lam = eig_lr(*pencil.closed(q, G))[0]
+    w = np.abs(lam.imag[np.abs(lam.imag) > 1e-6 * max(np.abs(lam).max(), 1e-300)])
+    if not w.size:
+        w = np.abs(lam[np.abs(lam) > 0])
+    lo, hi = 0.01 * float(w.min()), 3.0 * float(w.max())
+    return lo, (hi if omega_max is None else min(hi, omega_max))
+
+
+def _peak(fun, lo: float, hi: float, fine=None, n_candidates: int = 3) -> tuple[float, float]:
+    """The largest value of ``fine(omega)`` (default ``fun``) on ``[lo, hi]``: ``fun`` (a cheap upper estimate or
+    the function itself) on a log grid densified around its largest values, then ``fine`` refined by a bounded
+    1-D search between the neighbours of the best ``n_candidates`` local maxima."""
+    fine = fun if fine is None else fine
+    w = np.geomspace(lo, hi, N_GRID)
+    v = np.array([fun(x) for x in w])
+    for _ in range(6):
+        k = int(np.argmax(v))
+        a, b = max(k - 2, 0), min(k + 2, w.size - 1)
+        extra = np.geomspace(w[a], w[b], 41)[1:-1]
+        w = np.concatenate([w, extra])
+        v = np.concatenate([v, [fun(x) for x in extra]])
+        order = np.argsort(w)
+        w, v = w[order], v[order]
+        if b - a <= 2:
+            break
+    peaks = [k for k in range(w.size) if (k == 0 or v[k] >= v[k - 1]) and (k == w.size - 1 or v[k] >= v[k + 1])]
+    peaks = sorted(peaks, key=lambda k: -v[k])[:n_candidates]
+    best = (float(w[peaks[0]]), float(fine(w[peaks[0]])))
+    for k in peaks:
+        a, b = w[max(k - 1, 0)], w[min(k + 1, w.size - 1)]
+        val = float(fine(w[k]))
+        if val > best[1]:
+            best = (float(w[k]), val)
+        if b > a:
+            r = minimize_scalar(lambda x: -fine(x), bounds=(a, b), method="bounded", options={"xatol": 1e-10 * b})
+            if -r.fun > best[1]:
+                best = (float(r.x), float(-r.fun))
+    return best
+
+
+def _perron_scaling(X: np.ndarray) -> np.ndarray:
+    A = np.abs(X) + 1e-300
+    ev, V = np.linalg.eig(A)
+    pv = np.abs(V[:, np.argmax(np.abs(ev))])
+    evt, Vt = np.linalg.eig(A.T)
+    pw = np.abs(Vt[:, np.argmax(np.abs(evt))])
+    return np.sqrt(np.maximum(pw, 1e-300) / np.maximum(pv, 1e-300))
+
+
+def perron_bound(X: np.ndarray) -> float:
+    """``sigma_max(D X D^-1)`` with the Perron scaling of ``|X|``: an upper bound of the optimised bound."""
+    d = _perron_scaling(X)
+    return float(np.linalg.svd((d[:, None] * X) / d[None, :], compute_uv=False)[0])
+
+
+def mu_upper(X: np.ndarray, D0: np.ndarray | None = None) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """``min_D sigma_max(D X D^-1)`` over positive diagonal D (scalar complex blocks): the bound, D and the top
+    singular vectors ``u, v`` of ``D X D^-1``. Starts from the Perron scaling of ``|X|`` (or ``D0``)."""
+    n = X.shape[0]
+    if n == 1:
+        return float(abs(X[0, 0])), np.ones(1), np.ones(1, complex), np.ones(1, complex) * np.sign(X[0, 0])
+
+    def smax(t):
+        d = np.exp(np.concatenate([[0.0], t]))
+        return np.linalg.svd((d[:, None] * X) / d[None, :], compute_uv=False)[0]
+
+    if D0 is None:
+        d0 = _perron_scaling(X)
+        t0 = np.log(d0[1:] / d0[0])
+    else:
+        t0 = np.log(D0[1:] / D0[0])
+    r = minimize(smax, t0, method="Nelder-Mead", options={"xatol": 1e-10, "fatol": 1e-14, "maxiter": 4000})
+    d = np.exp(np.concatenate([[0.0], r.x]))
+    U, sv, Vh = np.linalg.svd((d[:, None] * X) / d[None, :])
+    return float(sv[0]), d, U[:, 0], Vh[0].conj()
+
+
+def loop_actuators(G: np.ndarray) -> list[int]:
+    """The actuators whose commands close a loop (a nonzero gain)."""
+    return [int(i) for i in np.flatnonzero(np.any(np.asarray(G) != 0, axis=1))]
+
+
+def disk_margins(
+    pencil: Pencil,
+    q: float,
+    G: np.ndarray,
+    acts: list[int] | None = None,
+    sigma: float = 0.0,
+    omega_max: float | None = None,
+    multiloop: bool = True,
+) -> tuple[list[DiskMargin], DiskMargin | None, LoopSystem]:
+    """Loop-at-a-time disk margins at the command of every actuator in ``acts`` (default: those with a nonzero
+    gain) and, with two loops or more, the multiloop one (D-scaled upper bound of mu), at dynamic pressure q.
+    Returns ``(per loop, all at once, the loop system)``; a disk margin is a distance to instability, so the
+    nominal closed loop must be stable at q (the caller checks)."""
+    G = np.asarray(G, float)
+    acts = loop_actuators(G) if acts is None else list(acts)
+    ls = LoopSystem(pencil, q, G, acts)
+    lo, hi = omega_range(pencil, q, G, omega_max)
+    c0 = 0.5 * (1 - sigma)
+    n = len(acts)
+    out = []
+    for l in range(n):
+        w, m = _peak(lambda x, l=l: abs(ls.S(x)[l, l] - c0), lo, hi)
+        f = ls.S(w)[l, l] - c0
+        Lam = np.zeros((n, n), complex)
+        Lam[l, l] = np.conj(f) / abs(f)
+        out.append(DiskMargin(1.0 / m, w, sigma, *disk_geometry(1.0 / m, sigma), loop=acts[l], weight=Lam))
+    multi = None
+    if multiloop and n > 1:
+        I = np.eye(n)
+        # The grid uses the Perron-scaled bound (no optimisation: an upper estimate of the D-scaled one), the
+        # candidates the optimised bound.
+        w, m = _peak(lambda x: perron_bound(ls.S(x) - c0 * I), lo, hi, fine=lambda x: mu_upper(ls.S(x) - c0 * I)[0])
+        mu, D, u, v = mu_upper(ls.S(w) - c0 * I)
+        Lam = (v[:, None] / D[:, None]) * (np.conj(u)[None, :] * D[None, :])  # D^-1 v u^H D
+        multi = DiskMargin(1.0 / mu, w, sigma, *disk_geometry(1.0 / mu, sigma), loop=None, D=D, weight=Lam)
+    return out, multi, ls
+
+
+def disk_margin_derivatives(ls: LoopSystem, dm: DiskMargin) -> dict[str, np.ndarray | float]:
+    """``d alpha / d`` every pencil array entry, G and q at the margin's peak: ``d alpha = -alpha^2 d m`` with
+    ``d m = Re(tr(Lambda dS))`` (the peak and, for mu, the scaling D held: their own conditions remove them)."""
+    d = ls.derivatives(dm.omega, dm.weight)
+    k = -(dm.alpha**2)
+    return {name: k * v for name, v in d.items()}
+
+
+METHOD = "D-scaled maximum singular value (upper bound of mu: the multiloop margin is a lower bound)"
+
+
+@dataclass
+class DiskResult:
+    """Disk margins of a model at ``q_design``: per loop (actuator command) and all at once; ``stable`` False when
+    the nominal closed loop is unstable there (no disk margin then)."""
+
+    q_design: float
+    sigma: float
+    stable: bool
+    loops: list[DiskMargin]
+    multi: DiskMargin | None
+    system: LoopSystem | None
+    sensors: dict[int, list[int]]  # the sensors each loop's actuator takes (nonzero gains)
+    G: np.ndarray | None = None
+
+    def to_json(self, model) -> dict:
+        """The ``disk`` object of ``omase margins --disk --json`` (docs/conventions.md)."""
+        acts = [a.surface for a in model.actuators]
+        names = [s.name for s in model.sensors]
+        loops = [
+            {"actuator": acts[d.loop], "sensor": "+".join(names[j] for j in self.sensors[d.loop])} | d.to_json()
+            for d in self.loops
+        ]
+        for x in loops:
+            x.pop("skew")
+        multi = None
+        if self.multi is not None:
+            multi = self.multi.to_json() | {"method": METHOD}
+            multi.pop("skew")
+        out = {"skew": self.sigma, "q_design": self.q_design, "stable": self.stable}
+        return out | {"loops": loops, "multiloop": multi}
+
+
+def disk_analysis(
+    model, q_design: float, G: np.ndarray | None = None, sigma: float = 0.0, pencil=None, acts: list[int] | None = None
+) -> DiskResult:
+    """Disk margins of ``model`` at q_design (the loops at ``acts``, default the actuators with a nonzero gain),
+    or ``stable = False``."""
+    from .margins import nominal_stable
+
+    pencil = model.pencil() if pencil is None else pencil
+    G = np.asarray(model.G if G is None else G, float)
+    acts = loop_actuators(G) if acts is None else list(acts)
+    sensors = {i: [int(j) for j in np.flatnonzero(G[i])] or [0] for i in acts}
+    if not nominal_stable(pencil, q_design, G):
+        return DiskResult(float(q_design), sigma, False, [], None, None, sensors, G)
+    loops, multi, ls = disk_margins(pencil, q_design, G, acts, sigma)
+    return DiskResult(float(q_design), sigma, True, loops, multi, ls, sensors, G)

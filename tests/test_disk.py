@@ -1,0 +1,198 @@
+"""Disk margins (omase.stability.disk) against python-control's disk_margins (SISO, and MIMO through slycot's
+mu bound), against the exact frequency-domain disk margins of the tabulated Q(ik), and their derivatives
+against central differences of the whole computation."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import control
+import numpy as np
+import pytest
+
+from omase.analysis import disk_sensitivities, model_of
+from omase.case import load_case
+from omase.stability.disk import disk_analysis, disk_geometry, mu_upper
+from omase.stability.frequency_domain import FDSystem, exact_disk_margins
+from omase.verification import TOLERANCE, check_disk
+from omase_test_support import CASES, ROOT
+
+AFW = ROOT / "cases" / "afw_like" / "afw_like.yaml"
+
+
+def _afw_design():
+    """The AFW-like wing with four loops closed, stable at q_d (the reference minimum-J steepest-descent gains)."""
+    case = load_case(AFW)
+    G = np.array([[0.01864669], [-0.00565532], [0.02208281], [-0.02612833]])
+    return case, model_of(case).with_(G=G)
+
+
+def _control_loop(pencil, q, G, i):
+    """python-control state space of the loop at actuator i with the others closed: L = -K_i P_i."""
+    Gc = G.copy()
+    Gc[i] = 0.0
+    F, E = pencil.closed(q, Gc)
+    A = np.linalg.solve(E, F)
+    B = np.linalg.solve(E, pencil.B[:, [i]])
+    C, D = pencil.Cv + pencil.Ca @ A, pencil.Ca @ B
+    K = pencil.gains(G)[[i]]
+    return control.ss(A, B, -K @ C, -K @ D)
+
+
+def test_siso_disk_margins_equal_python_control_and_the_exact_ones():
+    """ASE section at 40 kPa, skew 0 and +-0.5: python-control on a 20000-point grid gives alpha within its grid
+    error (seen 1.2e-7, ours the refined peak, never larger), the same gain and phase margins; the exact disk
+    size of the tabulated Q(ik) within 1e-4 (seen 7.8e-5)."""
+    case = load_case(CASES / "ase.yaml")
+    m = model_of(case)
+    P = m.pencil()
+    L = _control_loop(P, case.q_design, m.G, 0)
+    w = np.geomspace(1.0, 3000.0, 20000)
+    for skew in (0.0, 0.5, -0.5):
+        d = disk_analysis(m, case.q_design, sigma=skew).loops[0]
+        DM, DGM, DPM = control.disk_margins(L, w, skew=skew)
+        assert d.alpha <= DM * (1 + 1e-12) and d.alpha == pytest.approx(DM, rel=1e-6)
+        assert min(-d.gm_lo_db, d.gm_hi_db) == pytest.approx(DGM, rel=1e-6)
+        assert d.pm_deg == pytest.approx(DPM, rel=1e-6)
+    d = disk_analysis(m, case.q_design).loops[0]
+    assert d.pm_deg == pytest.approx(np.degrees(2 * np.arctan(d.alpha / 2)), rel=1e-12)  # skew 0
+    exact = exact_disk_margins(FDSystem.from_case(case), case.q_design, [0])[0][0]
+    assert d.alpha == pytest.approx(exact, rel=1e-4)
+
+
+def test_four_loops_at_a_time_and_at_once_equal_python_control():
+    """AFW-like wing, four loops: loop at a time against python-control on each loop with the others closed (at
+    our peak frequency equal to 1e-7; its 2000-point grid minimum never below ours); all at once: our D-scaled
+    bound at the peak equals slycot's AB13MD (the bound python-control uses) to 1e-9, python-control at our peak
+    to 1e-7, and its grid minimum is not below ours."""
+    from slycot import ab13md
+
+    case, m = _afw_design()
+    P = m.pencil()
+    q = case.q_design
+    res = disk_analysis(m, q)
+    assert res.stable and len(res.loops) == 4 and res.multi is not None
+    w = np.geomspace(1.0, 3000.0, 2000)
+    for d in res.loops:
+        L = _control_loop(P, q, m.G, d.loop)
+        DM, _, _ = control.disk_margins(L, w)
+        at_peak = control.disk_margins(L, np.array([d.omega]), returnall=True)[0][0]
+        # python-control evaluates L through E^-1 F: seen 1.4e-8 apart at the same frequency.
+        assert d.alpha == pytest.approx(at_peak, rel=1e-7) and d.alpha <= DM * (1 + 1e-9)
+    X = res.system.S(res.multi.omega) - 0.5 * np.eye(4)
+    assert mu_upper(X)[0] == pytest.approx(ab13md(X, np.array([1] * 4), np.array([2] * 4))[0], rel=1e-9)
+    F, E = P.closed(q, np.zeros_like(m.G))
+    A = np.linalg.solve(E, F)
+    B = np.linalg.solve(E, res.system.Bs)
+    K = res.system.K
+    Lm = control.ss(A, B, -K @ (P.Cv + P.Ca @ A), -K @ (P.Ca @ B))
+    DM, _, _ = control.disk_margins(Lm, w)
+    at_peak = control.disk_margins(Lm, np.array([res.multi.omega]), returnall=True)[0][0]
+    assert res.multi.alpha == pytest.approx(at_peak, rel=1e-7) and res.multi.alpha <= DM * (1 + 1e-9)
+    assert res.multi.alpha <= min(d.alpha for d in res.loops)  # all at once is never better than one at a time
+
+
+def test_the_exact_check_of_disk_margins():
+    """State space against the tabulated Q(ik): within the margin tolerances on every committed loop case and
+    the four-loop design (seen: alpha within 0.3 %)."""
+    for path in (CASES / "ase.yaml", CASES / "ase_filtered.yaml"):
+        case = load_case(path)
+        m = model_of(case)
+        items, problems = check_disk(m, disk_analysis(m, case.q_design), dict(TOLERANCE))
+        assert items and not problems, problems
+    case, m = _afw_design()
+    res = disk_analysis(m, case.q_design)
+    items, problems = check_disk(m, res, dict(TOLERANCE))
+    assert len(items) == 5 and not problems, problems
+    for d, it in zip([*res.loops, res.multi], items):
+        assert d.alpha == pytest.approx(it["alpha_exact"], rel=5e-3)
+
+
+def test_disk_margin_derivatives_match_central_differences():
+    """d alpha (each loop and all at once) with respect to gains, actuators, structure and sensors, against central
+    differences of the whole computation (peak search included)."""
+    from omase.case import Sensor
+
+    case, m = _afw_design()
+    q = case.q_design
+    d = disk_sensitivities(m, q)
+    assert set(d) == {"disk_alpha[0,0]", "disk_alpha[1,0]", "disk_alpha[2,0]", "disk_alpha[3,0]", "disk_alpha"}
+
+    def alphas(mm):
+        r = disk_analysis(mm, q)
+        return {f"disk_alpha[{x.loop},0]": x.alpha for x in r.loops} | {"disk_alpha": r.multi.alpha}
+
+    variations = []
+    for i in range(4):
+        h = 1e-7
+        Gp, Gm = m.G.copy(), m.G.copy()
+        Gp[i, 0] += h
+        Gm[i, 0] -= h
+        variations.append((f"G[{i},0]", m.with_(G=Gp), m.with_(G=Gm), h))
+    a = m.actuators[3]
+    for p in ("omega", "zeta"):
+        h = 1e-6 * getattr(a, p)
+        up = [
+            x
+            if k != 3
+            else type(a)(a.surface, a.a, a.omega + (h if p == "omega" else 0), a.zeta + (h if p == "zeta" else 0))
+            for k, x in enumerate(m.actuators)
+        ]
+        dn = [
+            x
+            if k != 3
+            else type(a)(a.surface, a.a, a.omega - (h if p == "omega" else 0), a.zeta - (h if p == "zeta" else 0))
+            for k, x in enumerate(m.actuators)
+        ]
+        variations.append((f"actuator[{a.surface}].{p}", m.with_(actuators=up), m.with_(actuators=dn), h))
+    des = case.design
+    # Two of the case's structural design variables (Eq. 25-26). The peak search settles alpha to ~1e-12 and the
+    # slope of loop 0 to EI_0 is only 1.6e-5: a step of 1e-3 (FD 5e-6 from the analytic value; 2e-5 at <= 1e-4).
+    for i in (0, 7):
+        h = 1e-3
+        up = m.with_(Ks=m.Ks + h * des["dKs"][i], Ms=m.Ms + h * des["dMs"][i], Mc=m.Mc + h * des["dMc"][i])
+        dn = m.with_(Ks=m.Ks - h * des["dKs"][i], Ms=m.Ms - h * des["dMs"][i], Mc=m.Mc - h * des["dMc"][i])
+        variations.append((f"struct[{des['names'][i]}]", up, dn, h))
+    s = m.sensors[0]
+    for k in (1, 2):
+        h = 1e-6
+        rows = []
+        for sign in (1, -1):
+            row = s.modal.copy()
+            row[k] += sign * h
+            rows.append(m.with_(sensors=[Sensor(s.name, s.kind, row)]))
+        variations.append((f"sensor[{s.name}].c[{k}]", *rows, h))
+    worst = 0.0
+    for name, mp, mm, h in variations:
+        p, n = alphas(mp), alphas(mm)
+        for out in d:
+            fd = (p[out] - n[out]) / (2 * h)
+            err = abs(d[out][name] - fd) / (abs(fd) + 1e-8 * p[out])
+            if err > worst:
+                worst, where = err, (out, name, d[out][name], fd)
+    assert worst < 1e-5, where  # seen 5.5e-6: the EI_0 slope of loop 0, FD-limited
+
+
+def test_disk_geometry_at_skew_zero_is_the_symmetric_disk():
+    """docs/conventions.md: gain range [(2 - a)/(2 + a), (2 + a)/(2 - a)], phase margin 2 atan(a/2)."""
+    for a in (0.1, 0.6646, 1.5):
+        lo, hi, pm = disk_geometry(a, 0.0)
+        assert hi == pytest.approx(20 * np.log10((2 + a) / (2 - a)), rel=1e-14) and lo == pytest.approx(-hi)
+        assert pm == pytest.approx(np.degrees(2 * np.arctan(a / 2)), rel=1e-12)
+    assert disk_geometry(0.6646, 0.0)[1] == pytest.approx(6.0, abs=1e-3)  # +-6 dB is alpha = 0.6646
+    assert disk_geometry(2.5, 0.0)[1] is None  # the disk reaches infinite gain
+
+
+def test_cli_disk_json_contract_and_a_bad_skew(tmp_path):
+    exe = [sys.executable, "-m", "omase.cli", "margins", str(CASES / "ase.yaml"), "--disk", "--json"]
+    r = subprocess.run(exe, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    disk = json.loads(r.stdout)["disk"]
+    assert set(disk) == {"skew", "q_design", "stable", "loops", "multiloop"} and disk["multiloop"] is None
+    lp = disk["loops"][0]
+    assert set(lp) == {"actuator", "sensor", "alpha", "omega", "gm_low_db", "gm_high_db", "pm_deg", "alpha_exact"}
+    assert lp["alpha"] == pytest.approx(lp["alpha_exact"], rel=1e-4)
+    bad = subprocess.run(exe + ["--skew", "1.5"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "--skew" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
