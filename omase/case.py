@@ -534,6 +534,14 @@ def _law(file: str, spec: Any, actuators: list[str], sensors: list[str]):
     {param: value}}, ...]}, ...]`` (docs/conventions.md), validated like the rest of the case."""
     from .control_law import BLOCKS, Block, ControlLaw, LawError, Loop, validate
 
+    if isinstance(spec, dict) and "npz" in spec:
+        raise CaseError(
+            file,
+            "control.law",
+            "a law given as Ac, Bc, Cc, Dc matrices is not supported yet; give it as filter chains on the loops "
+            "of G: [{actuator, sensor, blocks: [...]}] (blocks gain, notch, lowpass2, lowpass1, washout, leadlag, "
+            "tf {num, den})",
+        )
     if not isinstance(spec, list) or not spec:
         raise CaseError(file, "control.law", "expected a non-empty list of loops {actuator, sensor, blocks}")
     loops = []

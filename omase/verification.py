@@ -415,7 +415,7 @@ def check_disk(model, dres, tol: dict, system: FDSystem | None = None) -> tuple[
     """The exact check of disk margins: each loop's and the multiloop disk size from the tabulated Q(ik)
     (:func:`omase.stability.frequency_domain.exact_disk_margins`); the disk-based gain margin within the gain
     tolerance and the phase margin within the phase tolerance. Returns ``(items, problems)``."""
-    from .stability.disk import disk_geometry
+    from .stability.disk import disk_geometry, omega_range
     from .stability.frequency_domain import exact_disk_margins
 
     if not dres.stable:
@@ -424,8 +424,12 @@ def check_disk(model, dres, tol: dict, system: FDSystem | None = None) -> tuple[
     if sysx is None:
         return [], ["disk margins: no tabulated or analytic Q(ik) to check against"]
     acts = [d.loop for d in dres.loops]
+    # The exact search samples the state-space peaks and lightly damped roots: a narrow resonance the state space
+    # found is then never missed between the exact grid's points.
+    peaks = [d.omega for d in dres.loops] + ([dres.multi.omega] if dres.multi is not None else [])
+    seeds = np.concatenate([peaks, omega_range(model.pencil(), dres.q_design, dres.G)[2]])
     try:
-        ea, em = exact_disk_margins(sysx, dres.q_design, acts, dres.sigma)
+        ea, em = exact_disk_margins(sysx, dres.q_design, acts, dres.sigma, seeds=seeds)
     except (ExactSolveError, np.linalg.LinAlgError) as e:
         return [], [f"disk margins: not checked: {e}"]
     names = [a.surface for a in model.actuators]

@@ -216,6 +216,11 @@ def test_the_case_file_carries_the_law_and_refuses_bad_blocks(tmp_path):
     p.write_text(text.replace("lowpass2: {omega: 600.0, zeta: 0.7}", "tf: {num: [1.0], den: [1.0, -1.0]}"))
     with pytest.raises(CaseError, match="unstable or marginal pole"):
         load_case(p)
+    # the matrix form Ac, Bc, Cc, Dc is not implemented: refused, naming the field and the form that is
+    law = text[text.index("  law:") : text.index("analysis:")]
+    p.write_text(text.replace(law, "  law: {npz: law.npz}\n"))
+    with pytest.raises(CaseError, match="control.law.*not supported yet.*filter chains"):
+        load_case(p)
 
 
 def test_the_filtered_case_is_verified_and_its_filter_costs_gain_margin():

@@ -196,3 +196,26 @@ def test_cli_disk_json_contract_and_a_bad_skew(tmp_path):
     assert lp["alpha"] == pytest.approx(lp["alpha_exact"], rel=1e-4)
     bad = subprocess.run(exe + ["--skew", "1.5"], capture_output=True, text=True)
     assert bad.returncode == 2 and "--skew" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_the_peak_search_finds_a_narrow_resonance_beside_a_rippled_one():
+    """A narrow resonance (half-power width 0.2 % of its frequency) that the grid straddles must not be crowded out
+    by the many grid maxima of a lower, rippled resonance (a notch beside a structural mode, as in the AFW-like
+    filter study, where the multiloop search once refined only maxima around the notch and missed the
+    flutter-mode peak: alpha 0.648 instead of 0.559). The reference is a brute-force maximum on a 3e-6 rad/s
+    grid around the narrow peak."""
+    from omase.stability.disk import _peak
+
+    def fun(w):
+        narrow = 5.0 / np.sqrt(1 + ((w - 233.6) / 0.25) ** 2)
+        rippled = (2.5 + 0.5 * np.cos(150 * np.log(w))) / np.sqrt(1 + ((w - 69.0) / 6.0) ** 2)
+        return narrow + rippled
+
+    x = np.linspace(232.0, 235.0, 1_000_001)
+    top = float(np.max(fun(x)))
+    for seeds in ([], [233.6]):  # without and with the frequency given (the exact check gives the state-space peak)
+        w, v = _peak(fun, 0.4, 1100.0, seeds=seeds)
+        assert abs(w - x[np.argmax(fun(x))]) < 1e-4 and abs(v - top) < 1e-9 * top
+        # the cheap-estimate path: fine differs from fun (here an upper estimate 10 % above it)
+        w, v = _peak(lambda t: 1.1 * fun(t), 0.4, 1100.0, fine=fun, seeds=seeds)
+        assert abs(v - top) < 1e-9 * top

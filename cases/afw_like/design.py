@@ -5,8 +5,9 @@
 
 Runs the case report (``omase analyse``), the start point (Table 2, Fig. 2), the flutter-only path
 (Figs. 3-7), the J minimisation with steepest descent and SLSQP (Figs. 8-9, Table 3), the structure/control
-design and the q_f-versus-KS comparison, in parallel over ``--jobs`` processes (one BLAS thread each),
-with one progress line per finished study; each study's own output goes to ``DIR/histories/<study>.log``.
+design, the q_f-versus-KS comparison and the notch/roll-off control law, in parallel over ``--jobs`` processes
+(one BLAS thread each), with one progress line per finished study; each study's own output goes to
+``DIR/histories/<study>.log``.
 ``--quick`` cuts every optimisation to a few iterations (for tests; the numbers are then not the report's).
 """
 
@@ -31,6 +32,7 @@ ROOT = HERE.parents[1]
 STUDIES = [
     ("study_structure", [], ["--maxiter", "3", "--weights", "1"]),
     ("study_min_j", [], ["--maxiter", "3", "--slsqp-maxiter", "3"]),
+    ("study_filter", [], ["--maxiter", "3"]),
     ("study_ks", [], ["--maxiter", "3", "--scan", "5"]),
     ("study_flutter_path", [], []),
     ("study_start", [], []),
@@ -43,6 +45,7 @@ REPORTS = [
     ("3-4. Minimise J: steepest descent and SLSQP (Figs. 8-9, Table 3)", "min_j.md"),
     ("5. Simultaneous structure/control design", "structure.md"),
     ("6. Smooth constraint alternative: KS damping", "ks.md"),
+    ("7. A dynamic control law: notch and roll-off designed with the gains", "filter.md"),
 ]
 
 
@@ -198,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"wrote {path} and {dpath.name} ({time.perf_counter() - t0:.0f} s)", flush=True)
     print(f"summary: {len(records)} final designs, {n_ok} verified against the exact solution", flush=True)
     for r in records:
-        q = "none" if r["q_f"] is None else f"{r['q_f']:.3f}"
+        q = "none" if r["q_f"] is None else f"{r['q_f']:.3f}"  # none: no flutter below the case's q_max
         qx = "none" if r["q_f_exact"] is None else f"{r['q_f_exact']:.3f}"
         print(
             f"  {r['study']:13s} {r['design']:40s} q_f {q:>6} psi (exact {qx:>6})  "

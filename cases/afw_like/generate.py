@@ -218,6 +218,18 @@ def roll_spec(case: Case) -> dict:
     return {"r": r.tolist(), "rigid": [0]}
 
 
+def te_loops_spec(case: Case) -> dict:
+    """The design spec of the trailing-edge loops (G1 = G3 = 0, the paper's first minimum-J design): TE_in and
+    TE_out on the roll rate, G2 = TE_in dependent, the roll requirement an equality constraint (for SLSQP)."""
+    return dict(
+        gains=[("TE_in", "roll_rate"), ("TE_out", "roll_rate")],
+        dependent="TE_in",
+        roll=roll_spec(case),
+        loops=[(1, 0), (3, 0)],
+        roll_constraint=True,
+    )
+
+
 def table1(case: Case, rfa) -> list[tuple[str, float, float, float]]:
     """The paper's Table 1 for this wing: rigid L_delta/q, effectiveness and elastic L_delta at q_d."""
     from omase.static_aeroelastic import control_effectiveness

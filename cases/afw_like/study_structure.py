@@ -71,13 +71,7 @@ def design(
     os.environ.setdefault("OPENMDAO_REPORTS", "0")
     gen = _load("generate")
     basis, p0, lo, hi = gen.structural_basis()
-    spec = dict(
-        gains=[("TE_in", "roll_rate"), ("TE_out", "roll_rate")],
-        dependent="TE_in",
-        roll=gen.roll_spec(case),
-        loops=[(1, 0), (3, 0)],
-        roll_constraint=True,
-    )
+    spec = gen.te_loops_spec(case)
     if weight is not None:
         spec |= dict(basis=basis, struct_bounds=(lo, hi), mass_penalty=float(weight))
     G = (start_gains(case) if G0 is None else G0).copy()

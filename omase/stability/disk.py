@@ -35,6 +35,7 @@ from scipy.optimize import minimize, minimize_scalar
 from ..statespace import Pencil
 
 N_GRID = 600
+N_HUMPS = 12  # grid maxima refined by the peak search (distinct resonances, not one resonance's ripples)
 
 
 @dataclass
@@ -132,47 +133,67 @@ class LoopSystem:
         }
 
 
-def omega_range(pencil: Pencil, q: float, G: np.ndarray, omega_max: float | None = None) -> tuple[float, float]:
-    """From a hundredth of the slowest oscillatory closed-loop root to three times the fastest (or ``omega_max``)."""
+def omega_range(
+    pencil: Pencil, q: float, G: np.ndarray, omega_max: float | None = None
+) -> tuple[float, float, np.ndarray]:
+    """From a hundredth of the slowest oscillatory closed-loop root to three times the fastest (or ``omega_max``),
+    and the frequencies of the lightly damped closed-loop roots in that range (damping ratio below 0.3): where
+    ``|S|`` peaks sharply, so the peak search samples them exactly."""
     from .eigen import eig_lr
 
     lam = eig_lr(*pencil.closed(q, G))[0]
-    w = np.abs(lam.imag[np.abs(lam.imag) > 1e-6 * max(np.abs(lam).max(), 1e-300)])
+    osc = np.abs(lam.imag) > 1e-6 * max(np.abs(lam).max(), 1e-300)
+    w = np.abs(lam.imag[osc])
     if not w.size:
         w = np.abs(lam[np.abs(lam) > 0])
     lo, hi = 0.01 * float(w.min()), 3.0 * float(w.max())
-    return lo, (hi if omega_max is None else min(hi, omega_max))
+    hi = hi if omega_max is None else min(hi, omega_max)
+    light = lam[osc][-lam[osc].real < 0.3 * np.abs(lam[osc])]
+    seeds = np.unique(np.abs(light.imag))
+    return lo, hi, seeds[(seeds > lo) & (seeds < hi)]
 
 
-def _peak(fun, lo: float, hi: float, fine=None, n_candidates: int = 3) -> tuple[float, float]:
-    """The largest value of ``fine(omega)`` (default ``fun``) on ``[lo, hi]``: ``fun`` (a cheap upper estimate or
-    the function itself) on a log grid densified around its largest values, then ``fine`` refined by a bounded
-    1-D search between the neighbours of the best ``n_candidates`` local maxima."""
+def _peak(fun, lo: float, hi: float, fine=None, n_candidates: int = 3, seeds=()) -> tuple[float, float]:
+    """The largest value of ``fine(omega)`` (default ``fun``) on ``[lo, hi]``.
+
+    ``fun`` (a cheap upper estimate, or the function itself) is sampled on a log grid that also holds the
+    ``seeds`` (frequencies where a sharp peak is expected: lightly damped roots, a state-space peak) and their
+    +-1 % neighbours. Each of the ``N_HUMPS`` highest grid maxima, and the grid maximum nearest each seed, is
+    refined by a bounded 1-D search of ``fun`` between its grid neighbours, so a narrow resonance that the grid
+    straddles is measured at its top and is not crowded out by the ripples of a broader one; ``fine`` is then
+    refined around the ``n_candidates`` highest of them."""
     fine = fun if fine is None else fine
+    seeds = np.asarray([x for x in np.ravel(seeds) if lo < x < hi], float)
     w = np.geomspace(lo, hi, N_GRID)
+    if seeds.size:
+        w = np.unique(np.concatenate([w, seeds, 0.99 * seeds, 1.01 * seeds]))
+        w = w[(w >= lo) & (w <= hi)]
     v = np.array([fun(x) for x in w])
-    for _ in range(6):
-        k = int(np.argmax(v))
-        a, b = max(k - 2, 0), min(k + 2, w.size - 1)
-        extra = np.geomspace(w[a], w[b], 41)[1:-1]
-        w = np.concatenate([w, extra])
-        v = np.concatenate([v, [fun(x) for x in extra]])
-        order = np.argsort(w)
-        w, v = w[order], v[order]
-        if b - a <= 2:
-            break
-    peaks = [k for k in range(w.size) if (k == 0 or v[k] >= v[k - 1]) and (k == w.size - 1 or v[k] >= v[k + 1])]
-    peaks = sorted(peaks, key=lambda k: -v[k])[:n_candidates]
-    best = (float(w[peaks[0]]), float(fine(w[peaks[0]])))
-    for k in peaks:
+    maxima = np.array(
+        [k for k in range(w.size) if (k == 0 or v[k] >= v[k - 1]) and (k == w.size - 1 or v[k] > v[k + 1])]
+    )
+    chosen = set(sorted(maxima, key=lambda k: -v[k])[:N_HUMPS])
+    chosen |= {int(maxima[np.argmin(np.abs(np.log(w[maxima] / x)))]) for x in seeds}
+
+    def refine(f, k, start):
         a, b = w[max(k - 1, 0)], w[min(k + 1, w.size - 1)]
-        val = float(fine(w[k]))
-        if val > best[1]:
-            best = (float(w[k]), val)
+        best = start
         if b > a:
-            r = minimize_scalar(lambda x: -fine(x), bounds=(a, b), method="bounded", options={"xatol": 1e-10 * b})
+            r = minimize_scalar(lambda x: -f(x), bounds=(a, b), method="bounded", options={"xatol": 1e-10 * b})
             if -r.fun > best[1]:
                 best = (float(r.x), float(-r.fun))
+        return best
+
+    humps = sorted(((refine(fun, k, (float(w[k]), float(v[k]))), k) for k in chosen), key=lambda h: -h[0][1])
+    if fine is fun:
+        return humps[0][0]
+    best = (humps[0][0][0], -np.inf)
+    for (wk, _), k in humps[:n_candidates]:
+        for x in (wk, float(w[k])):
+            val = float(fine(x))
+            if val > best[1]:
+                best = (x, val)
+        best = max(best, refine(fine, k, best), key=lambda h: h[1])
     return best
 
 
@@ -234,12 +255,12 @@ def disk_margins(
     G = np.asarray(G, float)
     acts = loop_actuators(G) if acts is None else list(acts)
     ls = LoopSystem(pencil, q, G, acts)
-    lo, hi = omega_range(pencil, q, G, omega_max)
+    lo, hi, seeds = omega_range(pencil, q, G, omega_max)
     c0 = 0.5 * (1 - sigma)
     n = len(acts)
     out = []
     for l in range(n):
-        w, m = _peak(lambda x, l=l: abs(ls.S(x)[l, l] - c0), lo, hi)
+        w, m = _peak(lambda x, l=l: abs(ls.S(x)[l, l] - c0), lo, hi, seeds=seeds)
         f = ls.S(w)[l, l] - c0
         Lam = np.zeros((n, n), complex)
         Lam[l, l] = np.conj(f) / abs(f)
@@ -249,7 +270,9 @@ def disk_margins(
         I = np.eye(n)
         # The grid uses the Perron-scaled bound (no optimisation: an upper estimate of the D-scaled one), the
         # candidates the optimised bound.
-        w, m = _peak(lambda x: perron_bound(ls.S(x) - c0 * I), lo, hi, fine=lambda x: mu_upper(ls.S(x) - c0 * I)[0])
+        w, m = _peak(
+            lambda x: perron_bound(ls.S(x) - c0 * I), lo, hi, fine=lambda x: mu_upper(ls.S(x) - c0 * I)[0], seeds=seeds
+        )
         mu, D, u, v = mu_upper(ls.S(w) - c0 * I)
         Lam = (v[:, None] / D[:, None]) * (np.conj(u)[None, :] * D[None, :])  # D^-1 v u^H D
         multi = DiskMargin(1.0 / mu, w, sigma, *disk_geometry(1.0 / mu, sigma), loop=None, D=D, weight=Lam)

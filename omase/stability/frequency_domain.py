@@ -763,10 +763,13 @@ def exact_disk_margins(
     sigma: float = 0.0,
     omega_max: float | None = None,
     multiloop: bool = True,
+    seeds=(),
 ) -> tuple[list[float], float | None]:
     """Exact disk sizes ``alpha`` at q of the loops broken at the commands of actuators ``acts`` (loop at a time,
     then all at once with the D-scaled bound), from the tabulated ``Q(ik)``: ``P = C Z(i omega, q)^-1 (q Qc -
-    omega^2 Mc) T`` with every loop open, ``L = K(i omega) P``, ``S = (I + L)^-1`` over the tabulated range."""
+    omega^2 Mc) T`` with every loop open, ``L = K(i omega) P``, ``S = (I + L)^-1`` over the tabulated range.
+    ``seeds`` [rad/s]: frequencies where sharp peaks are expected (the state-space peaks and lightly damped
+    roots), sampled exactly by the search so a narrow resonance between grid points is not missed."""
     from .disk import _peak, mu_upper, perron_bound
 
     n = sys.n
@@ -791,10 +794,12 @@ def exact_disk_margins(
 
     alphas = []
     for l in range(len(acts)):
-        alphas.append(1.0 / _peak(lambda x, l=l: abs(S(x)[l, l] - c0), w_lo, w_hi)[1])
+        alphas.append(1.0 / _peak(lambda x, l=l: abs(S(x)[l, l] - c0), w_lo, w_hi, seeds=seeds)[1])
     multi = None
     if multiloop and len(acts) > 1:
         I = np.eye(len(acts))
-        m = _peak(lambda x: perron_bound(S(x) - c0 * I), w_lo, w_hi, fine=lambda x: mu_upper(S(x) - c0 * I)[0])[1]
+        m = _peak(
+            lambda x: perron_bound(S(x) - c0 * I), w_lo, w_hi, fine=lambda x: mu_upper(S(x) - c0 * I)[0], seeds=seeds
+        )[1]
         multi = 1.0 / m
     return alphas, multi

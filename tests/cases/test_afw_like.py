@@ -214,20 +214,28 @@ def test_design_quick_runs_every_study_and_writes_the_readme(tmp_path):
         timeout=600,
     )
     assert r.returncode in (0, 3), r.stdout + r.stderr  # 3: a final design of the shortened runs not verified
-    assert "[6/6]" in r.stdout and "summary:" in r.stdout
+    assert "[7/7]" in r.stdout and "summary:" in r.stdout
     text = (tmp_path / "README.md").read_text()
-    for name in ("afw_like.md", "start.md", "flutter_path.md", "min_j.md", "structure.md", "ks.md"):
+    for name in ("afw_like.md", "start.md", "flutter_path.md", "min_j.md", "structure.md", "ks.md", "filter.md"):
         assert (tmp_path / name).is_file(), name
-    for section in ("Table 2", "Figs. 3-7", "Table 3", "structure/control", "KS damping", "fresh modal analysis"):
+    for section in (
+        "Table 2",
+        "Figs. 3-7",
+        "Table 3",
+        "structure/control",
+        "KS damping",
+        "fresh modal analysis",
+        "dynamic control law",
+    ):
         assert section in text, section
-    for png in ("min-j-steps.png", "min-j-g4.png", "structure-trade.png", "ks.png", "flutter-path.png"):
+    for png in ("min-j-steps.png", "min-j-g4.png", "structure-trade.png", "ks.png", "flutter-path.png", "filter.png"):
         assert (tmp_path / png).stat().st_size > 10000, png
     import json
 
     designs = json.loads((tmp_path / "designs.json").read_text())
     keys = {"study", "design", "G", "q_f", "omega_f", "q_f_exact", "omega_f_exact", "margins"}
     assert designs and all(keys <= set(d) for d in designs)
-    assert {d["study"] for d in designs} == {"start", "flutter_path", "min_j", "structure", "ks"}
+    assert {d["study"] for d in designs} == {"start", "flutter_path", "min_j", "structure", "ks", "filter"}
     # A reported design's exact flutter point, recomputed here from the case's tables and the design's gains
     # (the start law: the case's own structure).
     from omase.stability.frequency_domain import FDSystem, exact_flutter
@@ -237,3 +245,25 @@ def test_design_quick_runs_every_study_and_writes_the_readme(tmp_path):
     ex = exact_flutter(FDSystem.from_case(case, np.array(start["G"])), case.q_max)
     assert start["q_f_exact"] == pytest.approx(ex.q_f, rel=1e-6)
     assert start["q_f"] == pytest.approx(ex.q_f, rel=5e-3)  # the automatic fit's target at the case's own gains
+    # A filter design's exact flutter point, recomputed with its filters' transfer functions (designs.json
+    # names every filter parameter): the exact value the report shows belongs to the law it lists.
+    import copy
+
+    from omase.control_law import Block, ControlLaw, Loop
+
+    held = next(d for d in designs if d["study"] == "filter" and d["design"] == "filters held at their start")
+    law = held["law"]
+
+    def chain(act):
+        p = {k.split(".", 1)[1]: v for k, v in law.items() if k.startswith(f"law[{act}<-roll_rate].")}
+        return [
+            Block("notch", {x: p[f"notch.{x}"] for x in ("omega", "zeta_zero", "zeta_pole")}),
+            Block("lowpass2", {x: p[f"lowpass2.{x}"] for x in ("omega", "zeta")}),
+        ]
+
+    fc = copy.copy(case)
+    fc.law = ControlLaw([Loop(1, 0, chain("TE_in")), Loop(3, 0, chain("TE_out"))])
+    ex = exact_flutter(FDSystem.from_case(fc, np.array(held["G"])), case.q_max)
+    assert (ex.q_f is None) == (held["q_f_exact"] is None)
+    if ex.q_f is not None:
+        assert held["q_f_exact"] == pytest.approx(ex.q_f, rel=1e-6)

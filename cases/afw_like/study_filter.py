@@ -1,0 +1,275 @@
+"""The AFW-like roll-rate loops through a structural notch and a second-order roll-off, the gains and the filter
+designed together (omase.control_law), against the static-gain design.
+
+    python cases/afw_like/study_filter.py     # writes reports/afw_like/filter.md and filter.png
+
+Both trailing-edge loops (TE_in <- roll_rate, TE_out <- roll_rate; G1 = G3 = 0 as in the paper's first minimum-J
+design) get ``notch(omega_1, 0.1, 0.5) * lowpass2(250 rad/s, 0.7)``, the notch at the first elastic mode. Three
+SLSQP runs of the paper's J = 0.1/FM + 1/GM_m, the roll requirement as an equality constraint (G2 from it),
+each an optimise - verify - refit loop: (a) static gains, (b) the same with the filters held, (c) the gains and
+all ten filter parameters together (within 0.5x..2x of the start). Reported with the exact values of the
+tabulated doublet-lattice Q(ik): flutter, gain and phase margins, disk margins (each loop and both at once), and
+what the filters cost the roll response (their phase lag at the roll mode, the closed-loop roll root).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import importlib.util
+import os
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import openmdao.api as om  # noqa: E402
+
+from omase.case import load_case, write_atomic_text  # noqa: E402
+from omase.control_law import Block, ControlLaw, Loop  # noqa: E402
+from omase.om import optimise_verified  # noqa: E402
+from omase.om.verified import design_model, design_record  # noqa: E402
+from omase.stability.disk import disk_analysis  # noqa: E402
+from omase.verification import check_disk, tolerance_of  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+SLSQP_TOL = 1e-4
+LOWPASS = {"omega": 250.0, "zeta": 0.7}  # above the flutter frequencies (184-214 rad/s), below the actuators'
+NOTCH_DAMPING = {"zeta_zero": 0.1, "zeta_pole": 0.5}
+ROLL_OMEGA = 2 * np.pi  # rad/s: the roll response's band (1 Hz) where the filters' phase lag is read
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(f"afw_like_{name}", HERE / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def first_elastic_frequency(case) -> float:
+    w2 = np.sort(np.real(np.linalg.eigvals(np.linalg.solve(case.Ms, case.Ks))))
+    return float(np.sqrt(w2[w2 > 1e-6 * w2.max()][0]))
+
+
+def filtered(case):
+    """The case with both trailing-edge loops through the notch and the roll-off."""
+    w1 = first_elastic_frequency(case)
+    chain = [Block("notch", {"omega": w1, **NOTCH_DAMPING}), Block("lowpass2", dict(LOWPASS))]
+    c = copy.copy(case)
+    c.law = ControlLaw([Loop(1, 0, list(chain)), Loop(3, 0, list(chain))])
+    return c
+
+
+def run(case, G0, law: bool, label: str, maxiter: int = 40) -> dict:
+    os.environ.setdefault("OPENMDAO_REPORTS", "0")
+    gen = _load("generate")
+    spec = gen.te_loops_spec(case)
+    if law:
+        spec |= dict(law=True, law_bounds=(0.5, 2.0))
+    res = optimise_verified(
+        case,
+        lambda: om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=maxiter, tol=SLSQP_TOL, disp=False),
+        start={"G": G0},
+        verify=_load("exact_check").VERIFY,
+        **spec,
+    )
+    p = res.problem
+    m = design_model(p)
+    dres = disk_analysis(m, case.q_design)
+    ditems, dprob = check_disk(m, dres, tolerance_of(case)) if res.verified else ([], [])
+    out = {k: np.array(p.get_val(k)).ravel().copy() for k in ("G_closed", "q_f", "FM", "gm_pos_db", "J", "roll_moment")}
+    out |= {
+        "L_req": p.model.ase.gains.options["L_req"],
+        "q_max": p.model.ase.flutter.options["q_max"],
+        "verified": res.verified and not dprob,
+        "rounds": res.history_lines(),
+        "record": design_record(p, "filter", label, res.verification),
+        "disk": dres,
+        "disk_exact": ditems,
+        "disk_problems": dprob,
+        "model": m,
+        "message": res.message,
+    }
+    p.cleanup()
+    return out
+
+
+def _pair(a, b, spec=".3f") -> str:
+    def f(v):
+        return "none" if v is None else format(v, spec)
+
+    return f"{f(a)} [{f(b)}]"
+
+
+def report(case, G0, results: dict) -> list[str]:
+    acts = [a.surface for a in case.actuators]
+    lines = [
+        "# AFW-like wing: a notch and a roll-off in the roll-rate loops, designed with the gains",
+        "",
+        "Written by `python cases/afw_like/study_filter.py`. Not the AFW data. Both trailing-edge loops (TE_in and",
+        "TE_out <- roll_rate, G1 = G3 = 0) through a notch at the first elastic mode "
+        f"({first_elastic_frequency(case):.2f} rad/s,",
+        f"zeta_zero {NOTCH_DAMPING['zeta_zero']}, zeta_pole {NOTCH_DAMPING['zeta_pole']}) and a second-order roll-off "
+        f"({LOWPASS['omega']:g} rad/s, zeta {LOWPASS['zeta']}), `omase.control_law`.",
+        "Every run: SLSQP on J = 0.1/FM + 1/GM_m (Eq. 42), the roll requirement an equality constraint, from the",
+        f"flutter-only path's first stable point (G2 = {G0[1, 0]:.4f}, G4 = {G0[3, 0]:.4f}), an optimise - verify - "
+        "refit loop.",
+        "State-space values with the exact ones of the tabulated doublet-lattice Q(ik) [in brackets]; disk margins",
+        "alpha (skew 0) of each loop broken at its actuator command and of both loops at once (mu bound):",
+        "",
+        "| design | G2 | G4 | q_f [psi] | FM | GM_2 [dB] | GM_4 [dB] | disk TE_in | disk TE_out | disk both | J | "
+        "verified |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for label, r in results.items():
+        g, rec, dres = r["G_closed"], r["record"], r["disk"]
+        ex = {x["loop"]: x["alpha_exact"] for x in r["disk_exact"]}
+        by = {d.loop: d for d in dres.loops}
+        disk = [_pair(by[i].alpha, ex.get(f"loop {acts[i]}"), ".3f") for i in (1, 3)]
+        both = _pair(dres.multi.alpha, ex.get("all loops at once"), ".3f") if dres.multi is not None else "-"
+        gm = {lp["actuator"]: (lp["gm_pos_db"], lp["gm_pos_db_exact"]) for lp in rec["margins"]}
+        lines.append(
+            f"| {label} | {g[1]:.4f} | {g[3]:.4f} | {_pair(rec['q_f'], rec['q_f_exact'])} | {r['FM'][0]:.3f} | "
+            f"{_pair(*gm['TE_in'], '.2f')} | {_pair(*gm['TE_out'], '.2f')} | {disk[0]} | {disk[1]} | {both} | "
+            f"{r['J'][0]:.3f} | {'yes' if r['verified'] else 'NO'} |"
+        )
+    f = results["gains and filters designed together"]
+    law = f["model"].law
+    lines += [
+        "",
+        "The filters of the joint design (start in brackets):",
+        "",
+        "| loop | parameter | value |",
+        "|---|---|---|",
+    ]
+    start = filtered(case).law
+    for _, li, key in law.parameters(acts, [s.name for s in case.sensors]):
+        lines.append(
+            f"| {acts[law.loops[li].actuator]} | {key} | {law.value(li, key):.4g} [{start.value(li, key):.4g}] |"
+        )
+    at_bound = [
+        f"{acts[law.loops[li].actuator]} {key}"
+        for _, li, key in law.parameters(acts, [s.name for s in case.sensors])
+        if any(np.isclose(law.value(li, key), f * start.value(li, key), rtol=1e-6) for f in (0.5, 2.0))
+    ]
+    if at_bound:
+        lines += ["", "At a bound (0.5x or 2x the start): " + ", ".join(at_bound) + "."]
+    lines += [
+        "",
+        "What the filters cost the roll response: the roll requirement itself is steady (the filters have unit",
+        f"gain at zero frequency, K(0) = G) and holds exactly in every design (L = {f['roll_moment'][0]:.2f} = L_req "
+        f"{f['L_req']:.2f} lb in s/rad); the price is the filters' lag in the roll band "
+        f"({ROLL_OMEGA:.3g} rad/s, 1 Hz):",
+        "",
+        "| design | filter gain at 1 Hz, TE_in / TE_out [dB] | filter phase at 1 Hz, TE_in / TE_out [deg] |",
+        "|---|---|---|",
+    ]
+    for label, r in results.items():
+        m = r["model"]
+        if m.law is None:
+            gain, ph = "0 / 0", "0 / 0"
+        else:
+            F = m.law.response(1j * ROLL_OMEGA, (len(acts), 1))
+            gain = f"{20 * np.log10(abs(F[1, 0])):.2f} / {20 * np.log10(abs(F[3, 0])):.2f}"
+            ph = f"{np.degrees(np.angle(F[1, 0])):.1f} / {np.degrees(np.angle(F[3, 0])):.1f}"
+        lines.append(f"| {label} | {gain} | {ph} |")
+    a, b, c = results.values()
+    gm_min = {k: min(r["gm_pos_db"]) for k, r in results.items()}
+
+    def flutter_text(r) -> str:
+        q_max = r["q_max"]  # the case is in psi
+        if r["record"]["q_f"] is None:
+            return f"no flutter below q_max = {q_max:.3g} psi (FM held at its bound {r['FM'][0]:.2f})"
+        return f"q_f {r['record']['q_f']:.3f} psi"
+
+    lines += [
+        "",
+        "What the verified numbers say:",
+        "",
+        "- The standard filters alone (held at their start) move the design from "
+        f"J {a['J'][0]:.3f} to {b['J'][0]:.3f}: {flutter_text(a)} -> {flutter_text(b)}, the smaller gain margin "
+        f"{gm_min['static gains']:.2f} -> {gm_min['filters held at their start']:.2f} dB.",
+        f"- Designing the filters with the gains gives J {c['J'][0]:.3f}: {flutter_text(c)}, the smaller gain "
+        f"margin {gm_min['gains and filters designed together']:.2f} dB: "
+        + (
+            "the filter buys gain margin"
+            if gm_min["gains and filters designed together"] > gm_min["static gains"]
+            else "the filter does not buy gain margin here"
+        )
+        + " and "
+        + (
+            "flutter margin"
+            if (c["record"]["q_f"] or np.inf) > (a["record"]["q_f"] or np.inf)
+            else "costs flutter margin"
+        )
+        + " against the static-gain design, for the lag in the roll band above.",
+        "- The disk margins (gain and phase varying together) say the same loop by loop and with both loops",
+        "  varying at once (the last disk column, never larger than either loop's).",
+        "",
+        "Verification rounds:",
+        "",
+    ]
+    for label, r in results.items():
+        lines.append(f"- {label}:")
+        lines += [f"  - {x}" for x in r["rounds"]]
+        if r["disk_problems"]:
+            lines.append("  - disk margins: " + "; ".join(r["disk_problems"]))
+    lines += ["", "![filter study](filter.png)", ""]
+    return lines
+
+
+def figure(case, results: dict, out: Path) -> None:
+    w = np.geomspace(1.0, 1000.0, 600)
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
+    for label, r in results.items():
+        m = r["model"]
+        if m.law is None:
+            continue
+        for i, ls in ((1, "-"), (3, "--")):
+            F = np.array([m.law.response(1j * x, (4, 1))[i, 0] for x in w])
+            ax[0].semilogx(w, 20 * np.log10(np.abs(F)), ls, label=f"{label}, {case.actuators[i].surface}")
+            ax[1].semilogx(w, np.degrees(np.angle(F)), ls)
+    for a, yl in zip(ax, ("filter gain [dB]", "filter phase [deg]")):
+        a.set_xlabel("omega [rad/s]")
+        a.set_ylabel(yl)
+        a.grid(alpha=0.3, which="both")
+    ax[0].legend(fontsize=7)
+    fig.suptitle("AFW-like wing: the roll-rate loop filters, held and designed", wrap=True)
+    fig.tight_layout()
+    fig.savefig(out / "filter.png", dpi=130)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
+    ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
+    ap.add_argument("--maxiter", type=int, default=40, help="SLSQP iterations per run (default 40)")
+    args = ap.parse_args(argv)
+    if args.no_verify:
+        os.environ["OMASE_VERIFY"] = "0"
+    case = load_case(HERE / "afw_like.yaml")
+    path = _load("study_flutter_path").flutter_path(case)["path"]
+    G0 = path[_load("study_min_j").start_step(path)]["G"]
+    results = {
+        "static gains": run(case, G0, False, "static gains", args.maxiter),
+        "filters held at their start": run(filtered(case), G0, False, "filters held at their start", args.maxiter),
+        "gains and filters designed together": run(
+            filtered(case), G0, True, "gains and filters designed together", args.maxiter
+        ),
+    }
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    figure(case, results, out)
+    _load("exact_check").write_designs(out, "filter", [r["record"] for r in results.values()])
+    lines = report(case, G0, results)
+    write_atomic_text(out / "filter.md", "\n".join(lines))
+    print("\n".join(lines[11:16]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
