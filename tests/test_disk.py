@@ -219,3 +219,59 @@ def test_the_peak_search_finds_a_narrow_resonance_beside_a_rippled_one():
         # the cheap-estimate path: fine differs from fun (here an upper estimate 10 % above it)
         w, v = _peak(lambda t: 1.1 * fun(t), 0.4, 1100.0, fine=fun, seeds=seeds)
         assert abs(v - top) < 1e-9 * top
+
+
+def test_disk_outputs_at_an_unstable_design_continue_through_zero_with_a_gradient():
+    """DiskMarginsComp at q_d above the flutter point (ase2, 75 kPa): every disk output is -sigma of the most
+    unstable root (computed here from numpy's eigenvalues of E^-1 F), its totals match central differences, and
+    across the stability boundary in q_d the output is continuous: both sides go to 0 with the distance."""
+    import os
+
+    from omase.om import problem_from_case
+    from omase.stability.damping import reference_frequency
+    from omase_test_support import fd_check
+
+    os.environ.setdefault("OPENMDAO_REPORTS", "0")
+    spec = dict(
+        gains=[("flap_in", "pitch_rate"), ("flap_out", "pitch_rate")],
+        dependent="flap_in",
+        roll={"r": [-1.0, 0.0]},
+        loops=[(0, 0), (1, 0)],
+        disk={},
+    )
+    p = problem_from_case(CASES / "ase2.yaml", q_design=75000.0, **spec)
+    p.set_val("G", np.array([[0.06], [0.015]]))
+    p.run_model()
+    case = load_case(CASES / "ase2.yaml")
+    m = p.model.ase.options["model"]
+    G = np.array(p.get_val("G_closed"), float)
+    F, E = m.pencil().closed(75000.0, G)
+    lam = np.linalg.eigvals(np.linalg.solve(E, F))
+    lam = lam[np.abs(lam) > 1e-8 * np.abs(lam).max()]
+    w = reference_frequency(case.Ms, case.Ks)
+    sigma = np.max(lam.real / np.sqrt(np.abs(lam) ** 2 + w**2))
+    assert sigma > 0
+    for out in ("disk_alpha", "disk_alpha_multi"):
+        assert np.allclose(p.get_val(out), -sigma, rtol=1e-9), out
+    worst, report = fd_check(p, ["disk_alpha", "disk_alpha_min"], ["G", "actuator_zeta", "q_design"])
+    assert worst <= 1.0, report
+    # the boundary: bisect q_d (the dependent gain follows it) between a stable 40 kPa and the unstable 75 kPa on
+    # the stability of the problem's own closed loop, then step either side
+    from omase.stability.margins import nominal_stable
+
+    def at(q):
+        p.set_val("q_design", q)
+        p.run_model()
+        stable = nominal_stable(m.pencil(), q, np.array(p.get_val("G_closed"), float))
+        return stable, float(p.get_val("disk_alpha_multi")[0]), float(p.get_val("disk_alpha_min")[0])
+
+    lo, hi = 40000.0, 75000.0
+    for _ in range(45):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if at(mid)[0] else (lo, mid)
+    runs = {q: at(q) for q in (lo * (1 - 1e-4), lo, hi, hi * (1 + 1e-4))}
+    vals = {q: r[1] for q, r in runs.items()}
+    assert vals[lo] > 0 > vals[hi] and max(abs(vals[lo]), abs(vals[hi])) < 1e-6, vals
+    assert vals[lo * (1 - 1e-4)] > vals[lo] and vals[hi * (1 + 1e-4)] < vals[hi]  # monotone through the boundary
+    # the KS minimum carries its bias ln(3)/200 on both sides alike: continuous too
+    assert abs(runs[lo][2] - runs[hi][2]) < 1e-6

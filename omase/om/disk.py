@@ -6,7 +6,8 @@ import numpy as np
 import openmdao.api as om
 
 from ..objective import smallest
-from ..stability.disk import disk_analysis, disk_margin_derivatives, loop_actuators
+from ..stability.damping import reference_frequency
+from ..stability.disk import disk_analysis, disk_continuation, disk_margin_derivatives, loop_actuators
 from ..statespace import PENCIL_ARRAYS, ASEModel
 from .checks import declare_eig_checks
 from .flutter import check_inputs, nonempty_inputs, pencil_of
@@ -18,11 +19,14 @@ class DiskMarginsComp(om.ExplicitComponent):
     command (the actuators with a nonzero gain in the model), ``disk_alpha_multi`` all loops at once (the D-scaled
     upper bound of mu, so a lower bound of the margin; with two loops or more) and ``disk_alpha_min``, a KS lower
     bound of the smallest of them: the smooth constraint ``disk_alpha_min >= alpha_req`` (alpha = 0.6646 is a
-    disk of +-6 dB, +-36.9 deg at skew 0).
+    disk of +-6 dB, +-36.8 deg at skew 0).
 
-    A disk margin is a distance to instability: it falls to 0 as a root reaches the axis, and at a design
-    unstable at q_d it is 0 with zero partials (the way back is the flutter or ``ks_margins`` constraint).
-    Partials analytic: one linear solve per peak, chained through the pencil arrays.
+    A disk margin is a distance to instability: it falls to 0 as a root reaches the axis. At a design unstable at
+    q_d, where no disk exists, every output is continued as ``-sigma`` of the most unstable root
+    (:func:`omase.stability.disk.disk_continuation`, ``omega_ref`` as for FM): negative, continuous through 0 at
+    the stability boundary, with a gradient that points back to stability (no floor).
+    Partials analytic: one linear solve per peak (one eigen-solution when unstable), chained through the pencil
+    arrays.
     """
 
     def initialize(self):
@@ -37,6 +41,12 @@ class DiskMarginsComp(om.ExplicitComponent):
         self.options.declare("skew", types=float, default=0.0, desc="skew sigma, -1..1 (default 0: balanced)")
         # rho = 200: the KS bound lies at most ln(n)/200 (0.008 for five margins) below the smallest disk size.
         self.options.declare("ks_rho", types=float, default=200.0, desc="KS parameter of disk_alpha_min (default 200)")
+        self.options.declare(
+            "omega_ref",
+            default=None,
+            allow_none=True,
+            desc="rad/s, of the continuation -sigma at unstable designs (default: a tenth of the lowest elastic one)",
+        )
         self.options.declare("q_units", default=None, allow_none=True, desc="units of q_design (default none)")
         self.options.declare("g_units", default=None, allow_none=True, desc="units of the gains (default none)")
 
@@ -66,16 +76,20 @@ class DiskMarginsComp(om.ExplicitComponent):
             check_inputs(self, inputs, [*PENCIL_ARRAYS, "G", "q_design"])
             m = self.options["model"]
             G = np.asarray(inputs["G"]).real.copy()
-            res = disk_analysis(
-                m, float(inputs["q_design"][0]), G=G, sigma=self.options["skew"], pencil=pencil_of(m, inputs)
-            )
+            pencil = pencil_of(m, inputs)
+            q = float(inputs["q_design"][0])
+            res = disk_analysis(m, q, G=G, sigma=self.options["skew"], pencil=pencil)
+            if not res.stable:
+                w = self.options["omega_ref"]
+                res.continuation = disk_continuation(pencil, q, G, reference_frequency(m.Ms, m.Ks) if w is None else w)
             self._cache = (key, res)
         return self._cache[1]
 
     def _values(self, res) -> list:
-        """The margins in output order: each loop's (0 where the design is unstable), then the multiloop one."""
+        """The margins in output order: each loop's, then the multiloop one (at an unstable design, the
+        continuation ``(value, derivatives)`` for every one)."""
         if not res.stable:
-            return [0.0] * (len(self._acts) + (len(self._acts) > 1))
+            return [res.continuation] * (len(self._acts) + (len(self._acts) > 1))
         by = {d.loop: d for d in res.loops}
         vals = [by[i] for i in self._acts if i in by]
         if len(vals) != len(self._acts):  # a loop of the model's layout has a zero gain now: no disk (infinite)
@@ -85,7 +99,7 @@ class DiskMarginsComp(om.ExplicitComponent):
     def compute(self, inputs, outputs):
         res = self._solve(inputs)
         vals = self._values(res)
-        a = np.array([v if isinstance(v, float) else v.alpha for v in vals])
+        a = np.array([v[0] if isinstance(v, tuple) else v.alpha for v in vals])
         n = len(self._acts)
         outputs["disk_alpha"] = a[:n]
         if n > 1:
@@ -100,13 +114,10 @@ class DiskMarginsComp(om.ExplicitComponent):
         n = len(self._acts)
         rows = []
         for v in vals:
-            if isinstance(v, float):
-                rows.append({k: np.zeros(int(np.prod(s))) for k, s in shapes.items()})
-            else:
-                d = disk_margin_derivatives(res.system, v)
-                d["q_design"] = d.pop("q")
-                rows.append({k: np.ravel(d[k]) for k in shapes})
-        a = np.array([v if isinstance(v, float) else v.alpha for v in vals])
+            d = dict(v[1]) if isinstance(v, tuple) else disk_margin_derivatives(res.system, v)
+            d["q_design"] = d.pop("q")
+            rows.append({k: np.ravel(d[k]) for k in shapes})
+        a = np.array([v[0] if isinstance(v, tuple) else v.alpha for v in vals])
         _, w = smallest(a, self.options["ks_rho"])
         for k in self._wrt:
             J = np.array([r[k] for r in rows])

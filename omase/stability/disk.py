@@ -287,6 +287,27 @@ def disk_margin_derivatives(ls: LoopSystem, dm: DiskMargin) -> dict[str, np.ndar
     return {name: k * v for name, v in d.items()}
 
 
+def disk_continuation(pencil: Pencil, q: float, G: np.ndarray, omega_ref: float = 1.0) -> tuple[float, dict]:
+    """For an optimiser at a design unstable at q (where no disk margin exists): ``-sigma`` of the most unstable
+    root, ``sigma = Re(lambda)/sqrt(|lambda|^2 + omega_ref^2)`` (omega_ref [rad/s], as for ``FM = -1 - sigma``),
+    and its derivatives with respect to the pencil arrays, ``G`` and ``q`` (Eq. 15). Both it and the disk margin
+    go to 0 where that root reaches the imaginary axis (``|S|`` has the closed-loop poles), so the continued margin
+    is continuous there and its gradient points back to stability. Neutral roots at the origin are left out."""
+    from ..statespace import pencil_eigen_derivatives
+    from .eigen import eig_lr
+
+    lam, X, Y = eig_lr(*pencil.closed(q, G))
+    scale = max(float(np.max(np.abs(lam))), 1e-300)
+    keep = np.flatnonzero(np.abs(lam) >= 1e-8 * scale)
+    sig = lam[keep].real / np.sqrt(np.abs(lam[keep]) ** 2 + omega_ref**2)
+    k = int(keep[np.argmax(sig)])
+    lk = complex(lam[k])
+    r2 = abs(lk) ** 2 + omega_ref**2
+    c = 1.0 / np.sqrt(r2) - lk.real * np.conj(lk) / r2**1.5  # dsigma = Re(c dlambda)
+    d = pencil_eigen_derivatives(pencil, float(q), G, lk, X[:, k], Y[:, k])
+    return -float(np.max(sig)), {n: -np.real(c * v) for n, v in d.items()}
+
+
 METHOD = "D-scaled maximum singular value (upper bound of mu: the multiloop margin is a lower bound)"
 
 
@@ -303,6 +324,7 @@ class DiskResult:
     system: LoopSystem | None
     sensors: dict[int, list[int]]  # the sensors each loop's actuator takes (nonzero gains)
     G: np.ndarray | None = None
+    continuation: tuple | None = None  # unstable: (-sigma, derivatives) of disk_continuation, for optimisers
 
     def to_json(self, model) -> dict:
         """The ``disk`` object of ``omase margins --disk --json`` (docs/conventions.md)."""
