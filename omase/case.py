@@ -49,6 +49,7 @@ _KEYS: dict[str, tuple[str, ...]] = {
     "control.actuators[]": ("surface", "a", "omega", "zeta"),
     "control.sensors[]": ("name", "kind", "modal", "location", "modal_d"),
     "control.law[]": ("name", "actuator", "sensor", "blocks"),
+    "control.law": ("npz",),
     "analysis": ("q_design", "q_max", "density", "densities", "tolerance"),
     "analysis.tolerance": ("q_f", "omega_f", "gm_db", "pm_deg"),
 }
@@ -59,10 +60,11 @@ _REQUIRED: dict[str, tuple[str, ...]] = {
     "reference": ("semichord", "velocity"),
     "structure": ("npz",),
     "aerodynamics": ("npz",),
-    "control": ("surfaces", "actuators", "sensors", "gains"),
+    "control": ("surfaces", "actuators", "sensors"),  # gains: required unless the law is given as matrices
     "control.actuators[]": ("surface", "a", "omega", "zeta"),
     "control.sensors[]": ("name", "kind", "modal"),
     "control.law[]": ("actuator", "sensor", "blocks"),
+    "control.law": ("npz",),
 }
 
 
@@ -421,7 +423,7 @@ def load_case(path: str | os.PathLike) -> Case:
         raise CaseError(afile, "W", "missing (aerodynamics.rfa.weights is 'user')")
 
     G = np.zeros((0, 0))
-    law = None
+    law, law_file = None, None
     if ctl is not None:
         acts = ctl["actuators"]
         if not isinstance(acts, list) or not acts:
@@ -473,14 +475,23 @@ def load_case(path: str | os.PathLike) -> Case:
             sensors.append(Sensor(name=s["name"], kind=s["kind"], modal=modal, location=loc, modal_d=dmod))
         if len({s.name for s in sensors}) != len(sensors):
             raise CaseError(file, "control.sensors", "sensor names must be unique")
-        gains = ctl["gains"]
-        if not isinstance(gains, list) or not all(isinstance(r, list) for r in gains):
-            raise CaseError(file, "control.gains", "expected a list of rows (one per actuator)")
-        for row in gains:
-            _real_list(file, "control.gains", row)
-        G = _array(file, "control.gains", gains, (len(actuators), len(sensors)))
+        matrix_law = isinstance(ctl.get("law"), dict)
+        if "gains" in ctl:
+            gains = ctl["gains"]
+            if not isinstance(gains, list) or not all(isinstance(r, list) for r in gains):
+                raise CaseError(file, "control.gains", "expected a list of rows (one per actuator)")
+            for row in gains:
+                _real_list(file, "control.gains", row)
+            G = _array(file, "control.gains", gains, (len(actuators), len(sensors)))
+        elif matrix_law:
+            G = np.ones((len(actuators), len(sensors)))  # each loop's scale factor: the matrices as they are
+        else:
+            raise CaseError(file, "control.gains", "missing")
         if "law" in ctl:
-            law = _law(file, ctl["law"], [a.surface for a in actuators], [x.name for x in sensors])
+            if matrix_law:
+                law, law_file = _matrix_law(file, ydir, ctl["law"], len(actuators), len(sensors))
+            else:
+                law = _law(file, ctl["law"], [a.surface for a in actuators], [x.name for x in sensors])
 
     an = top.get("analysis") or {}
     an = _check_keys(file, "analysis", an, "analysis")
@@ -524,7 +535,9 @@ def load_case(path: str | os.PathLike) -> Case:
         has_Bs=has_Bs,
         design=design,
         design_file=design_file,
-        input_files=sorted({st["npz"], ae["npz"]} | ({design_file} if design_file else set())),
+        input_files=sorted(
+            {st["npz"], ae["npz"]} | ({design_file} if design_file else set()) | ({law_file} if law_file else set())
+        ),
         law=law,
     )
 
@@ -534,14 +547,6 @@ def _law(file: str, spec: Any, actuators: list[str], sensors: list[str]):
     {param: value}}, ...]}, ...]`` (docs/conventions.md), validated like the rest of the case."""
     from .control_law import BLOCKS, Block, ControlLaw, LawError, Loop, validate
 
-    if isinstance(spec, dict) and "npz" in spec:
-        raise CaseError(
-            file,
-            "control.law",
-            "a law given as Ac, Bc, Cc, Dc matrices is not supported yet; give it as filter chains on the loops "
-            "of G: [{actuator, sensor, blocks: [...]}] (blocks gain, notch, lowpass2, lowpass1, washout, leadlag, "
-            "tf {num, den})",
-        )
     if not isinstance(spec, list) or not spec:
         raise CaseError(file, "control.law", "expected a non-empty list of loops {actuator, sensor, blocks}")
     loops = []
@@ -582,6 +587,34 @@ def _law(file: str, spec: Any, actuators: list[str], sensors: list[str]):
     except LawError as e:
         raise CaseError(file, e.field, e.message) from None
     return law
+
+
+def _matrix_law(file: str, ydir: Path, spec: Any, na: int, ns: int):
+    """``control.law: {npz: law.npz}`` with ``Ac (nc, nc)``, ``Bc (nc, ns)``, ``Cc (na, nc)`` (all three, or none
+    for a static law) and ``Dc (na, ns)`` (default 0): ``x_c' = Ac x_c + Bc y``, ``u = Cc x_c + Dc y``."""
+    from .control_law import ControlLaw, LawError, validate
+
+    _check_keys(file, "control.law", spec, "control.law")
+    lfile, data = _load_npz(file, ydir, spec["npz"], "control.law.npz")
+    unknown = sorted(set(data) - {"Ac", "Bc", "Cc", "Dc"})
+    if unknown:
+        raise CaseError(lfile, unknown[0], "unknown array (a law holds Ac, Bc, Cc, Dc)")
+    have = [k for k in ("Ac", "Bc", "Cc") if k in data]
+    if have and len(have) != 3:
+        missing = next(k for k in ("Ac", "Bc", "Cc") if k not in data)
+        raise CaseError(lfile, missing, "missing (a dynamic law needs Ac, Bc and Cc together)")
+    if not have and "Dc" not in data:
+        raise CaseError(lfile, "Dc", "missing (a law needs Dc, or Ac, Bc and Cc)")
+    nc = data["Ac"].shape[0] if have and data["Ac"].ndim == 2 else 0
+    mats = {}
+    for key, shape in (("Ac", (nc, nc)), ("Bc", (nc, ns)), ("Cc", (na, nc)), ("Dc", (na, ns))):
+        mats[key] = _array(lfile, key, data[key], shape) if key in data else np.zeros(shape)
+    law = ControlLaw.from_matrices(mats["Ac"], mats["Bc"], mats["Cc"], mats["Dc"])
+    try:
+        validate(law, "control.law")
+    except LawError as e:
+        raise CaseError(lfile, e.field.removeprefix("control.law."), e.message) from None
+    return law, spec["npz"]
 
 
 DESIGN_ARRAYS = ("names", "Ms0", "Ks0", "Mc0", "dMs", "dKs", "dMc")
@@ -681,8 +714,8 @@ def _validate_rfa(file: str, rfa: dict) -> None:
             )
 
 
-def case_to_dict(case: Case, npz_name: str) -> dict[str, Any]:
-    """The YAML mapping of a case whose arrays are stored in ``npz_name``."""
+def case_to_dict(case: Case, npz_name: str, law_name: str | None = None) -> dict[str, Any]:
+    """The YAML mapping of a case whose arrays are stored in ``npz_name`` (a law in matrix form in ``law_name``)."""
     out: dict[str, Any] = {
         "format": FORMAT,
         "name": case.name,
@@ -705,7 +738,9 @@ def case_to_dict(case: Case, npz_name: str) -> dict[str, Any]:
             "sensors": [_sensor_dict(s) for s in case.sensors],
             "gains": [[float(v) for v in row] for row in case.G],
         }
-        if case.law is not None:
+        if case.law is not None and case.law.matrices is not None:
+            out["control"]["law"] = {"npz": law_name}
+        elif case.law is not None:
             from .control_law import to_spec
 
             out["control"]["law"] = to_spec(
@@ -751,7 +786,10 @@ def save_case(case: Case, path: str | os.PathLike) -> Path:
     if case.weights is not None:
         arrays["W"] = case.weights
     save_npz_atomic(path.parent / npz_name, **arrays)
-    data = case_to_dict(case, npz_name)
+    law_name = f"{path.stem}.law.npz"
+    if case.law is not None and case.law.matrices is not None:
+        save_npz_atomic(path.parent / law_name, **dict(zip(("Ac", "Bc", "Cc", "Dc"), case.law.matrices)))
+    data = case_to_dict(case, npz_name, law_name)
     if case.design is not None:
         design_name = f"{path.stem}.design.npz"
         save_npz_atomic(path.parent / design_name, **case.design)

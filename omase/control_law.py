@@ -23,6 +23,10 @@ Blocks (frequencies in rad/s, dampings dimensionless, ``k`` in the loop's units)
 - ``tf {num, den}``: ``num(s)/den(s)``, coefficients highest power first, proper, ``den`` with a nonzero leading
   coefficient and its roots in the left half-plane.
 
+A law may instead be given as matrices (``ControlLaw.from_matrices(Ac, Bc, Cc, Dc)``: ``x_c' = Ac x_c + Bc y``,
+``u = Cc x_c + Dc y``), realised loop by loop as ``ss`` blocks so that each loop keeps its own transfer function;
+its parameters are the matrix entries, shared by the loops that hold them (:meth:`ControlLaw.columns`).
+
 Every block is realised in controllable canonical form, ``A = [[0, 1, ...], ..., [-a_0, -a_1, ...]]``,
 ``B = e_last``, ``C = b - b_n a``, ``D = b_n`` for ``(b_n s^n + ... + b_0)/(s^n + a_{n-1} s^{n-1} + ... + a_0)``:
 linear in the numerator, and the derivatives follow by the chain rule through the coefficients.
@@ -44,7 +48,17 @@ BLOCKS: dict[str, tuple[str, ...]] = {
     "leadlag": ("omega_zero", "omega_pole"),
     "tf": ("num", "den"),
 }
+SS = "ss"  # one entry of a law given as matrices (Ac, Bc[:, j], Cc[i, :], Dc[i, j]): not a case-file block
+MATRICES = ("Ac", "Bc", "Cc", "Dc")
 UNITS = {"k": "loop units", "omega": "rad/s", "omega_zero": "rad/s", "omega_pole": "rad/s"}
+
+
+def _split_index(name: str) -> tuple[str, tuple[int, ...]]:
+    """``"A[1,2]"`` -> ``("A", (1, 2))``; ``"D"`` -> ``("D", ())``."""
+    if "[" not in name:
+        return name, ()
+    key, rest = name[:-1].split("[")
+    return key, tuple(int(x) for x in rest.split(","))
 
 
 class LawError(ValueError):
@@ -152,7 +166,16 @@ class Block:
     params: dict
 
     def parameter_names(self) -> list[str]:
-        """The scalar parameters a derivative is taken with respect to (``tf``: ``num[k]``, ``den[k]``)."""
+        """The scalar parameters a derivative is taken with respect to (``tf``: ``num[k]``, ``den[k]``; ``ss``:
+        ``A[a,b]``, ``B[a]``, ``C[b]``, ``D``)."""
+        if self.kind == SS:
+            n = np.asarray(self.params["A"]).shape[0]
+            return (
+                [f"A[{a},{b}]" for a in range(n) for b in range(n)]
+                + [f"B[{a}]" for a in range(n)]
+                + [f"C[{b}]" for b in range(n)]
+                + ["D"]
+            )
         if self.kind == "tf":
             return [f"num[{k}]" for k in range(len(self.params["num"]))] + [
                 f"den[{k}]" for k in range(len(self.params["den"]))
@@ -160,12 +183,24 @@ class Block:
         return list(BLOCKS[self.kind])
 
     def value(self, name: str):
+        if self.kind == SS:
+            key, idx = _split_index(name)
+            return np.asarray(self.params[key])[idx].item() if idx else float(self.params[key])
         if self.kind == "tf" and "[" in name:
             key, k = name[:-1].split("[")
             return self.params[key][int(k)]
         return self.params[name]
 
     def with_value(self, name: str, v: float) -> Block:
+        if self.kind == SS:
+            key, idx = _split_index(name)
+            p = {k: np.array(x, copy=True) for k, x in self.params.items()}
+            if idx:
+                p[key] = p[key].astype(np.result_type(p[key], v))
+                p[key][idx] = v
+            else:
+                p[key] = np.asarray(v)
+            return Block(SS, p)
         p = {k: (list(x) if isinstance(x, (list, tuple, np.ndarray)) else x) for k, x in self.params.items()}
         if self.kind == "tf" and "[" in name:
             key, k = name[:-1].split("[")
@@ -175,20 +210,54 @@ class Block:
         return Block(self.kind, p)
 
     def realise(self):
+        if self.kind == SS:  # given as a realisation: one entry of a law in matrix form
+            p = self.params
+            A = np.asarray(p["A"])
+            return (
+                A,
+                np.asarray(p["B"]).reshape(-1, 1),
+                np.asarray(p["C"]).reshape(1, -1),
+                np.asarray(p["D"]).reshape(1, 1),
+            )
         num, den, _ = _coefficients(self.kind, self.params)
         return _realise(num, den)
 
     def derivatives(self) -> dict[str, tuple]:
         """``{parameter: (dA, dB, dC, dD)}`` of the realisation."""
+        if self.kind == SS:
+            n = np.asarray(self.params["A"]).shape[0]
+            out = {}
+            for name in self.parameter_names():
+                key, idx = _split_index(name)
+                d = {"A": np.zeros((n, n)), "B": np.zeros((n, 1)), "C": np.zeros((1, n)), "D": np.zeros((1, 1))}
+                if key == "A":
+                    d["A"][idx] = 1.0
+                elif key == "B":
+                    d["B"][idx[0], 0] = 1.0
+                elif key == "C":
+                    d["C"][0, idx[0]] = 1.0
+                else:
+                    d["D"][0, 0] = 1.0
+                out[name] = (d["A"], d["B"], d["C"], d["D"])
+            return out
         num, den, d = _coefficients(self.kind, self.params)
         return {name: _drealise(dn, dd, num, den) for name, (dn, dd) in d.items()}
 
     def response(self, s: complex) -> complex:
-        """``F(s)`` from the coefficients (the reference the realisation is checked against)."""
+        """``F(s)`` from the coefficients (the reference the realisation is checked against); ``ss``: ``D + C (s I
+        - A)^-1 B``."""
+        if self.kind == SS:
+            A, B, C, D = self.realise()
+            if not A.size:
+                return complex(D[0, 0])
+            return complex(D[0, 0] + (C @ np.linalg.solve(s * np.eye(A.shape[0]) - A, B))[0, 0])
         num, den, _ = _coefficients(self.kind, self.params)
         return complex(np.polyval(num, s) / np.polyval(den, s))
 
     def poles(self) -> np.ndarray:
+        if self.kind == SS:
+            A = np.asarray(self.params["A"])
+            return np.linalg.eigvals(A) if A.size else np.zeros(0)
         _, den, _ = _coefficients(self.kind, self.params)
         return np.roots(den) if den.size > 1 else np.zeros(0)
 
@@ -287,9 +356,29 @@ class Loop:
 
 @dataclass
 class ControlLaw:
-    """Filter chains on some loops of the static law ``G`` (at most one chain per loop)."""
+    """Filter chains on some loops of the static law ``G`` (at most one chain per loop), or a law given as matrices.
+
+    ``matrices = (Ac, Bc, Cc, Dc)``: the law ``x_c' = Ac x_c + Bc y``, ``u = Cc x_c + Dc y`` (each loop's ``K_ij`` then
+    also scaled by ``G_ij``, 1 by default). It is realised entry by entry, loop ``(i, j)`` holding the states of
+    ``Dc_ij + Cc_i (sI - Ac)^-1 Bc_j`` (the ``ss`` block), so that the gain and phase margins of loop (i, j) scale or
+    rotate that loop's whole transfer function as for a filter chain; the realisation is not minimal (the
+    eigenvalues of Ac appear once per loop, stable and uncontrollable from the other loops). Its parameters are the
+    matrix entries, ``law.Ac[a,b]``, ..., each shared by the loops that hold it."""
 
     loops: list[Loop] = field(default_factory=list)
+    matrices: tuple | None = None
+
+    @classmethod
+    def from_matrices(cls, Ac, Bc, Cc, Dc) -> ControlLaw:
+        """The law in matrix form: one loop (one ``ss`` block) per actuator and sensor."""
+        Ac, Bc, Cc, Dc = (np.asarray(x) for x in (Ac, Bc, Cc, Dc))
+        na, ns = Dc.shape
+        loops = [
+            Loop(i, j, [Block(SS, {"A": Ac, "B": Bc[:, j], "C": Cc[i, :], "D": Dc[i, j]})])
+            for i in range(na)
+            for j in range(ns)
+        ]
+        return cls(loops, (Ac, Bc, Cc, Dc))
 
     @property
     def n_states(self) -> int:
@@ -308,7 +397,15 @@ class ControlLaw:
 
     def parameters(self, actuators: list[str], sensors: list[str]) -> list[tuple[str, int, str]]:
         """``(variable name, loop index, "<block>.<param>")`` of every block parameter, named
-        ``law[<loop>].<block>.<param>`` (docs/conventions.md)."""
+        ``law[<loop>].<block>.<param>`` (docs/conventions.md); in matrix form ``(law.Ac[a,b], -1, "Ac[a,b]")`` and
+        so on for every entry of Ac, Bc, Cc, Dc (row by row)."""
+        if self.matrices is not None:
+            return [
+                (f"law.{key}[{a},{b}]", -1, f"{key}[{a},{b}]")
+                for key, M in zip(MATRICES, self.matrices)
+                for a in range(M.shape[0])
+                for b in range(M.shape[1])
+            ]
         out = []
         for li, lp in enumerate(self.loops):
             ln = self.loop_name(lp, actuators, sensors)
@@ -317,12 +414,46 @@ class ControlLaw:
                     out.append((f"law[{ln}].{nm}.{p}", li, f"{nm}.{p}"))
         return out
 
+    def columns(self) -> list[np.ndarray]:
+        """Per loop, the index in the parameter vector (:meth:`parameters` order) of each of its realisation
+        derivatives (:meth:`Loop.derivatives` order): consecutive for filter chains; in matrix form the entry of
+        Ac, Bc, Cc or Dc that the loop's ``ss`` parameter is."""
+        if self.matrices is None:
+            out, c = [], 0
+            for lp in self.loops:
+                k = len(lp.derivatives())
+                out.append(np.arange(c, c + k))
+                c += k
+            return out
+        Ac, Bc, Cc, Dc = self.matrices
+        nc, ns = Bc.shape
+        off = np.cumsum([0] + [M.size for M in self.matrices])
+        out = []
+        for lp in self.loops:
+            i, j = lp.actuator, lp.sensor
+            cols = [off[0] + a * nc + b for a in range(nc) for b in range(nc)]
+            cols += [off[1] + a * ns + j for a in range(nc)]
+            cols += [off[2] + i * nc + b for b in range(nc)]
+            cols += [off[3] + i * ns + j]
+            out.append(np.array(cols, int))
+        return out
+
     def value(self, li: int, key: str) -> float:
+        if self.matrices is not None:
+            name, idx = _split_index(key)
+            return float(self.matrices[MATRICES.index(name)][idx])
         nm, p = key.split(".", 1)
         lp = self.loops[li]
         return lp.blocks[lp.block_names().index(nm)].value(p)
 
     def with_value(self, li: int, key: str, v: float) -> ControlLaw:
+        if self.matrices is not None:
+            name, idx = _split_index(key)
+            mats = [np.array(M, copy=True) for M in self.matrices]
+            k = MATRICES.index(name)
+            mats[k] = mats[k].astype(np.result_type(mats[k], v))
+            mats[k][idx] = v
+            return ControlLaw.from_matrices(*mats)
         nm, p = key.split(".", 1)
         lp = self.loops[li]
         k = lp.block_names().index(nm)
@@ -334,11 +465,18 @@ class ControlLaw:
 
     def vector(self, actuators: list[str], sensors: list[str]) -> np.ndarray:
         """Every block parameter's value, in the order of :meth:`parameters`."""
+        if self.matrices is not None:
+            return np.concatenate([np.ravel(M) for M in self.matrices])
         return np.array([self.value(li, key) for _, li, key in self.parameters(actuators, sensors)])
 
     def with_vector(self, x, actuators: list[str], sensors: list[str]) -> ControlLaw:
+        x = np.asarray(x)
+        if self.matrices is not None:
+            off = np.cumsum([0] + [M.size for M in self.matrices])
+            mats = [x[off[k] : off[k + 1]].reshape(M.shape) for k, M in enumerate(self.matrices)]
+            return ControlLaw.from_matrices(*mats)
         law = self
-        for (_, li, key), v in zip(self.parameters(actuators, sensors), np.asarray(x)):
+        for (_, li, key), v in zip(self.parameters(actuators, sensors), x):
             law = law.with_value(li, key, v.item())
         return law
 
@@ -355,6 +493,10 @@ class ControlLaw:
         for lp in self.loops:
             dF[lp.actuator, lp.sensor] = lp.dresponse(s)
         return dF
+
+    def steady(self, shape: tuple[int, int]) -> np.ndarray:
+        """``F(0)`` (n_actuators, n_sensors): the steady gain of each loop's filters (1 without a chain)."""
+        return np.real(self.response(0.0, shape))
 
 
 def stacked(law: ControlLaw, ns: int):
@@ -392,6 +534,9 @@ def validate(law: ControlLaw, where: str) -> None:
     """Refuse what cannot be a filter: unknown kinds and parameters, frequencies that are not positive, poles
     not in the left half-plane, improper transfer functions, two chains on one loop. Raises :class:`LawError`
     with ``where`` and the field."""
+    if law.matrices is not None:
+        _validate_matrices(law.matrices, where)
+        return
     pairs = set()
     for li, lp in enumerate(law.loops):
         w = f"{where}[{li}]"
@@ -429,3 +574,20 @@ def validate(law: ControlLaw, where: str) -> None:
             poles = b.poles()
             if poles.size and not np.all(poles.real < 0):
                 raise LawError(f"{wb}.{b.kind}", f"unstable or marginal pole(s) {', '.join(f'{p:.4g}' for p in poles)}")
+
+
+def _validate_matrices(mats: tuple, where: str) -> None:
+    """A law in matrix form: real finite Ac (nc, nc), Bc (nc, ns), Cc (na, nc), Dc (na, ns), Ac stable."""
+    Ac, Bc, Cc, Dc = mats
+    na, ns = Dc.shape
+    nc = Ac.shape[0]
+    for key, M, shape in zip(MATRICES, mats, ((nc, nc), (nc, ns), (na, nc), (na, ns))):
+        if M.shape != shape:
+            raise LawError(f"{where}.{key}", f"expected shape {shape} (actuators, sensors, law states), got {M.shape}")
+        if not np.all(np.isfinite(M)):
+            raise LawError(f"{where}.{key}", "NaN or infinite entries")
+    if nc:
+        poles = np.linalg.eigvals(Ac)
+        if not np.all(poles.real < 0):
+            bad = ", ".join(f"{p:.4g}" for p in poles[poles.real >= 0])
+            raise LawError(f"{where}.Ac", f"unstable or marginal eigenvalue(s) {bad}: the law must be stable")

@@ -457,7 +457,7 @@ def _law_partials(model: ASEModel, P: Pencil, out: dict) -> None:
         c.append(np.asarray(cols, int).ravel())
         v.append(np.asarray(vals).ravel())
 
-    col = 0
+    columns = law.columns()  # a parameter shared by several loops (matrix form) gathers their entries
     for l, (lp, sl) in enumerate(zip(law.loops, law.state_slices(P.xl.start))):
         A_l, B_l, C_l, D_l = lp.realise()
         j, st = lp.sensor, np.arange(sl.start, sl.stop)
@@ -475,12 +475,11 @@ def _law_partials(model: ASEModel, P: Pencil, out: dict) -> None:
         )
         add(out_arr, "sensor_c", (ns + l) * N + xd, j * n + kk, np.full(n, D_l[0, 0]))
         cj = np.asarray(model.sensors[j].modal)
-        for _, (dA, dB, dC, dD) in lp.derivatives().items():
+        for col, (dA, dB, dC, dD) in zip(columns[l], lp.derivatives().values()):
             add("F0", "law", (st[:, None] * N + st[None, :]), np.full((st.size, st.size), col), dA)
             add(inj, "law", (st[:, None] * N + xd[None, :]), np.full((st.size, n), col), row * np.outer(dB[:, 0], cj))
             add("Cv", "law", (ns + l) * N + st, np.full(st.size, col), dC[0])
             add(out_arr, "law", (ns + l) * N + xd, np.full(n, col), dD[0, 0] * cj)
-            col += 1
     for (arr, inp), (r, c, v) in acc.items():
         if (arr, inp) in out:
             r0, c0, v0 = out[(arr, inp)]
@@ -523,14 +522,15 @@ def _law_derivatives(pencil: Pencil, law: ControlLaw, lam, x, yc, yBG, den) -> n
     ``dlambda = [y_l^H dA x_l + (y_l^H dB) z_j + (y^H B G_aug)_l (dD z_j + dC x_l)] / (y^H E x)``."""
     N = pencil.xl.start
     ns = pencil.place.ns
-    out = []
+    columns = law.columns()
+    out = np.zeros(int(max((c.max() + 1 for c in columns if c.size), default=0)), complex)
     for l, (lp, sl) in enumerate(zip(law.loops, law.state_slices(N))):
         j = lp.sensor
         zj = pencil.Cv[j, :N] @ x[:N] + lam * (pencil.Ca[j, :N] @ x[:N])
-        for _, (dA, dB, dC, dD) in lp.derivatives().items():
+        for col, (dA, dB, dC, dD) in zip(columns[l], lp.derivatives().values()):
             v = yc[sl] @ dA @ x[sl] + (yc[sl] @ dB[:, 0]) * zj + yBG[ns + l] * (dD[0, 0] * zj + dC[0] @ x[sl])
-            out.append(v / den)
-    return np.array(out, complex)
+            out[col] += v / den  # a matrix entry shared by several loops: the sum over them
+    return out
 
 
 def model_inputs(model: ASEModel) -> dict[str, np.ndarray]:

@@ -5,6 +5,8 @@ parameter against central differences of the full solver, and the case file."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -216,11 +218,6 @@ def test_the_case_file_carries_the_law_and_refuses_bad_blocks(tmp_path):
     p.write_text(text.replace("lowpass2: {omega: 600.0, zeta: 0.7}", "tf: {num: [1.0], den: [1.0, -1.0]}"))
     with pytest.raises(CaseError, match="unstable or marginal pole"):
         load_case(p)
-    # the matrix form Ac, Bc, Cc, Dc is not implemented: refused, naming the field and the form that is
-    law = text[text.index("  law:") : text.index("analysis:")]
-    p.write_text(text.replace(law, "  law: {npz: law.npz}\n"))
-    with pytest.raises(CaseError, match="control.law.*not supported yet.*filter chains"):
-        load_case(p)
 
 
 def test_the_filtered_case_is_verified_and_its_filter_costs_gain_margin():
@@ -235,3 +232,118 @@ def test_the_filtered_case_is_verified_and_its_filter_costs_gain_margin():
     ef = exact_margins(FDSystem.from_case(filt), filt.q_design, 0, 0)
     ep = exact_margins(FDSystem.from_case(plain), plain.q_design, 0, 0)
     assert ef["gm_pos"][0] < ep["gm_pos"][0] - 1.0 and ef["pm_pos"][0] < ep["pm_pos"][0] - 10.0
+
+
+# --- a law given as matrices (control.law: {npz: ...}) ----------------------------------------------------------
+
+
+def _matrix_case_and_chains():
+    """``ase_matrix`` (one compensator, two states, shared by both flap halves, gains folded into Cc) and the same
+    law written independently as two filter chains (``lowpass2`` in each loop, gains 0.045 and 0.015)."""
+    from omase.rfa import load_or_fit
+    from omase.statespace import ASEModel
+
+    case = load_case(CASES / "ase_matrix.yaml")
+    rfa = load_or_fit(case)
+    mm = ASEModel.from_case(case, rfa)
+    chain = ControlLaw([Loop(i, 0, [Block("lowpass2", {"omega": 600.0, "zeta": 0.7})]) for i in (0, 1)])
+    mc = mm.with_(law=chain, G=np.array([[0.045], [0.015]]))
+    return case, mm, mc
+
+
+def test_a_law_given_as_matrices_equals_the_same_law_as_filter_chains():
+    """Same transfer functions, two realisations (the matrices in a non-canonical basis, one ss block per loop;
+    the chains in controllable canonical form): every state-space answer agrees to round-off (seen: q_f 6e-15,
+    margins 1.7e-12 deg, disk 7e-16), and so do the exact answers of the tabulated Q(ik) (seen 1.3e-15)."""
+    from omase.stability.disk import disk_analysis
+
+    case, mm, mc = _matrix_case_and_chains()
+    Ac, Bc, Cc, Dc = mm.law.matrices
+    for s in (0.0, 5j, 180j, 2e3j):  # the law's K(s) = Dc + Cc (sI - Ac)^-1 Bc, written out here
+        K = Dc + Cc @ np.linalg.solve(s * np.eye(2) - Ac, Bc)
+        assert np.allclose(mm.G * mm.law.response(s, (2, 1)), K, rtol=1e-12, atol=0)
+        assert np.allclose(mc.G * mc.law.response(s, (2, 1)), K, rtol=1e-12, atol=0)
+    fa, fb = flutter(mm, case.q_max), flutter(mc, case.q_max)
+    assert fa.q_f == pytest.approx(fb.q_f, rel=1e-12) and fa.omega_f == pytest.approx(fb.omega_f, rel=1e-12)
+    for la, lb in zip(margins(mm, case.q_design).loops, margins(mc, case.q_design).loops):
+        for key in ("gm_pos", "pm_pos", "pm_neg"):
+            a, b = getattr(la, key).value, getattr(lb, key).value
+            assert (a is None) == (b is None) and (a is None or a == pytest.approx(b, abs=1e-10)), key
+    da, db = disk_analysis(mm, case.q_design), disk_analysis(mc, case.q_design)
+    assert da.multi.alpha == pytest.approx(db.multi.alpha, rel=1e-11)
+    ea = exact_flutter(FDSystem.from_case(case), case.q_max)
+    eb = exact_flutter(FDSystem.from_model(mc), case.q_max)
+    assert ea.q_f == pytest.approx(eb.q_f, rel=1e-13)
+    assert fa.q_f == pytest.approx(ea.q_f, rel=1e-3)  # the fit's error (seen 4.0e-4)
+
+
+def test_derivatives_with_respect_to_the_law_matrices_match_central_differences():
+    """Every entry of Ac, Bc, Cc, Dc (an Ac or Bc entry is shared by both loops): q_f, omega_f, the margins of both
+    loops and the disk margins (each loop and both at once) against central differences of the whole solver."""
+    from omase.stability.disk import disk_analysis
+
+    case, m, _ = _matrix_case_and_chains()
+    q_d = case.q_design
+    d = sensitivities(m, case.q_max, q_d)["d"]
+    names = ["q_f", "omega_f", "gm_pos_db[0,0]", "gm_pos_db[1,0]", "pm_pos_deg[0,0]", "pm_neg_deg[0,0]"]
+    names += ["disk_alpha[0,0]", "disk_alpha[1,0]", "disk_alpha"]
+
+    def outputs(mm):
+        fr = flutter(mm, case.q_max)
+        lps = {(lp.i, lp.j): lp for lp in margins(mm, q_d, pencil=fr.pencil).loops}
+        dr = disk_analysis(mm, q_d)
+        return {
+            "q_f": fr.q_f,
+            "omega_f": fr.omega_f,
+            "gm_pos_db[0,0]": lps[0, 0].gm_pos.value,
+            "gm_pos_db[1,0]": lps[1, 0].gm_pos.value,
+            "pm_pos_deg[0,0]": lps[0, 0].pm_pos.value,
+            "pm_neg_deg[0,0]": lps[0, 0].pm_neg.value,
+            "disk_alpha[0,0]": dr.loops[0].alpha,
+            "disk_alpha[1,0]": dr.loops[1].alpha,
+            "disk_alpha": dr.multi.alpha,
+        }
+
+    acts, sens = [a.surface for a in m.actuators], [s.name for s in m.sensors]
+    params = m.law.parameters(acts, sens)
+    assert [n for n, _, _ in params][:2] == ["law.Ac[0,0]", "law.Ac[0,1]"] and len(params) == 4 + 2 + 4 + 2
+    worst = 0.0
+    for name, li, key in params:
+        v = m.law.value(li, key)
+        h = 1e-6 * abs(v) if v else 1e-7
+        p = outputs(m.with_(law=m.law.with_value(li, key, v + h)))
+        q = outputs(m.with_(law=m.law.with_value(li, key, v - h)))
+        for o in names:
+            fd = (p[o] - q[o]) / (2 * h)
+            # Relative error, with a floor of 1e-8 of the output per unit of the variable (round-off of the FD).
+            worst = max(worst, abs(d[o][name] - fd) / (abs(fd) + 1e-8 * abs(p[o]) / max(abs(v), 1e-3)))
+    assert worst < 2e-6  # seen 7.4e-7 (omega_f by Ac[1,1])
+
+
+def test_the_case_file_carries_a_law_as_matrices_and_refuses_bad_ones(tmp_path):
+    import shutil
+
+    case = load_case(CASES / "ase_matrix.yaml")
+    again = load_case(save_case(case, tmp_path / "again.yaml"))
+    assert all(np.array_equal(a, b) for a, b in zip(case.law.matrices, again.law.matrices))
+    assert np.array_equal(again.G, case.G)
+    Ac, Bc, Cc, Dc = case.law.matrices
+    for f in ("ase_matrix.yaml", "ase_matrix.npz"):
+        shutil.copy(CASES / f, tmp_path / f)
+    bad = {
+        "Bc": (dict(Ac=Ac, Bc=np.zeros((3, 1)), Cc=Cc, Dc=Dc), "Bc.*shape"),
+        "unstable": (dict(Ac=-Ac, Bc=Bc, Cc=Cc, Dc=Dc), "Ac.*unstable"),
+        "partial": (dict(Ac=Ac, Bc=Bc, Dc=Dc), "Cc.*together"),
+        "unknown": (dict(Ac=Ac, Bc=Bc, Cc=Cc, Dc=Dc, G=Dc), "unknown array"),
+        "nan": (dict(Ac=Ac, Bc=Bc, Cc=Cc * np.nan, Dc=Dc), "Cc.*NaN"),
+    }
+    for what, (arrays, match) in bad.items():
+        np.savez(tmp_path / "ase_matrix.law.npz", **arrays)
+        with pytest.raises(CaseError) as e:
+            load_case(tmp_path / "ase_matrix.yaml")
+        assert re.search(match, str(e.value)), (what, str(e.value))
+    np.savez(tmp_path / "ase_matrix.law.npz", Ac=Ac, Bc=Bc, Cc=Cc, Dc=Dc)
+    text = (tmp_path / "ase_matrix.yaml").read_text()
+    (tmp_path / "x.yaml").write_text(text.replace("law: {npz: ase_matrix.law.npz}", "law: {npz: l.npz, k: 1}"))
+    with pytest.raises(CaseError, match="control.law.*unknown key"):
+        load_case(tmp_path / "x.yaml")

@@ -97,7 +97,7 @@ def test_four_loops_at_a_time_and_at_once_equal_python_control():
 def test_the_exact_check_of_disk_margins():
     """State space against the tabulated Q(ik): within the margin tolerances on every committed loop case and
     the four-loop design (seen: alpha within 0.3 %)."""
-    for path in (CASES / "ase.yaml", CASES / "ase_filtered.yaml"):
+    for path in (CASES / "ase.yaml", CASES / "ase_filtered.yaml", CASES / "ase_matrix.yaml"):
         case = load_case(path)
         m = model_of(case)
         items, problems = check_disk(m, disk_analysis(m, case.q_design), dict(TOLERANCE))

@@ -169,9 +169,34 @@ def ase_filtered(q_design: float = ASE_Q_DESIGN) -> Case:
     return c
 
 
+def ase_matrix(g_in: float = 0.045, g_out: float = 0.015, q_design: float = ASE_Q_DESIGN) -> Case:
+    """The split-flap ASE section (``ase2``) with a control law given as matrices: one compensator shared by both
+    flap halves, the pitch rate through the roll-off of ``ase_filtered`` (two states, in a non-canonical basis),
+    ``u = Cc x_c`` with the gains ``g_in``, ``g_out`` folded into ``Cc``: ``K_i(s) = g_i omega^2/(s^2 + 2 zeta
+    omega s + omega^2)``. The loop gains of the case are 1 (``control.gains`` left out)."""
+    from omase.control_law import Block, ControlLaw
+
+    c = ase2(q_design=q_design)
+    c.name = "ASE typical section, split flap, one compensator for both halves (law as matrices)"
+    A, B, C, _ = Block("lowpass2", dict(ROLL_OFF)).realise()
+    T = np.array([[1.0, 0.002], [-0.5, 0.003]])  # any invertible basis change: the law's states need not be canonical
+    Ti = np.linalg.inv(T)
+    Cc = np.vstack([g_in * C, g_out * C]) @ Ti
+    c.law = ControlLaw.from_matrices(T @ A @ Ti, T @ B, Cc, np.zeros((2, 1)))
+    c.G = np.ones((2, 1))
+    return c
+
+
 def main(argv: list[str]) -> int:
     out = Path(argv[0]) if argv else HERE
-    cases = (("hp1", hp1), ("karpel3", karpel3), ("ase", ase), ("ase2", ase2), ("ase_filtered", ase_filtered))
+    cases = (
+        ("hp1", hp1),
+        ("karpel3", karpel3),
+        ("ase", ase),
+        ("ase2", ase2),
+        ("ase_filtered", ase_filtered),
+        ("ase_matrix", ase_matrix),
+    )
     for name, make in cases:
         path = save_case(make(), out / f"{name}.yaml")
         case = load_case(path)

@@ -258,6 +258,8 @@ def problem_from_case(
     if q_max is None:
         raise CaseError(file, "analysis.q_max", "missing (give it in the case or as q_max=)")
     qu = Q_UNITS[case.units]
+    if s.roll is not None:
+        _roll_law_check(model, s, file)
     if s.roll is not None and s.L_req is None:
         s.L_req = _roll_at(model, s, q_d)
     prob = om.Problem(reports=reports)
@@ -305,6 +307,34 @@ def problem_from_case(
     prob.model_path = Path(case.path) if case.path is not None else None
     prob.omase_case, prob.omase_spec, prob.omase_q_max = case, s, float(q_max)
     return prob
+
+
+UNIT_STEADY_BLOCKS = ("notch", "lowpass2", "lowpass1", "leadlag")  # F(0) = 1 whatever their parameters
+
+
+def _roll_law_check(model: ASEModel, s: DesignSpec, file: str) -> None:
+    """The roll requirement sum_i G_i L_i = L_req (Eq. 40) is steady: it holds for a dynamic law only where the
+    filters of the roll sensor's loops have unit steady gain for every value of their parameters."""
+    law = model.law
+    if law is None:
+        return
+    if law.matrices is not None:
+        raise CaseError(
+            file,
+            "control.law",
+            "the roll requirement (roll=) needs the steady gain of each loop to be its G; a law given as matrices "
+            "has K(0) = Dc - Cc Ac^-1 Bc: give the law as filter chains or leave roll= out",
+        )
+    acts, sens = [a.surface for a in model.actuators], [x.name for x in model.sensors]
+    for lp in law.loops:
+        bad = [b.kind for b in lp.blocks if b.kind not in UNIT_STEADY_BLOCKS]
+        if lp.sensor == s.sensor and bad:
+            raise CaseError(
+                file,
+                "control.law",
+                f"the roll requirement (roll=) is steady, but loop {law.loop_name(lp, acts, sens)} has a {bad[0]} "
+                f"block whose steady gain is not 1 (only {', '.join(UNIT_STEADY_BLOCKS)} keep K(0) = G)",
+            )
 
 
 def _law_design(model: ASEModel, s: DesignSpec, file: str):
