@@ -92,6 +92,21 @@ def test_four_loops_at_a_time_and_at_once_equal_python_control():
     at_peak = control.disk_margins(Lm, np.array([res.multi.omega]), returnall=True)[0][0]
     assert res.multi.alpha == pytest.approx(at_peak, rel=1e-7) and res.multi.alpha <= DM * (1 + 1e-9)
     assert res.multi.alpha <= min(d.alpha for d in res.loops)  # all at once is never better than one at a time
+    # How tight the upper bound is: a lower bound of mu, max over diagonal phase rotations U of the spectral radius
+    # of X U (an independent algorithm), meets it at the peak (seen 2e-15 apart): the multiloop margin is exact here.
+    from scipy.optimize import minimize
+
+    rng = np.random.default_rng(0)
+    lower = 0.0
+    for _ in range(12):
+        r = minimize(
+            lambda th: -np.max(np.abs(np.linalg.eigvals(X * np.exp(1j * np.r_[0.0, th])[None, :]))),
+            rng.uniform(-np.pi, np.pi, 3),
+            method="Nelder-Mead",
+            options={"xatol": 1e-10, "fatol": 1e-14, "maxiter": 4000},
+        )
+        lower = max(lower, -r.fun)
+    assert lower <= mu_upper(X)[0] * (1 + 1e-12) and lower == pytest.approx(1 / res.multi.alpha, rel=1e-9)
 
 
 def test_the_exact_check_of_disk_margins():
@@ -232,15 +247,11 @@ def test_disk_outputs_at_an_unstable_design_continue_through_zero_with_a_gradien
     from omase_test_support import fd_check
 
     os.environ.setdefault("OPENMDAO_REPORTS", "0")
-    spec = dict(
-        gains=[("flap_in", "pitch_rate"), ("flap_out", "pitch_rate")],
-        dependent="flap_in",
-        roll={"r": [-1.0, 0.0]},
-        loops=[(0, 0), (1, 0)],
-        disk={},
-    )
+    # both gains free (no dependent gain): the closed loop is the same at every q_d, so the boundary is a property
+    # of the pencil alone
+    spec = dict(gains=[("flap_in", "pitch_rate"), ("flap_out", "pitch_rate")], loops=[(0, 0), (1, 0)], disk={})
     p = problem_from_case(CASES / "ase2.yaml", q_design=75000.0, **spec)
-    p.set_val("G", np.array([[0.06], [0.015]]))
+    p.set_val("G", np.array([[0.045], [0.015]]))
     p.run_model()
     case = load_case(CASES / "ase2.yaml")
     m = p.model.ase.options["model"]
@@ -255,23 +266,22 @@ def test_disk_outputs_at_an_unstable_design_continue_through_zero_with_a_gradien
         assert np.allclose(p.get_val(out), -sigma, rtol=1e-9), out
     worst, report = fd_check(p, ["disk_alpha", "disk_alpha_min"], ["G", "actuator_zeta", "q_design"])
     assert worst <= 1.0, report
-    # the boundary: bisect q_d (the dependent gain follows it) between a stable 40 kPa and the unstable 75 kPa on
-    # the stability of the problem's own closed loop, then step either side
+    # the boundary: bisect q_d between a stable 40 kPa and the unstable 75 kPa, then step either side
     from omase.stability.margins import nominal_stable
-
-    def at(q):
-        p.set_val("q_design", q)
-        p.run_model()
-        stable = nominal_stable(m.pencil(), q, np.array(p.get_val("G_closed"), float))
-        return stable, float(p.get_val("disk_alpha_multi")[0]), float(p.get_val("disk_alpha_min")[0])
 
     lo, hi = 40000.0, 75000.0
     for _ in range(45):
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if at(mid)[0] else (lo, mid)
+        lo, hi = (mid, hi) if nominal_stable(m.pencil(), mid, G) else (lo, mid)
+
+    def at(q):
+        p.set_val("q_design", q)
+        p.run_model()
+        return float(p.get_val("disk_alpha_multi")[0]), float(p.get_val("disk_alpha_min")[0])
+
     runs = {q: at(q) for q in (lo * (1 - 1e-4), lo, hi, hi * (1 + 1e-4))}
-    vals = {q: r[1] for q, r in runs.items()}
+    vals = {q: r[0] for q, r in runs.items()}
     assert vals[lo] > 0 > vals[hi] and max(abs(vals[lo]), abs(vals[hi])) < 1e-6, vals
     assert vals[lo * (1 - 1e-4)] > vals[lo] and vals[hi * (1 + 1e-4)] < vals[hi]  # monotone through the boundary
     # the KS minimum carries its bias ln(3)/200 on both sides alike: continuous too
-    assert abs(runs[lo][2] - runs[hi][2]) < 1e-6
+    assert abs(runs[lo][1] - runs[hi][1]) < 1e-6

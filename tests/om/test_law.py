@@ -42,7 +42,12 @@ def test_totals_with_respect_to_the_filter_parameters_match_finite_differences(p
     p = problem_from_case(path, disk={})
     p.run_model()
     of = ["q_f", "omega_f", "FM", "gm_pos_db", "pm_pos_deg", "pm_neg_deg", "J", "disk_alpha", "disk_alpha_min"]
-    worst, report = fd_check(p, of, ["law", "G", "sensor_c", "q_design"])
+    if path == CASE:
+        worst, report = fd_check(p, of, ["law", "G", "sensor_c", "q_design"])
+    else:  # one entry of each matrix through the chain (every entry against FD of the core: test_control_law.py)
+        n = [x.size for x in load_case(path).law.matrices]
+        first = np.cumsum([0, *n[:-1]])
+        worst, report = fd_check(p, of, ["law", "q_design"], entries={"law": first + 1})
     assert worst <= 1.0, report
 
 
