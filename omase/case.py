@@ -589,6 +589,9 @@ def _law(file: str, spec: Any, actuators: list[str], sensors: list[str]):
     return law
 
 
+MAX_LAW_STATES = 2000  # states of a law in matrix form once realised loop by loop
+
+
 def _matrix_law(file: str, ydir: Path, spec: Any, na: int, ns: int):
     """``control.law: {npz: law.npz}`` with ``Ac (nc, nc)``, ``Bc (nc, ns)``, ``Cc (na, nc)`` (all three, or none
     for a static law) and ``Dc (na, ns)`` (default 0): ``x_c' = Ac x_c + Bc y``, ``u = Cc x_c + Dc y``."""
@@ -606,6 +609,13 @@ def _matrix_law(file: str, ydir: Path, spec: Any, na: int, ns: int):
     if not have and "Dc" not in data:
         raise CaseError(lfile, "Dc", "missing (a law needs Dc, or Ac, Bc and Cc)")
     nc = data["Ac"].shape[0] if have and data["Ac"].ndim == 2 else 0
+    if na * ns * nc > MAX_LAW_STATES:  # realised loop by loop: every loop holds the law's nc states
+        raise CaseError(
+            lfile,
+            "Ac",
+            f"{nc} states on {na} x {ns} loops would give {na * ns * nc} states (at most {MAX_LAW_STATES}); "
+            "give the law as filter chains or with fewer states",
+        )
     mats = {}
     for key, shape in (("Ac", (nc, nc)), ("Bc", (nc, ns)), ("Cc", (na, nc)), ("Dc", (na, ns))):
         mats[key] = _array(lfile, key, data[key], shape) if key in data else np.zeros(shape)

@@ -336,6 +336,7 @@ def test_the_case_file_carries_a_law_as_matrices_and_refuses_bad_ones(tmp_path):
         "partial": (dict(Ac=Ac, Bc=Bc, Dc=Dc), "Cc.*together"),
         "unknown": (dict(Ac=Ac, Bc=Bc, Cc=Cc, Dc=Dc, G=Dc), "unknown array"),
         "nan": (dict(Ac=Ac, Bc=Bc, Cc=Cc * np.nan, Dc=Dc), "Cc.*NaN"),
+        "size": (dict(Ac=-np.eye(1001), Bc=np.ones((1001, 1)), Cc=np.ones((2, 1001)), Dc=Dc), "Ac.*2002 states"),
     }
     for what, (arrays, match) in bad.items():
         np.savez(tmp_path / "ase_matrix.law.npz", **arrays)
