@@ -145,6 +145,11 @@ def readme(out: Path, quick: bool, records: list[dict]) -> Path:
             f"| {r['study']} | {r['design']} | {f(r['q_f'])} | {f(r['q_f_exact'])} | {f(r['omega_f'], '.1f')} | "
             f"{f(r['omega_f_exact'], '.1f')} | {'yes' if r['verified'] else 'NO: ' + '; '.join(r['problems'][:2])} |"
         )
+    if any(r["q_f"] is None or r["q_f_exact"] is None for r in records):
+        from omase.case import load_case
+
+        q_max = load_case(HERE / "afw_like.yaml").q_max
+        lines += ["", f"none: no flutter below the case's q_max = {q_max:g} psi."]
     lines.append("")
     lines += [f"- [{title}](#{_anchor(title)})" for title, _ in REPORTS]
     for title, name in REPORTS:
@@ -201,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"wrote {path} and {dpath.name} ({time.perf_counter() - t0:.0f} s)", flush=True)
     print(f"summary: {len(records)} final designs, {n_ok} verified against the exact solution", flush=True)
     for r in records:
-        q = "none" if r["q_f"] is None else f"{r['q_f']:.3f}"  # none: no flutter below the case's q_max
+        q = "none" if r["q_f"] is None else f"{r['q_f']:.3f}"  # none: no flutter below the case's q_max (README)
         qx = "none" if r["q_f_exact"] is None else f"{r['q_f_exact']:.3f}"
         print(
             f"  {r['study']:13s} {r['design']:40s} q_f {q:>6} psi (exact {qx:>6})  "
