@@ -278,8 +278,9 @@ def test_a_law_given_as_matrices_equals_the_same_law_as_filter_chains():
 
 
 def test_derivatives_with_respect_to_the_law_matrices_match_central_differences():
-    """Every entry of Ac, Bc, Cc, Dc (an Ac or Bc entry is shared by both loops): q_f, omega_f, the margins of both
-    loops and the disk margins (each loop and both at once) against central differences of the whole solver."""
+    """Every entry of Ac, Bc, Cc, Dc (an Ac or Bc entry is shared by both loops) and the sensor row (through both
+    loops' Bc): q_f, omega_f, the margins of both loops and the disk margins (each loop and both at once) against
+    central differences of the whole solver."""
     from omase.stability.disk import disk_analysis
 
     case, m, _ = _matrix_case_and_chains()
@@ -307,12 +308,24 @@ def test_derivatives_with_respect_to_the_law_matrices_match_central_differences(
     acts, sens = [a.surface for a in m.actuators], [s.name for s in m.sensors]
     params = m.law.parameters(acts, sens)
     assert [n for n, _, _ in params][:2] == ["law.Ac[0,0]", "law.Ac[0,1]"] and len(params) == 4 + 2 + 4 + 2
-    worst = 0.0
+    cases = []
     for name, li, key in params:
         v = m.law.value(li, key)
         h = 1e-6 * abs(v) if v else 1e-7
-        p = outputs(m.with_(law=m.law.with_value(li, key, v + h)))
-        q = outputs(m.with_(law=m.law.with_value(li, key, v - h)))
+        cases.append(
+            (name, v, h, m.with_(law=m.law.with_value(li, key, v + h)), m.with_(law=m.law.with_value(li, key, v - h)))
+        )
+    s = m.sensors[0]
+    for k in range(m.n):  # the sensor row enters through both loops' Bc
+        rows = []
+        for sign in (1, -1):
+            row = s.modal.copy()
+            row[k] += sign * 1e-6
+            rows.append(m.with_(sensors=[Sensor(s.name, s.kind, row)]))
+        cases.append((f"sensor[{s.name}].c[{k}]", s.modal[k], 1e-6, *rows))
+    worst = 0.0
+    for name, v, h, mp, mq in cases:
+        p, q = outputs(mp), outputs(mq)
         for o in names:
             fd = (p[o] - q[o]) / (2 * h)
             # Relative error, with a floor of 1e-8 of the output per unit of the variable (round-off of the FD).
