@@ -274,6 +274,75 @@ def verification_cost(root: Path, repeat: int = 3) -> dict:
     return out
 
 
+def law_and_disk_cost(root: Path, repeat: int = 3, n_fd: int = 6) -> dict:
+    """What a dynamic law and the disk margins cost on the AFW-like wing, four loops closed (the reference minimum-J
+    steepest-descent gains): flutter + margins + every gradient with the static law and with a notch at the first
+    elastic mode and a second-order roll-off in every loop (8 more states); the disk margins (each loop and all
+    at once) and all their analytic derivatives, against central finite differences of the whole disk computation
+    (timed on ``n_fd`` structural entries, median times the number of variables)."""
+    from .analysis import disk_sensitivities, model_of
+    from .case import load_case
+    from .control_law import Block, ControlLaw, Loop
+    from .stability.disk import disk_analysis
+    from .stability.flutter import flutter
+    from .stability.margins import margin_derivatives, margins
+    from .statespace import eigen_derivatives
+
+    c = load_case(root / "cases/afw_like/afw_like.yaml")
+    G = np.array([[0.01864669], [-0.00565532], [0.02208281], [-0.02612833]])
+    m = model_of(c).with_(G=G)
+    w2 = np.sort(np.real(np.linalg.eigvals(np.linalg.solve(m.Ms, m.Ks))))
+    w1 = float(np.sqrt(w2[w2 > 1e-6 * w2.max()][0]))
+    chain = [
+        Block("notch", {"omega": w1, "zeta_zero": 0.1, "zeta_pole": 0.5}),
+        Block("lowpass2", {"omega": 250.0, "zeta": 0.7}),
+    ]
+    mf = m.with_(law=ControlLaw([Loop(i, 0, list(chain)) for i in range(4)]))
+
+    def solve(mm):
+        f = flutter(mm, c.q_max)
+        mr = margins(mm, c.q_design)
+        eigen_derivatives(f.pencil, f.q_f, f.G, f.critical.lam, f.critical.x, f.critical.y)
+        for lp in mr.loops:
+            for key in ("gm_pos", "gm_neg", "pm_pos", "pm_neg"):
+                margin_derivatives(mr, lp, key)
+        return f.q_f
+
+    out = {"n_states": m.pencil().N, "n_states_law": mf.pencil().N}
+    out["static_s"] = _median_time(lambda: solve(m), repeat)
+    out["law_s"] = _median_time(lambda: solve(mf), repeat)
+    out["disk_s"] = _median_time(lambda: disk_analysis(m, c.q_design), repeat)
+    out["disk_grad_s"] = _median_time(lambda: disk_sensitivities(m, c.q_design), repeat)
+    d = disk_sensitivities(m, c.q_design)
+    out["n_vars"] = len(d["disk_alpha"])
+    times, diffs = [], []
+    # the gains and the actuator frequencies (entries a user perturbs directly)
+    perturb = [(f"G[{i},0]", i, None) for i in range(4)] + [
+        (f"actuator[{a.surface}].omega", i, "omega") for i, a in enumerate(m.actuators)
+    ]
+    for name, i, par in perturb[:n_fd]:
+        h = 1e-6 * (abs(G[i, 0]) if par is None else m.actuators[i].omega)
+        t0 = time.perf_counter()
+        a = []
+        for sign in (1, -1):
+            if par is None:
+                Gp = G.copy()
+                Gp[i, 0] += sign * h
+                mm = m.with_(G=Gp)
+            else:
+                acts = list(m.actuators)
+                acts[i] = replace(acts[i], omega=acts[i].omega + sign * h)
+                mm = m.with_(actuators=acts)
+            a.append(disk_analysis(mm, c.q_design).multi.alpha)
+        times.append(time.perf_counter() - t0)
+        fd = (a[0] - a[1]) / (2 * h)
+        diffs.append(abs(fd - d["disk_alpha"][name]) / max(abs(fd), 1e-12))
+    out["disk_fd_s"] = float(np.median(times)) * out["n_vars"]
+    out["disk_fd_rel_diff"] = float(np.max(diffs))
+    out["disk_ratio"] = out["disk_fd_s"] / out["disk_grad_s"]
+    return out
+
+
 def model_size(n_states: int, root: Path, dense_check: bool = False) -> dict:
     """Flutter, the margins of both loops and every gradient (q_f and each margin with respect to all
     model inputs) of the AFW-like wing augmented to ``n_states`` states, on the reduced path (and on
@@ -376,6 +445,8 @@ def run(root: Path, quick: bool = False, progress: Callable[[str], None] | None 
     out["pk_like"] = frequency_domain_comparison(root)
     say("the cost of the exact check and of the automatic fit")
     out["verification"] = verification_cost(root)
+    say("a dynamic law and the disk margins")
+    out["law_disk"] = law_and_disk_cost(root)
     sizes = {}
     for n in plan["sizes"]:
         say(f"model size: {n} states (flutter + margins + all gradients), 3 runs")
@@ -480,6 +551,29 @@ def report(res: dict) -> str:
             f"| BAH, matched point | {b['flutter_s']:.3f} | {b['verify_flutter_s']:.3f} | "
             f"{b['verify_flutter_s'] / b['flutter_s']:.1f} | {b['autofit_s']:.1f} ({b['autofit_tried']}) | "
             f"{b['autofit_s'] / b['flutter_s']:.0f} |",
+            "",
+        ]
+    ld = res.get("law_disk")
+    if ld:
+        lines += [
+            "## A dynamic law and the disk margins",
+            "",
+            "AFW-like wing, four loops closed (the minimum-J steepest-descent gains). Flutter + margins of the four",
+            "loops + every gradient, with the static law and with a notch at the first elastic mode and a roll-off",
+            "in every loop; the disk margins (each loop and all at once, the D-scaled mu bound) and all their",
+            f"analytic derivatives ({ld['n_vars']} variables) against central finite differences of the whole disk",
+            "computation (median of the entries timed, times the number of variables):",
+            "",
+            "| | states | time [s] |",
+            "|---|---|---|",
+            f"| flutter + margins + gradients, static law | {ld['n_states']} | {ld['static_s']:.3f} |",
+            f"| the same through the filters | {ld['n_states_law']} | {ld['law_s']:.3f} |",
+            f"| disk margins | {ld['n_states']} | {ld['disk_s']:.3f} |",
+            f"| disk margins + all analytic derivatives | {ld['n_states']} | {ld['disk_grad_s']:.3f} |",
+            f"| disk margins by central differences, all variables | {ld['n_states']} | {ld['disk_fd_s']:.1f} |",
+            "",
+            f"Finite differences / analytic: {ld['disk_ratio']:.0f}; largest relative difference of the "
+            f"derivatives checked: {ld['disk_fd_rel_diff']:.1e}.",
             "",
         ]
     lines += [

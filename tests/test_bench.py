@@ -70,9 +70,22 @@ def test_report_renders_every_section():
             "frequency_domain_fd_s": 11.4,
         },
     }
+    res["law_disk"] = {
+        "n_states": 27,
+        "n_states_law": 43,
+        "static_s": 0.7,
+        "law_s": 1.8,
+        "disk_s": 0.2,
+        "disk_grad_s": 0.25,
+        "n_vars": 64,
+        "disk_fd_s": 25.0,
+        "disk_fd_rel_diff": 3e-6,
+        "disk_ratio": 100.0,
+    }
     text = bench.report(res)
     for s in ("Eigen-solutions per flutter point", "finite differences", "Model size", "design study", "BLAS", "p-k"):
         assert s in text
+    assert "A dynamic law and the disk margins" in text and "Finite differences / analytic: 100;" in text
     # The targets are judged from the numbers given: median 3 eigen-solutions <= 8, 20 s < 180 s; no N = 100 row.
     assert "eigen-solutions per flutter point <= 8: met" in text and "design study under 3 minutes: met" in text
     assert "gradient / FD ratio >= 100 at N = 100: NOT met" in text
