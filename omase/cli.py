@@ -275,7 +275,10 @@ def cmd_margins(args) -> int:
     print("  [exact]: the broken-loop margin of the tabulated Q(ik)" if v.checked else f"  {v.reason}")
     if dres is not None:
         _print_disk(dres, model, ditems, u)
-    print(f"  verification: {_verified_line(v, 'margins')}")
+    if not res.stable and v.checked and v.ok:
+        print("  verification: ok: the exact solution has the closed loop unstable at q_d too")
+    else:
+        print(f"  verification: {_verified_line(v, 'margins')}")
     return 0
 
 

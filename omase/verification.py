@@ -342,10 +342,29 @@ def check_margins(model, mres, tol: dict, flutter_check: Verification | None = N
         return loops, ["margins: no tabulated or analytic Q(ik) to check against"]
     q = mres.q_design
     stable_exact = _exact_stable_at(flutter_check, q) if flutter_check is not None else None
-    if stable_exact is False and mres.stable:
+    if stable_exact is None:
+        # No flutter check to lean on: the exact sweep up to q_d says whether the exact loop is stable there as well
+        # (a margin is a distance from a stable loop; a fit can make an unstable loop look stable, or the reverse).
+        try:
+            ex = exact_flutter(sysx, q)
+            stable_exact = sum(1 if c.direction == "unstable" else -1 for c in ex.crossings if c.q < q) <= 0
+        except (ExactSolveError, np.linalg.LinAlgError):
+            stable_exact = None
+    if stable_exact is None and not mres.stable:
         problems.append(
-            f"the nominal loop is stable at q_d = {q:g} in the state space but unstable in the exact solution "
-            f"(exact q_f = {flutter_check.q_f_exact:.6g}): margins are not defined"
+            f"the nominal loop is unstable at q_d = {q:g} in the state space; the exact solution could not be swept "
+            "to q_d: not checked"
+        )
+    if stable_exact is True and not mres.stable:
+        problems.append(
+            f"the nominal loop is unstable at q_d = {q:g} in the state space but stable in the exact solution: "
+            "the margins were not computed"
+        )
+    if stable_exact is False and mres.stable:
+        where = f" (exact q_f = {flutter_check.q_f_exact:.6g})" if flutter_check is not None else ""
+        problems.append(
+            f"the nominal loop is stable at q_d = {q:g} in the state space but unstable in the exact solution"
+            f"{where}: margins are not defined"
         )
     for lp in mres.loops:
         item = {"actuator": lp.actuator, "sensor": lp.sensor}

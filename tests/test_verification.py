@@ -175,3 +175,19 @@ def test_a_broken_loop_that_cannot_be_evaluated_is_reported_not_skipped(monkeypa
     v = verify(m, None, margins(m, 0.5 * afw.q_design))
     assert not v.ok
     assert any("not checked" in p and "singular at omega = 10" in p for p in v.problems), v.problems
+
+
+def test_margins_alone_check_the_stability_of_the_nominal_loop_exactly():
+    """Without a flutter result beside them, the margins' check sweeps the exact solution to q_d: the ASE section
+    flutters at 62684.8 Pa exactly (docs/benchmarks.md) and at 62706 Pa in the state space, so at 70 kPa both are
+    unstable (agreed, no margins), and at 62695 Pa the state space is stable where the exact loop is not."""
+    case = load_case(ROOT / "cases" / "typical_section" / "ase.yaml")
+    m = model_of(case)
+    q_exact = exact_flutter(FDSystem.from_case(case), case.q_max).q_f
+    q_ss = flutter(m, case.q_max).q_f
+    assert q_exact < q_ss
+    v = verify(m, None, margins(m, 70000.0))
+    assert v.ok and v.loops[0]["ok"] and not margins(m, 70000.0).stable
+    q_mid = 0.5 * (q_exact + q_ss)
+    v = verify(m, None, margins(m, q_mid))
+    assert not v.ok and any("stable at q_d" in p and "unstable in the exact solution" in p for p in v.problems)
