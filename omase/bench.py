@@ -283,6 +283,7 @@ def law_and_disk_cost(root: Path, repeat: int = 3, n_fd: int = 6) -> dict:
     from .analysis import disk_sensitivities, model_of
     from .case import load_case
     from .control_law import Block, ControlLaw, Loop
+    from .stability.damping import lowest_elastic_frequency
     from .stability.disk import disk_analysis
     from .stability.flutter import flutter
     from .stability.margins import margin_derivatives, margins
@@ -291,8 +292,7 @@ def law_and_disk_cost(root: Path, repeat: int = 3, n_fd: int = 6) -> dict:
     c = load_case(root / "cases/afw_like/afw_like.yaml")
     G = np.array([[0.01864669], [-0.00565532], [0.02208281], [-0.02612833]])
     m = model_of(c).with_(G=G)
-    w2 = np.sort(np.real(np.linalg.eigvals(np.linalg.solve(m.Ms, m.Ks))))
-    w1 = float(np.sqrt(w2[w2 > 1e-6 * w2.max()][0]))
+    w1 = lowest_elastic_frequency(m.Ms, m.Ks)
     chain = [
         Block("notch", {"omega": w1, "zeta_zero": 0.1, "zeta_pole": 0.5}),
         Block("lowpass2", {"omega": 250.0, "zeta": 0.7}),

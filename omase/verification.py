@@ -325,10 +325,12 @@ def _critical_only(v: Verification, result, sysx: FDSystem, unit: str) -> Verifi
 
 def _exact_stable_at(v: Verification, q: float) -> bool | None:
     """Net destabilising exact crossings below q (None without an exact sweep)."""
-    if v.exact is None:
-        return None
-    net = sum(1 if c.direction == "unstable" else -1 for c in v.exact.crossings if c.q < q)
-    return net <= 0
+    return None if v.exact is None else _stable_below(v.exact.crossings, q)
+
+
+def _stable_below(crossings, q: float) -> bool:
+    """No net destabilising crossing below q."""
+    return sum(1 if c.direction == "unstable" else -1 for c in crossings if c.q < q) <= 0
 
 
 def check_margins(model, mres, tol: dict, flutter_check: Verification | None = None, system: FDSystem | None = None):
@@ -346,8 +348,7 @@ def check_margins(model, mres, tol: dict, flutter_check: Verification | None = N
         # No flutter check to lean on: the exact sweep up to q_d says whether the exact loop is stable there as well
         # (a margin is a distance from a stable loop; a fit can make an unstable loop look stable, or the reverse).
         try:
-            ex = exact_flutter(sysx, q)
-            stable_exact = sum(1 if c.direction == "unstable" else -1 for c in ex.crossings if c.q < q) <= 0
+            stable_exact = _stable_below(exact_flutter(sysx, q).crossings, q)
         except (ExactSolveError, np.linalg.LinAlgError):
             stable_exact = None
     if stable_exact is None and not mres.stable:
@@ -434,7 +435,7 @@ def check_disk(model, dres, tol: dict, system: FDSystem | None = None) -> tuple[
     """The exact check of disk margins: each loop's and the multiloop disk size from the tabulated Q(ik)
     (:func:`omase.stability.frequency_domain.exact_disk_margins`); the disk-based gain margin within the gain
     tolerance and the phase margin within the phase tolerance. Returns ``(items, problems)``."""
-    from .stability.disk import disk_geometry, omega_range
+    from .stability.disk import disk_geometry
     from .stability.frequency_domain import exact_disk_margins
 
     if not dres.stable:
@@ -446,7 +447,7 @@ def check_disk(model, dres, tol: dict, system: FDSystem | None = None) -> tuple[
     # The exact search samples the state-space peaks and lightly damped roots: a narrow resonance the state space
     # found is then never missed between the exact grid's points.
     peaks = [d.omega for d in dres.loops] + ([dres.multi.omega] if dres.multi is not None else [])
-    seeds = np.concatenate([peaks, omega_range(model.pencil(), dres.q_design, dres.G)[2]])
+    seeds = np.concatenate([peaks, dres.system.seeds])
     try:
         ea, em = exact_disk_margins(sysx, dres.q_design, acts, dres.sigma, seeds=seeds)
     except (ExactSolveError, np.linalg.LinAlgError) as e:

@@ -31,6 +31,7 @@ from omase.case import load_case, write_atomic_text  # noqa: E402
 from omase.control_law import Block, ControlLaw, Loop  # noqa: E402
 from omase.om import optimise_verified  # noqa: E402
 from omase.om.verified import design_model, design_record  # noqa: E402
+from omase.stability.damping import lowest_elastic_frequency  # noqa: E402
 from omase.stability.disk import disk_analysis  # noqa: E402
 from omase.verification import check_disk, tolerance_of  # noqa: E402
 
@@ -50,8 +51,7 @@ def _load(name: str):
 
 
 def first_elastic_frequency(case) -> float:
-    w2 = np.sort(np.real(np.linalg.eigvals(np.linalg.solve(case.Ms, case.Ks))))
-    return float(np.sqrt(w2[w2 > 1e-6 * w2.max()][0]))
+    return lowest_elastic_frequency(case.Ms, case.Ks)
 
 
 def filtered(case):

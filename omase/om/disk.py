@@ -7,7 +7,7 @@ import openmdao.api as om
 
 from ..objective import smallest
 from ..stability.damping import reference_frequency
-from ..stability.disk import disk_analysis, disk_continuation, disk_margin_derivatives, loop_actuators
+from ..stability.disk import disk_analysis, disk_margin_derivatives, loop_actuators
 from ..statespace import PENCIL_ARRAYS, ASEModel
 from .checks import declare_eig_checks
 from .flutter import check_inputs, nonempty_inputs, pencil_of
@@ -76,12 +76,15 @@ class DiskMarginsComp(om.ExplicitComponent):
             check_inputs(self, inputs, [*PENCIL_ARRAYS, "G", "q_design"])
             m = self.options["model"]
             G = np.asarray(inputs["G"]).real.copy()
-            pencil = pencil_of(m, inputs)
-            q = float(inputs["q_design"][0])
-            res = disk_analysis(m, q, G=G, sigma=self.options["skew"], pencil=pencil)
-            if not res.stable:
-                w = self.options["omega_ref"]
-                res.continuation = disk_continuation(pencil, q, G, reference_frequency(m.Ms, m.Ks) if w is None else w)
+            w = self.options["omega_ref"]
+            res = disk_analysis(
+                m,
+                float(inputs["q_design"][0]),
+                G=G,
+                sigma=self.options["skew"],
+                pencil=pencil_of(m, inputs),
+                omega_ref=reference_frequency(m.Ms, m.Ks) if w is None else w,
+            )
             self._cache = (key, res)
         return self._cache[1]
 

@@ -105,14 +105,27 @@ def damping_ks(
     return out
 
 
-def reference_frequency(Ms: np.ndarray, Ks: np.ndarray) -> float:
-    """A tenth of the lowest nonzero in-vacuo frequency [rad/s] (1 rad/s when every mode is rigid): the default
-    ``omega_ref`` of :func:`margin_damping_ks`, below which a real root's indicator is ``Re(lambda)/omega_ref``."""
+def lowest_elastic_frequency(Ms: np.ndarray, Ks: np.ndarray) -> float | None:
+    """The lowest nonzero in-vacuo frequency [rad/s] (the first elastic mode), None when every mode is rigid."""
     from scipy.linalg import eigh
 
     w = np.sqrt(np.clip(eigh(Ks, Ms, eigvals_only=True), 0.0, None))
     w = w[w > 1e-6 * max(float(w.max()), 1e-300)]
-    return 0.1 * float(w.min()) if w.size else 1.0
+    return float(w.min()) if w.size else None
+
+
+def reference_frequency(Ms: np.ndarray, Ks: np.ndarray) -> float:
+    """A tenth of the lowest nonzero in-vacuo frequency [rad/s] (1 rad/s when every mode is rigid): the default
+    ``omega_ref`` of :func:`margin_damping_ks`, below which a real root's indicator is ``Re(lambda)/omega_ref``."""
+    w = lowest_elastic_frequency(Ms, Ks)
+    return 1.0 if w is None else 0.1 * w
+
+
+def damping_indicator(lam: complex, omega_ref: float) -> tuple[float, complex]:
+    """``sigma = Re(lambda)/sqrt(|lambda|^2 + omega_ref^2)`` of one root (the damping ratio for ``|lambda| >>
+    omega_ref``, ``Re(lambda)/omega_ref`` for a slow real root) and ``c`` with ``dsigma = Re(c dlambda)``."""
+    r2 = abs(lam) ** 2 + omega_ref**2
+    return float(lam.real / np.sqrt(r2)), 1.0 / np.sqrt(r2) - lam.real * np.conj(lam) / r2**1.5
 
 
 GM_REQ, PM_REQ = 6.0, 45.0  # the margin requirements (dB, deg) the perturbed loops cover by default
@@ -215,8 +228,7 @@ def margin_damping_ks(
     acc["q_design"] = 0.0
     for p, j in zip(*np.nonzero(w > 1e-12)):
         lam = lams[p, j]
-        r2 = abs(lam) ** 2 + omega_ref**2
-        c = 1.0 / np.sqrt(r2) - lam.real * np.conj(lam) / r2**1.5
+        c = damping_indicator(lam, omega_ref)[1]
         X, Y = vecs[p]
         d = pencil_eigen_derivatives(pencil, q_design, gains[p], lam, X[:, j], Y[:, j])
         dG = np.array(d["G"], complex)

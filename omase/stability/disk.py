@@ -90,6 +90,7 @@ class LoopSystem:
         self.F, self.E = pencil.closed(q, np.zeros_like(G))  # the open loop (filters included)
         self.Bs = pencil.B[:, self.acts]
         self._S: dict[float, np.ndarray] = {}
+        self.seeds = np.zeros(0)  # the lightly damped closed-loop frequencies the peak search sampled [rad/s]
 
     def parts(self, omega: float):
         s = 1j * omega
@@ -133,15 +134,10 @@ class LoopSystem:
         }
 
 
-def omega_range(
-    pencil: Pencil, q: float, G: np.ndarray, omega_max: float | None = None
-) -> tuple[float, float, np.ndarray]:
-    """From a hundredth of the slowest oscillatory closed-loop root to three times the fastest (or ``omega_max``),
-    and the frequencies of the lightly damped closed-loop roots in that range (damping ratio below 0.3): where
+def omega_range(lam: np.ndarray, omega_max: float | None = None) -> tuple[float, float, np.ndarray]:
+    """From the closed-loop roots ``lam``: a hundredth of the slowest oscillatory one to three times the fastest (or
+    ``omega_max``), and the frequencies of the lightly damped roots in that range (damping ratio below 0.3): where
     ``|S|`` peaks sharply, so the peak search samples them exactly."""
-    from .eigen import eig_lr
-
-    lam = eig_lr(*pencil.closed(q, G))[0]
     osc = np.abs(lam.imag) > 1e-6 * max(np.abs(lam).max(), 1e-300)
     w = np.abs(lam.imag[osc])
     if not w.size:
@@ -247,15 +243,21 @@ def disk_margins(
     sigma: float = 0.0,
     omega_max: float | None = None,
     multiloop: bool = True,
+    lam: np.ndarray | None = None,
 ) -> tuple[list[DiskMargin], DiskMargin | None, LoopSystem]:
     """Loop-at-a-time disk margins at the command of every actuator in ``acts`` (default: those with a nonzero
     gain) and, with two loops or more, the multiloop one (D-scaled upper bound of mu), at dynamic pressure q.
     Returns ``(per loop, all at once, the loop system)``; a disk margin is a distance to instability, so the
-    nominal closed loop must be stable at q (the caller checks)."""
+    nominal closed loop must be stable at q (the caller checks). ``lam``: the closed-loop roots at q, if the caller
+    has them."""
+    from .eigen import eig_lr
+
     G = np.asarray(G, float)
     acts = loop_actuators(G) if acts is None else list(acts)
     ls = LoopSystem(pencil, q, G, acts)
-    lo, hi, seeds = omega_range(pencil, q, G, omega_max)
+    lam = eig_lr(*pencil.closed(q, G))[0] if lam is None else lam
+    lo, hi, seeds = omega_range(lam, omega_max)
+    ls.seeds = seeds
     c0 = 0.5 * (1 - sigma)
     n = len(acts)
     out = []
@@ -287,25 +289,26 @@ def disk_margin_derivatives(ls: LoopSystem, dm: DiskMargin) -> dict[str, np.ndar
     return {name: k * v for name, v in d.items()}
 
 
-def disk_continuation(pencil: Pencil, q: float, G: np.ndarray, omega_ref: float = 1.0) -> tuple[float, dict]:
+def disk_continuation(
+    pencil: Pencil, q: float, G: np.ndarray, omega_ref: float = 1.0, eig: tuple | None = None
+) -> tuple[float, dict]:
     """For an optimiser at a design unstable at q (where no disk margin exists): ``-sigma`` of the most unstable
     root, ``sigma = Re(lambda)/sqrt(|lambda|^2 + omega_ref^2)`` (omega_ref [rad/s], as for ``FM = -1 - sigma``),
     and its derivatives with respect to the pencil arrays, ``G`` and ``q`` (Eq. 15). Both it and the disk margin
     go to 0 where that root reaches the imaginary axis (``|S|`` has the closed-loop poles), so the continued margin
-    is continuous there and its gradient points back to stability. Neutral roots at the origin are left out."""
+    is continuous there and its gradient points back to stability. Neutral roots at the origin are left out.
+    ``eig``: the closed-loop ``(lam, X, Y)`` at q, if the caller has them."""
     from ..statespace import pencil_eigen_derivatives
+    from .damping import damping_indicator
     from .eigen import eig_lr
 
-    lam, X, Y = eig_lr(*pencil.closed(q, G))
+    lam, X, Y = eig_lr(*pencil.closed(q, G)) if eig is None else eig
     scale = max(float(np.max(np.abs(lam))), 1e-300)
     keep = np.flatnonzero(np.abs(lam) >= 1e-8 * scale)
-    sig = lam[keep].real / np.sqrt(np.abs(lam[keep]) ** 2 + omega_ref**2)
-    k = int(keep[np.argmax(sig)])
-    lk = complex(lam[k])
-    r2 = abs(lk) ** 2 + omega_ref**2
-    c = 1.0 / np.sqrt(r2) - lk.real * np.conj(lk) / r2**1.5  # dsigma = Re(c dlambda)
-    d = pencil_eigen_derivatives(pencil, float(q), G, lk, X[:, k], Y[:, k])
-    return -float(np.max(sig)), {n: -np.real(c * v) for n, v in d.items()}
+    k = int(max(keep, key=lambda j: damping_indicator(lam[j], omega_ref)[0]))
+    sigma, c = damping_indicator(complex(lam[k]), omega_ref)
+    d = pencil_eigen_derivatives(pencil, float(q), G, complex(lam[k]), X[:, k], Y[:, k])
+    return -sigma, {n: -np.real(c * v) for n, v in d.items()}
 
 
 METHOD = "D-scaled maximum singular value (upper bound of mu: the multiloop margin is a lower bound)"
@@ -345,17 +348,28 @@ class DiskResult:
 
 
 def disk_analysis(
-    model, q_design: float, G: np.ndarray | None = None, sigma: float = 0.0, pencil=None, acts: list[int] | None = None
+    model,
+    q_design: float,
+    G: np.ndarray | None = None,
+    sigma: float = 0.0,
+    pencil=None,
+    acts: list[int] | None = None,
+    omega_ref: float | None = None,
 ) -> DiskResult:
     """Disk margins of ``model`` at q_design (the loops at ``acts``, default the actuators with a nonzero gain),
-    or ``stable = False``."""
-    from .margins import nominal_stable
+    or ``stable = False`` (then, with ``omega_ref`` [rad/s], the optimiser's :func:`disk_continuation`). One
+    eigen-solution of the closed loop at q_design serves the stability check, the frequency range and the
+    continuation."""
+    from .eigen import eig_lr
+    from .margins import roots_stable
 
     pencil = model.pencil() if pencil is None else pencil
     G = np.asarray(model.G if G is None else G, float)
     acts = loop_actuators(G) if acts is None else list(acts)
     sensors = {i: [int(j) for j in np.flatnonzero(G[i])] or [0] for i in acts}
-    if not nominal_stable(pencil, q_design, G):
-        return DiskResult(float(q_design), sigma, False, [], None, None, sensors, G)
-    loops, multi, ls = disk_margins(pencil, q_design, G, acts, sigma)
+    eig = eig_lr(*pencil.closed(q_design, G))
+    if not roots_stable(eig[0]):
+        cont = None if omega_ref is None else disk_continuation(pencil, q_design, G, omega_ref, eig)
+        return DiskResult(float(q_design), sigma, False, [], None, None, sensors, G, cont)
+    loops, multi, ls = disk_margins(pencil, q_design, G, acts, sigma, lam=eig[0])
     return DiskResult(float(q_design), sigma, True, loops, multi, ls, sensors, G)

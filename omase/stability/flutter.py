@@ -171,24 +171,20 @@ def start_instability(
     flutter margin ``FM = -1 - sigma`` from it, a number with a gradient that points back to stability, instead
     of a floor; FM -> -1 from both sides where the instability moves to q -> 0."""
     from ..statespace import pencil_eigen_derivatives
+    from .damping import damping_indicator
 
     sw, rigid = res.sweep, set(res.rigid_branches)
     cand = [r for r in sw.unstable_at_start if r not in rigid]
     if not cand:
         return None
     lam0 = sw.lam[0]
-
-    def indicator(lam: complex) -> float:
-        return lam.real / np.sqrt(abs(lam) ** 2 + omega_ref**2)
-
-    r = max(cand, key=lambda j: indicator(lam0[j]))
+    r = max(cand, key=lambda j: damping_indicator(lam0[j], omega_ref)[0])
     p0 = sw.points[0]
     k = int(np.argmin(np.abs(p0.lam - lam0[r])))
     lam, x, y = complex(p0.lam[k]), p0.X[:, k], p0.Y[:, k]
-    r2 = abs(lam) ** 2 + omega_ref**2
-    c = 1.0 / np.sqrt(r2) - lam.real * np.conj(lam) / r2**1.5  # dsigma = Re(c dlambda)
+    sigma, c = damping_indicator(lam, omega_ref)
     d = pencil_eigen_derivatives(res.pencil, float(sw.t[0]), res.G, lam, x, y)
-    return float(indicator(lam)), {n: np.real(c * v) for n, v in d.items()}
+    return sigma, {n: np.real(c * v) for n, v in d.items()}
 
 
 def _rigid_branches(sw: Sweep, pencil: Pencil) -> set[int]:

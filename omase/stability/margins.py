@@ -160,7 +160,12 @@ def nominal_stable(pencil: Pencil, q: float, G: np.ndarray) -> bool:
     """True when no root (other than neutral ones at the origin) is in the right half-plane."""
     from .eigen import eig_lr
 
-    lam, _, _ = eig_lr(*pencil.closed(q, G))
+    return roots_stable(eig_lr(*pencil.closed(q, G))[0])
+
+
+def roots_stable(lam: np.ndarray) -> bool:
+    """:func:`nominal_stable` of given closed-loop roots: neutral roots at the origin (below 1e-8 of the largest)
+    left out, every other one strictly in the left half-plane."""
     scale = max(np.max(np.abs(lam)), 1e-300)
     active = np.abs(lam) >= 1e-8 * scale
     return bool(np.all(lam[active].real < 0))
