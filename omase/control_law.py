@@ -421,7 +421,7 @@ class ControlLaw:
         if self.matrices is None:
             out, c = [], 0
             for lp in self.loops:
-                k = len(lp.derivatives())
+                k = sum(len(b.parameter_names()) for b in lp.blocks)  # one derivative per block parameter
                 out.append(np.arange(c, c + k))
                 c += k
             return out

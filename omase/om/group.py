@@ -12,7 +12,7 @@ import openmdao.api as om
 from ..analysis import model_of
 from ..case import Case, load_case
 from ..errors import CaseError
-from ..statespace import ASEModel, model_inputs
+from ..statespace import PENCIL_ARRAYS, ASEModel, model_inputs
 from ..structure.modification import ModalBasis
 from .control import ControlEffectivenessComp, DependentGainComp, RollMomentComp
 from .damping import DampingKSComp, MarginDampingKSComp
@@ -136,10 +136,11 @@ class ASEDesignGroup(om.Group):
             promotes=["*"],
         )
         closed = [("G", "G_closed")]
+        reads = [*PENCIL_ARRAYS, "q_design", *closed]  # what every stability component reads
         self.add_subsystem(
             "flutter",
             FlutterComp(model=m, q_max=self.options["q_max"], n_q=spec.n_q, q_units=qu, g_units=gu),
-            promotes_inputs=["E0", "F0", "B", "Cv", "Ca", "q_design"] + closed,
+            promotes_inputs=reads,
             promotes_outputs=["*"],
         )
         loops = spec.loops if spec.loops is not None else [tuple(map(int, ij)) for ij in zip(*np.nonzero(m.G))]
@@ -148,7 +149,7 @@ class ASEDesignGroup(om.Group):
             self.add_subsystem(
                 "margins",
                 MarginsComp(model=m, loops=[list(ij) for ij in loops], q_units=qu, g_units=gu),
-                promotes_inputs=["E0", "F0", "B", "Cv", "Ca", "q_design"] + closed,
+                promotes_inputs=reads,
                 promotes_outputs=["*"],
             )
             if spec.objective:
@@ -175,7 +176,7 @@ class ASEDesignGroup(om.Group):
             self.add_subsystem(
                 "damping",
                 DampingKSComp(model=m, q_units=qu, g_units=gu, **spec.ks_damping),
-                promotes_inputs=["E0", "F0", "B", "Cv", "Ca", "q_design"] + closed,
+                promotes_inputs=reads,
                 promotes_outputs=["*"],
             )
         if spec.ks_margins is not None and loops:
@@ -184,7 +185,7 @@ class ASEDesignGroup(om.Group):
                 MarginDampingKSComp(
                     model=m, loops=[list(ij) for ij in loops], q_units=qu, g_units=gu, **spec.ks_margins
                 ),
-                promotes_inputs=["E0", "F0", "B", "Cv", "Ca", "q_design"] + closed,
+                promotes_inputs=reads,
                 promotes_outputs=["*"],
             )
         if spec.disk is not None and loops:
@@ -193,7 +194,7 @@ class ASEDesignGroup(om.Group):
                 DiskMarginsComp(
                     model=m, actuators=sorted({int(i) for i, _ in loops}), q_units=qu, g_units=gu, **spec.disk
                 ),
-                promotes_inputs=["E0", "F0", "B", "Cv", "Ca", "q_design"] + closed,
+                promotes_inputs=reads,
                 promotes_outputs=["*"],
             )
         if has_roll:
