@@ -170,8 +170,10 @@ def disk_sensitivities(model: ASEModel, q_design: float, pencil=None) -> dict[st
 @dataclass
 class Clearance:
     """A clearance verdict at q_d: the instability margin, the loops' margins against the requirements, and
-    the exact check. ``cleared`` only when every requirement is shown met by a verified answer;
-    ``reasons`` says why not, one line each."""
+    the exact check. ``cleared`` only when every requirement is shown met by a verified answer, judged on the
+    exact values (``judged_on``: 'exact', or 'state space' when there is no exact solution, which never clears);
+    ``reasons`` says why not, one line each. ``q_inst``/``kind``: the lowest instability of any kind (Eq. 10)
+    in the state space, ``q_inst_exact``/``kind_exact`` in the exact solution."""
 
     q_design: float | None
     q_max: float
@@ -184,6 +186,20 @@ class Clearance:
     reasons: list[str] = field(default_factory=list)
     cleared: bool = False
     has_verdict: bool = False
+    q_inst: float | None = None
+    kind: str | None = None
+    q_inst_exact: float | None = None
+    kind_exact: str | None = None
+    judged_on: str = "state space"
+
+    def lowest_instability(self) -> dict:
+        """The ``lowest_instability`` object of designs.json and the JSON contract."""
+        return {"q": self.q_inst, "q_exact": self.q_inst_exact, "kind": self.kind, "kind_exact": self.kind_exact}
+
+
+def exact_margin_values(v: Verification) -> dict[tuple[str, str], dict[str, float | None]]:
+    """Per loop ``(actuator, sensor)``: the exact value of each margin (``gm_pos_db`` ...), from the check."""
+    return {(x["actuator"], x["sensor"]): {n: x.get(f"{n}_exact") for _, n in MARGIN_KEYS} for x in v.loops}
 
 
 def clearance(
@@ -197,20 +213,41 @@ def clearance(
     n_q: int = 121,
     progress: Callable[[int, int], None] | None = None,
 ) -> Clearance:
-    """Flutter to q_max, the flutter margin ``FM = (q_f - q_d)/q_d`` (Eq. 10) and the margins at q_d against
-    the requirements (default: the paper's FM >= 0.44, |GM| >= 6 dB, |PM| >= 60 deg), with the exact check.
+    """The lowest instability of any kind to q_max (flutter or divergence, Eq. 10), the flutter margin
+    ``FM = q_inst/q_d - 1`` and the margins at q_d against the requirements (default: the paper's FM >= 0.44,
+    |GM| >= 6 dB, |PM| >= 60 deg), judged on the exact solution of the tabulated Q(ik) (docs/conventions.md,
+    "Instabilities and clearance").
 
     Never cleared: a model with roots unstable at the smallest q analysed; a q range too short to show the
-    flutter-margin requirement (``q_max < (1 + FM_req) q_d`` with no flutter found); a divergence below
-    ``(1 + FM_req) q_d``; a nominal loop unstable at q_d; an answer the exact solution contradicts.
+    flutter-margin requirement (``q_max < (1 + FM_req) q_d`` with no instability found); an instability of any
+    kind below ``(1 + FM_req) q_d``; a nominal loop unstable at q_d; a margin short of its requirement; an
+    answer the exact solution contradicts (or none to check it against).
     """
-    req = dict(REQUIREMENTS if requirements is None else requirements)
-    unit = Q_UNITS.get(case.units, "")
     Gc = model.G if G is None else np.asarray(G, float)
     fr = flutter(model, q_max, G=Gc, n_q=n_q, progress=progress)
     mr = margins(model, q_design, G=Gc) if (q_design is not None and Gc.size and Gc.any()) else None
     v = checked(case, model, fr, mr, do_verify)
-    c = Clearance(q_design, q_max, fr, mr, v, req)
+    return judge(fr, mr, v, q_design, q_max, Q_UNITS.get(case.units, ""), requirements)
+
+
+def judge(
+    fr: FlutterResult,
+    mr: MarginsResult | None,
+    v: Verification,
+    q_design: float | None,
+    q_max: float,
+    unit: str = "",
+    requirements: dict | None = None,
+) -> Clearance:
+    """The clearance rule of :func:`clearance` (and of every study's final design) on answers already computed:
+    the state-space flutter and margins results and their exact check ``v``. Judged on the exact values where the
+    check has them (docs/conventions.md, "Instabilities and clearance")."""
+    req = dict(REQUIREMENTS if requirements is None else requirements)
+    c = Clearance(q_design, q_max, fr, mr, v, req, q_inst=fr.q_inst, kind=fr.kind)
+    if v.checked and v.exact is not None:
+        c.q_inst_exact, c.kind_exact, c.judged_on = v.exact.q_inst, v.exact.kind, "exact"
+    elif v.checked and v.q_f_exact is not None:  # the large-model path: the critical flutter point only
+        c.q_inst_exact, c.kind_exact, c.judged_on = v.q_f_exact, "flutter", "exact"
     if q_design is None:
         return c
     c.has_verdict = True
@@ -221,31 +258,38 @@ def clearance(
             f"{len(fr.unstable_roots_at_start)} root(s) unstable already at the smallest q analysed "
             f"(e.g. {lam.real:.4g}{lam.imag:+.4g}i 1/s): the model is never cleared"
         )
-    if fr.q_f is not None:
-        c.fm = (fr.q_f - q_design) / q_design
+    exact = c.judged_on == "exact"
+    q_j, kind_j = (c.q_inst_exact, c.kind_exact) if exact else (c.q_inst, c.kind)
+    src = "exact" if exact else "state space"
+    if q_j is not None:
+        c.fm = (q_j - q_design) / q_design
         if c.fm < req["FM"]:
-            c.reasons.append(f"flutter margin FM = {c.fm:.3f} < {req['FM']} (q_f = {fr.q_f:.6g} {unit})")
+            c.reasons.append(
+                f"{kind_j} at q = {q_j:.6g} {unit} ({src}) < (1 + {req['FM']}) q_d = {need:g} {unit}: "
+                f"FM = {c.fm:.3f} < {req['FM']}"
+            )
     else:
         c.fm, c.fm_lower_bound = (q_max - q_design) / q_design, True
         if q_max < need:
             c.reasons.append(
-                f"no flutter below q_max = {q_max:g} {unit}, but q_max < (1 + {req['FM']}) q_d = {need:g} {unit}: "
-                "the range cannot show the flutter-margin requirement (raise --q-max)"
+                f"no instability below q_max = {q_max:g} {unit}, but q_max < (1 + {req['FM']}) q_d = {need:g} "
+                f"{unit}: the range cannot show the flutter-margin requirement (raise --q-max)"
             )
-    if fr.divergence_q is not None and fr.divergence_q < need:
-        c.reasons.append(f"divergence at q = {fr.divergence_q:.6g} {unit} < (1 + {req['FM']}) q_d = {need:g} {unit}")
     if mr is not None:
         if not mr.stable:
             c.reasons.append(f"the nominal closed loop is unstable at q_d = {q_design:g} {unit}: no margins")
+        ex_m = exact_margin_values(v) if exact else {}
         for lp in mr.loops:
+            ex_lp = ex_m.get((lp.actuator, lp.sensor))
             for key, name in MARGIN_KEYS:
-                m = getattr(lp, key)
+                val = getattr(lp, key).value if ex_lp is None else ex_lp[name]
                 lim = req["GM"] if key.startswith("gm") else req["PM"]
-                if m.value is not None and abs(m.value) < lim:
+                if val is not None and abs(val) < lim:
                     u = "dB" if key.startswith("gm") else "deg"
                     c.reasons.append(
                         f"{name.split('_')[0].upper()}{'+' if 'pos' in key else '-'} of {lp.actuator} <- {lp.sensor} "
-                        f"= {m.value:.2f} {u} (required |{name[:2].upper()}| >= {lim:g} {u})"
+                        f"= {val:.2f} {u} ({src if ex_lp is not None else 'state space'}; required "
+                        f"|{name[:2].upper()}| >= {lim:g} {u})"
                     )
     if not v.ok:
         c.reasons.append(
@@ -254,3 +298,57 @@ def clearance(
         )
     c.cleared = not c.reasons
     return c
+
+
+def design_record(
+    study: str,
+    design: str,
+    model,
+    flutter_result,
+    margins_result,
+    v: Verification,
+    q_max: float | None = None,
+    unit: str = "",
+    requirements: dict | None = None,
+    q_design: float | None = None,
+    **extra,
+) -> dict:
+    """One final design as ``designs.json`` lists it (docs/conventions.md, "Design records"): the gains, the
+    state-space and the exact q_f, omega_f, divergence and lowest instability, every margin beside its exact
+    value, whether the exact check passed, and whether the design is ``cleared`` by the rule of ``omase analyse``
+    (:func:`judge`) with the reasons when not."""
+    loops = []
+    by = {(x["actuator"], x["sensor"]): x for x in v.loops}
+    if margins_result is not None:
+        for lp in margins_result.loops:
+            item = {"actuator": lp.actuator, "sensor": lp.sensor, "gain": lp.gain}
+            ex = by.get((lp.actuator, lp.sensor), {})
+            for key, name in MARGIN_KEYS:
+                m = getattr(lp, key)
+                item[name] = m.value
+                item[f"{key}_omega"] = m.omega
+                item[f"{name}_exact"] = ex.get(f"{name}_exact")
+            loops.append(item)
+    fr = flutter_result
+    q_d = q_design if q_design is not None else (None if margins_result is None else margins_result.q_design)
+    cl = judge(fr, margins_result, v, q_d, fr.q_max if q_max is None else q_max, unit, requirements)
+    out = {
+        "study": study,
+        "design": design,
+        "G": np.asarray(model.G, float).tolist(),
+        "q_design": q_d,
+        "q_f": fr.q_f,
+        "omega_f": fr.omega_f,
+        "q_f_exact": v.q_f_exact,
+        "omega_f_exact": v.omega_f_exact,
+        "divergence_q": fr.divergence_q,
+        "divergence_q_exact": v.divergence_q_exact,
+        "lowest_instability": cl.lowest_instability(),
+        "margins": loops,
+        "verified": bool(v.ok),
+        "cleared": bool(cl.cleared) if cl.has_verdict else False,
+        "problems": list(v.problems),
+        "reasons": list(cl.reasons) if cl.has_verdict else ["no design dynamic pressure: no verdict"],
+    }
+    out.update(extra)
+    return out

@@ -753,10 +753,13 @@ def cmd_analyse(args) -> int:
     rows.append(row("omega_f", fr.omega_f, v.omega_f_exact, "rad/s"))
     rows.append(("k_f", _fmt(fr.k_f, ".4f")))
     rows.append(row("divergence_q", fr.divergence_q, v.divergence_q_exact, u["q"]))
+    inst = row("lowest instability", cl.q_inst, cl.q_inst_exact, u["q"])
+    kinds = [cl.kind, cl.kind_exact][: len(inst) - 1]
+    rows.append((inst[0], *(f"{t} ({k})" if k else t for t, k in zip(inst[1:], kinds)), *inst[1 + len(kinds) :]))
     if q_d is not None:
         req = REQUIREMENTS["FM"]
         if cl.fm_lower_bound:
-            fm = f"> {cl.fm:.3f} (no flutter below q_max)"
+            fm = f"> {cl.fm:.3f} (no instability below q_max)"
         else:
             fm = f"{cl.fm:.3f}" if cl.fm is not None else "-"
         ok = cl.fm is not None and cl.fm >= req and not (cl.fm_lower_bound and q_max < (1 + req) * q_d)

@@ -71,3 +71,47 @@ def dependent_gain(G: np.ndarray, L: np.ndarray, L_req: float, dep: int, sensor:
     dG = np.where(others, -L / L[dep], 0.0)
     dL = np.where(others, -g / L[dep], -g_dep / L[dep])
     return g_dep, dG, dL
+
+
+def reversal_q(
+    Ks: np.ndarray, A0: np.ndarray, r: np.ndarray, rigid: list[int], q_max: float, n: int = 200
+) -> list[float | None]:
+    """The control-reversal dynamic pressure of every surface: the lowest q in (0, q_max] at which its elastic
+    moment per unit deflection changes sign (effectiveness 0), None when it does not reverse there. A grid of
+    ``n`` points brackets the sign change, Newton with ``dq`` of :func:`control_effectiveness` refines it to
+    relative 1e-12 (bisection where a step leaves the bracket). Where the static-aeroelastic (divergence)
+    matrix ``Ks_ee + q As0_ee`` is singular the moment changes sign through a pole, not a reversal: skipped."""
+    qs = np.linspace(q_max / n, q_max, n)
+    L = np.array([control_effectiveness(Ks, A0, q, r, rigid).elastic for q in qs])
+    L0 = control_effectiveness(Ks, A0, 1e-9 * q_max, r, rigid).elastic  # the rigid sign, as q -> 0
+    out: list[float | None] = []
+    for j in range(L.shape[1]):
+        prev = np.r_[L0[j], L[:-1, j]]
+        qprev = np.r_[1e-9 * q_max, qs[:-1]]
+        hits = np.flatnonzero(np.sign(prev) * np.sign(L[:, j]) < 0)
+        found = None
+        for k in hits:
+            a, b = qprev[k], qs[k]
+            fa = prev[k]
+            q = 0.5 * (a + b)
+            for _ in range(100):
+                e = control_effectiveness(Ks, A0, q, r, rigid)
+                f, df = e.elastic[j], e.dq[j]
+                if np.sign(f) == np.sign(fa):
+                    a, fa = q, f
+                else:
+                    b = q
+                step = q - f / df if df != 0 else np.nan
+                q_new = step if (np.isfinite(step) and a < step < b) else 0.5 * (a + b)
+                if abs(q_new - q) <= 1e-12 * q:
+                    q = q_new
+                    break
+                q = q_new
+            # A sign change through a pole (|L| large on both sides) is a divergence of the static problem.
+            if abs(control_effectiveness(Ks, A0, q, r, rigid).elastic[j]) < 1e-6 * max(
+                abs(L0[j]), np.abs(L[:, j]).max()
+            ):
+                found = float(q)
+                break
+        out.append(found)
+    return out

@@ -67,6 +67,7 @@ class Verification:
     omega_max: float | None = None
     exact: ExactFlutter | None = None
     checked: bool = True
+    n_start: int = 0  # roots unstable at the smallest q analysed (state space; the start check confirms them)
 
     def to_json(self) -> dict:
         out = {
@@ -175,6 +176,7 @@ def check_flutter(
     full = (result.pencil.N <= FULL_LIMIT) if full is None else full
     matched = result.density is not None
     v = Verification(ok=True, tolerance=dict(tol), scope="full" if full else "critical points")
+    v.n_start = len(result.unstable_roots_at_start)
     # The state-space crossings in the range the exact solution covers.
     if matched:
         V_max = float(np.sqrt(2.0 * result.q_max / result.density))
@@ -324,13 +326,26 @@ def _critical_only(v: Verification, result, sysx: FDSystem, unit: str) -> Verifi
 
 
 def _exact_stable_at(v: Verification, q: float) -> bool | None:
-    """Net destabilising exact crossings below q (None without an exact sweep)."""
-    return None if v.exact is None else _stable_below(v.exact.crossings, q)
+    """Whether the exact loop is stable at q: the roots unstable from the start plus the net destabilising exact
+    crossings below q (None without an exact sweep)."""
+    return None if v.exact is None else _stable_below(v.exact.crossings, q, v.n_start)
 
 
-def _stable_below(crossings, q: float) -> bool:
-    """No net destabilising crossing below q."""
-    return sum(1 if c.direction == "unstable" else -1 for c in crossings if c.q < q) <= 0
+def _stable_below(crossings, q: float, n_start: int = 0) -> bool:
+    """No root in the right half-plane at q: ``n_start`` roots unstable at the sweep's first point plus the
+    destabilising crossings below q, less the stabilising ones (each counted once per conjugate pair)."""
+    return n_start + sum(1 if c.direction == "unstable" else -1 for c in crossings if c.q < q) <= 0
+
+
+def unstable_count(pencil, q: float, G: np.ndarray) -> int:
+    """Closed-loop roots in the right half-plane at q, one per conjugate pair (neutral roots at the origin and
+    round-off on the axis left out, as the sweeps count them)."""
+    from .stability.eigen import NOISE, eig_lr
+
+    lam = eig_lr(*pencil.closed(q, G))[0]
+    scale = max(np.max(np.abs(lam)), 1e-300)
+    live = (np.abs(lam) >= 1e-8 * scale) & (lam.imag >= 0)
+    return int(np.sum(live & (lam.real > NOISE * np.abs(lam))))
 
 
 def check_margins(model, mres, tol: dict, flutter_check: Verification | None = None, system: FDSystem | None = None):
@@ -348,7 +363,8 @@ def check_margins(model, mres, tol: dict, flutter_check: Verification | None = N
         # No flutter check to lean on: the exact sweep up to q_d says whether the exact loop is stable there as well
         # (a margin is a distance from a stable loop; a fit can make an unstable loop look stable, or the reverse).
         try:
-            stable_exact = _stable_below(exact_flutter(sysx, q).crossings, q)
+            ex = exact_flutter(sysx, q)
+            stable_exact = _stable_below(ex.crossings, q, unstable_count(mres.pencil, ex.q_min, mres.G))
         except (ExactSolveError, np.linalg.LinAlgError):
             stable_exact = None
     if stable_exact is None and not mres.stable:
@@ -474,38 +490,3 @@ def check_disk(model, dres, tol: dict, system: FDSystem | None = None) -> tuple[
             )
         items.append(item)
     return items, problems
-
-
-def design_record(study: str, design: str, model, flutter_result, margins_result, v: Verification, **extra) -> dict:
-    """One final design as ``designs.json`` lists it: the gains, the state-space and the exact q_f and omega_f,
-    every margin beside its exact value, whether the exact check passed (and why not)."""
-    loops = []
-    by = {(x["actuator"], x["sensor"]): x for x in v.loops}
-    if margins_result is not None:
-        for lp in margins_result.loops:
-            item = {"actuator": lp.actuator, "sensor": lp.sensor, "gain": lp.gain}
-            ex = by.get((lp.actuator, lp.sensor), {})
-            for key, name, _ in MARGIN_KEYS:
-                m = getattr(lp, key)
-                item[name] = m.value
-                item[f"{key}_omega"] = m.omega
-                item[f"{name}_exact"] = ex.get(f"{name}_exact")
-            loops.append(item)
-    fr = flutter_result
-    out = {
-        "study": study,
-        "design": design,
-        "G": np.asarray(model.G, float).tolist(),
-        "q_f": fr.q_f,
-        "omega_f": fr.omega_f,
-        "q_f_exact": v.q_f_exact,
-        "omega_f_exact": v.omega_f_exact,
-        "divergence_q": fr.divergence_q,
-        "divergence_q_exact": v.divergence_q_exact,
-        "q_design": None if margins_result is None else margins_result.q_design,
-        "margins": loops,
-        "verified": bool(v.ok),
-        "problems": list(v.problems),
-    }
-    out.update(extra)
-    return out

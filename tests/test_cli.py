@@ -33,7 +33,8 @@ def test_flutter_json_contract(workdir, capsys, ase_exact):
     code, out, err = run(capsys, ["flutter", str(workdir / "ase.yaml"), "--json"])
     assert code == 0 and err == ""
     js = json.loads(out)
-    keys = {"q_f", "omega_f", "k_f", "mode", "divergence_q", "crossings", "unstable_at_start", "verification"}
+    keys = {"q_f", "omega_f", "k_f", "mode", "divergence_q", "lowest_instability", "crossings", "unstable_at_start"}
+    keys |= {"verification"}
     assert set(js) == keys
     v = js["verification"]
     spec = {"method", "ok", "tolerance", "q_f_exact", "omega_f_exact", "V_f_exact"}
@@ -52,7 +53,8 @@ def test_flutter_json_contract(workdir, capsys, ase_exact):
 def test_flutter_matched_point_adds_V_f(workdir, capsys):
     code, out, _ = run(capsys, ["flutter", str(workdir / "hp1.yaml"), "--density", "1.225", "--json"])
     js = json.loads(out)
-    keys = {"q_f", "omega_f", "k_f", "mode", "divergence_q", "crossings", "V_f", "unstable_at_start", "verification"}
+    keys = {"q_f", "omega_f", "k_f", "mode", "divergence_q", "lowest_instability", "crossings", "V_f"}
+    keys |= {"unstable_at_start", "verification"}
     assert code == 0 and set(js) == keys
     # docs/benchmarks.md section 1: U_F / (b w_theta) = 2.1839 (b = 1 m, w_theta = 100 rad/s).
     assert js["verification"]["ok"] and js["verification"]["V_f_exact"] == pytest.approx(218.39, abs=0.01)

@@ -135,7 +135,10 @@ def test_stored_fit_is_used_and_a_stale_one_refused(tmp_path):
     stored = load_or_fit(case, notes.append)
     assert notes == []  # the stored fit was used, silently and correctly
     fresh = fit_case(case)
-    assert np.array_equal(stored.D, fresh.D) and np.array_equal(stored.E, fresh.E)
+    # The same fit again, not bit for bit: the fit's iterations sum in a BLAS-dependent order (seen: 3e-15 of the
+    # largest entry on two CPUs); 1e-12 relative is far below any change of the tables, which the stale check uses.
+    for a, b in ((stored.D, fresh.D), (stored.E, fresh.E)):
+        assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(a))
     # Change the tables: the stored fit no longer matches.
     with np.load(tmp_path / "ase.npz") as d:
         arrays = {k: d[k] for k in d.files}

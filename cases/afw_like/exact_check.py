@@ -16,13 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
+from omase.analysis import design_record
 from omase.autofit import Condition, auto_fit
 from omase.case import write_atomic_text
 from omase.rfa import fit_settings, load_or_fit, stamp
 from omase.stability.flutter import flutter
 from omase.stability.margins import margins
 from omase.statespace import ASEModel
-from omase.verification import design_record, tolerance_of, unverified, verify
+from omase.verification import tolerance_of, unverified, verify
 
 # False under `omase design --no-verify` / a study's --no-verify (the environment carries it to the workers).
 VERIFY = os.environ.get("OMASE_VERIFY", "1") != "0"

@@ -7,6 +7,7 @@ import openmdao.api as om
 
 from ..static_aeroelastic import control_effectiveness, dependent_gain
 from .checks import declare_cs_checks
+from .flutter import check_inputs
 
 
 class ControlEffectivenessComp(om.ExplicitComponent):
@@ -28,7 +29,7 @@ class ControlEffectivenessComp(om.ExplicitComponent):
         n = self.options["A0"].shape[0]
         na = len(self.options["surface_of"])
         self.add_input("Ks", shape=(n, n), desc="generalized stiffness")
-        self.add_input("q_design", val=1.0, units=self.options["q_units"])
+        self.add_input("q_design", val=np.nan, units=self.options["q_units"], desc="design dynamic pressure")
         self.add_output("L_delta", shape=na, desc="elastic moment per unit deflection, per actuator")
         if self.options["fixed"] is None:
             self.declare_partials("L_delta", ["Ks", "q_design"])
@@ -38,6 +39,7 @@ class ControlEffectivenessComp(om.ExplicitComponent):
         if self.options["fixed"] is not None:
             outputs["L_delta"] = self.options["fixed"]
             return
+        check_inputs(self, inputs, ["Ks", "q_design"])
         e = self._eff(inputs)
         outputs["L_delta"] = e.elastic[self.options["surface_of"]]
 

@@ -27,18 +27,35 @@ class _KSComp(om.ExplicitComponent):
         self.options.declare("rho", types=float, default=RHO, desc=f"KS aggregation parameter (default {RHO:g})")
         self.options.declare("q_units", default=None, allow_none=True, desc="units of q_design (default none)")
         self.options.declare("g_units", default=None, allow_none=True, desc="units of the gains (default none)")
+        self.options.declare(
+            "omega_ref",
+            types=float,
+            default=None,
+            allow_none=True,
+            desc="rad/s: below it a real root's indicator is Re(lambda)/omega_ref "
+            "(default: a tenth of the lowest elastic frequency)",
+        )
+
+    def _omega_ref(self) -> float:
+        o = self.options
+        return o["omega_ref"] if o["omega_ref"] is not None else reference_frequency(o["model"].Ms, o["model"].Ks)
 
     def setup(self):
         m = self.options["model"]
         for name, shape in pencil_shapes(m).items():
             self.add_input(name, shape=shape, desc=f"pencil array {name}")
         self.add_input("G", val=m.G, units=self.options["g_units"], desc="control gains (actuators x sensors)")
-        self.add_input("q_design", val=1.0, units=self.options["q_units"], desc="design dynamic pressure")
+        self.add_input("q_design", val=np.nan, units=self.options["q_units"], desc="design dynamic pressure")
         self.add_output(self.OUT, val=0.0, desc=self.__doc__.split("\n")[0])
         self._wrt = [*nonempty_inputs(m), "q_design"]
         self.declare_partials(self.OUT, self._wrt)
         declare_eig_checks(self, m, KS_FLOORS)
         self._cache = None
+
+    @property
+    def result(self):
+        """The core result (DampingKS or MarginDampingKS) of the last evaluation (None before)."""
+        return None if self._cache is None else self._cache[1]
 
     def _solve(self, inputs):
         key = tuple(np.asarray(inputs[k]).tobytes() for k in [*PENCIL_ARRAYS, "G", "q_design"])
@@ -59,10 +76,12 @@ class _KSComp(om.ExplicitComponent):
 
 
 class DampingKSComp(_KSComp):
-    """KS of Re(lambda)/|lambda| over all oscillatory roots at n_q dynamic pressures up to q_d (1 + fm_req).
+    """KS of the damping indicator over every root (oscillatory and real) at n_q dynamic pressures up to
+    q_d (1 + fm_req).
 
     ``ks_damping`` (:func:`omase.stability.damping.damping_ks`) is a smooth stand-in for the constraint
-    ``FM >= fm_req``; constrain ``ks_damping <= -zeta_req``. Partials analytic (Eq. 15 per weighted root).
+    ``FM >= fm_req`` (FM from the lowest instability of any kind); constrain ``ks_damping <= -zeta_req``.
+    Partials analytic (Eq. 15 per weighted root).
     """
 
     OUT = "ks_damping"
@@ -74,7 +93,7 @@ class DampingKSComp(_KSComp):
 
     def _ks(self, pencil, q_d, G):
         o = self.options
-        return damping_ks(pencil, q_d, G, fm_req=o["fm_req"], rho=o["rho"], n_q=o["n_q"])
+        return damping_ks(pencil, q_d, G, fm_req=o["fm_req"], rho=o["rho"], n_q=o["n_q"], omega_ref=self._omega_ref())
 
 
 class MarginDampingKSComp(_KSComp):
@@ -98,18 +117,10 @@ class MarginDampingKSComp(_KSComp):
         self.options.declare(
             "n_steps", types=int, default=N_STEPS, desc=f"perturbations per direction and loop (default {N_STEPS})"
         )
-        self.options.declare(
-            "omega_ref",
-            types=float,
-            default=None,
-            allow_none=True,
-            desc="rad/s: below it a real root's indicator is Re(lambda)/omega_ref "
-            "(default: a tenth of the lowest elastic frequency)",
-        )
 
     def _ks(self, pencil, q_d, G):
         o = self.options
-        w = o["omega_ref"] if o["omega_ref"] is not None else reference_frequency(o["model"].Ms, o["model"].Ks)
+        w = self._omega_ref()
         loops = [tuple(map(int, ij)) for ij in o["loops"]]
         return margin_damping_ks(
             pencil,

@@ -58,7 +58,7 @@ class DiskMarginsComp(om.ExplicitComponent):
         for name, shape in pencil_shapes(m).items():
             self.add_input(name, shape=shape, desc=f"pencil array {name}")
         self.add_input("G", val=m.G, units=self.options["g_units"], desc="control gains (actuators x sensors)")
-        self.add_input("q_design", val=1.0, units=self.options["q_units"], desc="design dynamic pressure")
+        self.add_input("q_design", val=np.nan, units=self.options["q_units"], desc="design dynamic pressure")
         self.add_output("disk_alpha", shape=n, desc="disk size of each loop (broken at its actuator command)")
         self._outs = ["disk_alpha", "disk_alpha_min"]
         if n > 1:
@@ -69,6 +69,11 @@ class DiskMarginsComp(om.ExplicitComponent):
         self.declare_partials(self._outs, self._wrt)
         declare_eig_checks(self, m)
         self._cache = None
+
+    @property
+    def result(self):
+        """The core result (DiskResult) of the last evaluation, for reports and the exact check (None before)."""
+        return None if self._cache is None else self._cache[1]
 
     def _solve(self, inputs):
         key = tuple(np.asarray(inputs[k]).tobytes() for k in [*PENCIL_ARRAYS, "G", "q_design"])
@@ -83,6 +88,7 @@ class DiskMarginsComp(om.ExplicitComponent):
                 G=G,
                 sigma=self.options["skew"],
                 pencil=pencil_of(m, inputs),
+                acts=self._acts,  # a loop whose gain is zero now keeps its place (its disk: 2/(1 + skew))
                 omega_ref=reference_frequency(m.Ms, m.Ks) if w is None else w,
             )
             self._cache = (key, res)
@@ -94,9 +100,7 @@ class DiskMarginsComp(om.ExplicitComponent):
         if not res.stable:
             return [res.continuation] * (len(self._acts) + (len(self._acts) > 1))
         by = {d.loop: d for d in res.loops}
-        vals = [by[i] for i in self._acts if i in by]
-        if len(vals) != len(self._acts):  # a loop of the model's layout has a zero gain now: no disk (infinite)
-            raise om.AnalysisError(f"{self.pathname}: a loop of the layout has no gain at this design")
+        vals = [by[i] for i in self._acts]
         return vals + ([res.multi] if res.multi is not None else [])
 
     def compute(self, inputs, outputs):

@@ -25,6 +25,15 @@ from .statespace import StateSpaceComp
 from .structure import GeneralizedStructureComp, StructuralModificationComp
 
 Q_UNITS = {"SI": "Pa", "in-lb-s": "psi"}
+# Constraint scales (the driver sees value/ref): margins by their usual requirement, KS damping by 0.1.
+CONSTRAINT_REF = {
+    "gm_pos_db": 6.0,
+    "gm_neg_db": 6.0,
+    "pm_pos_deg": 60.0,
+    "pm_neg_deg": 60.0,
+    "ks_damping": 0.1,
+    "ks_margins": 0.1,
+}
 
 
 @dataclass
@@ -93,12 +102,74 @@ class ASEDesignGroup(om.Group):
     """
 
     def initialize(self):
-        self.options.declare("model", types=ASEModel, recordable=False)
-        self.options.declare("spec", types=DesignSpec, recordable=False)
-        self.options.declare("q_max", types=float)
-        self.options.declare("q_units", default=None, allow_none=True)
+        self.options.declare(
+            "case",
+            default=None,
+            allow_none=True,
+            recordable=False,
+            desc="the case (a Case or its path): the model, q_max, q_design, units and the exact check's tolerance",
+        )
+        self.options.declare(
+            "model",
+            types=ASEModel,
+            default=None,
+            allow_none=True,
+            recordable=False,
+            desc="the ASE model (default: the case's, with its stored fit)",
+        )
+        self.options.declare(
+            "spec",
+            types=DesignSpec,
+            default=None,
+            allow_none=True,
+            recordable=False,
+            desc="what is designed (default: DesignSpec(), the analysis)",
+        )
+        self.options.declare(
+            "q_max",
+            types=float,
+            default=None,
+            allow_none=True,
+            desc="top of the q range searched, units of q_units (default: the case's)",
+        )
+        self.options.declare(
+            "q_design",
+            types=float,
+            default=None,
+            allow_none=True,
+            desc="design dynamic pressure, units of q_units (default: the case's; without a case "
+            "the input must be set)",
+        )
+        self.options.declare(
+            "q_units", default=None, allow_none=True, desc="units of q (default: the case's, Pa or psi)"
+        )
+
+    def _resolve(self):
+        """The model, q_max, q_design and q units from the options, filled from the case where not given (a
+        group without a case needs ``model`` and ``q_max``)."""
+        o = self.options
+        case = o["case"]
+        if case is not None and not isinstance(case, Case):
+            case = load_case(case)
+            o["case"] = case
+        if o["model"] is None:
+            if case is None:
+                raise ValueError(f"{self.msginfo}: give the option 'case' (or 'model' and 'q_max')")
+            o["model"] = model_of(case)
+        if o["q_max"] is None:
+            if case is None or case.q_max is None:
+                raise ValueError(f"{self.msginfo}: option 'q_max' is not set (and the case has no analysis.q_max)")
+            o["q_max"] = float(case.q_max)
+        if case is not None:
+            if o["q_design"] is None and case.q_design is not None:
+                o["q_design"] = float(case.q_design)
+            if o["q_units"] is None:
+                o["q_units"] = Q_UNITS[case.units]
+        if o["spec"] is None:
+            o["spec"] = DesignSpec()
 
     def setup(self):
+        self._resolve()
         m, spec = self.options["model"], self.options["spec"]
         qu = self.options["q_units"]
         gu = _g_units(m)
@@ -109,7 +180,11 @@ class ASEDesignGroup(om.Group):
         if basis is not None:
             self.add_subsystem("structure", StructuralModificationComp(basis=basis), promotes=["*"])
         else:
-            self.add_subsystem("structure", GeneralizedStructureComp(n=m.n, nc=m.Mc.shape[1]), promotes=["*"])
+            self.add_subsystem(
+                "structure",
+                GeneralizedStructureComp(n=m.n, nc=m.Mc.shape[1], values={"Ms": m.Ms, "Ks": m.Ks, "Mc": m.Mc}),
+                promotes=["*"],
+            )
         self.add_subsystem("statespace", StateSpaceComp(model=m), promotes=["*"])
         has_roll = spec.roll is not None
         if has_roll:
@@ -205,7 +280,9 @@ class ASEDesignGroup(om.Group):
                 promotes_outputs=["*"],
             )
         self.set_input_defaults("G", val=m.G, units=gu)
-        self.set_input_defaults("q_design", val=1.0, units=qu)
+        q_d = self.options["q_design"]
+        # No plausible default: NaN until set (every stability component refuses it by name).
+        self.set_input_defaults("q_design", val=np.nan if q_d is None else q_d, units=qu)
 
 
 def _find(items: list[str], name, what: str, file: str) -> int:
@@ -264,7 +341,10 @@ def problem_from_case(
     if s.roll is not None and s.L_req is None:
         s.L_req = _roll_at(model, s, q_d)
     prob = om.Problem(reports=reports)
-    prob.model.add_subsystem("ase", ASEDesignGroup(model=model, spec=s, q_max=float(q_max), q_units=qu), promotes=["*"])
+    group = ASEDesignGroup(
+        case=case, model=model, spec=s, q_max=float(q_max), q_design=None if q_d is None else float(q_d), q_units=qu
+    )
+    prob.model.add_subsystem("ase", group, promotes=["*"])
     if driver is not None:
         prob.driver = driver
         if s.gains:
@@ -273,17 +353,19 @@ def problem_from_case(
                 for i, j in s.gains
                 if not (s.dependent == i and s.sensor == j and not s.roll_constraint)
             ]
-            prob.model.add_design_var("G", indices=flat, lower=-s.gain_bound, upper=s.gain_bound)
+            # Scaled to their bounds: gains (~0.03), gauges (~1) and filter frequencies (~100) share one step.
+            prob.model.add_design_var("G", indices=flat, lower=-s.gain_bound, upper=s.gain_bound, ref=s.gain_bound)
         if s.struct or s.basis is not None:
-            prob.model.add_design_var("p_struct", lower=s.struct_bounds[0], upper=s.struct_bounds[1])
+            lo, hi = (np.asarray(b, float) for b in s.struct_bounds)
+            prob.model.add_design_var("p_struct", lower=lo, upper=hi, ref=float(np.max(np.abs(hi))))
         if s.law:
             idx, lo, hi = _law_design(model, s, file)
-            prob.model.add_design_var("law", indices=idx, lower=lo, upper=hi)
+            prob.model.add_design_var("law", indices=idx, lower=lo, upper=hi, ref=np.maximum(np.abs(hi), 1e-300))
         prob.model.add_objective(objective)
         if s.roll_constraint and s.roll is not None:
-            prob.model.add_constraint("roll_moment", equals=s.L_req)
+            prob.model.add_constraint("roll_moment", equals=s.L_req, ref=abs(s.L_req) or 1.0)
         for name, kw in (constraints or {}).items():
-            prob.model.add_constraint(name, **kw)
+            prob.model.add_constraint(name, **({"ref": CONSTRAINT_REF[name]} if name in CONSTRAINT_REF else {}) | kw)
         if recorder is not None:
             # An absolute path: OpenMDAO would put a relative one in the problem's output folder.
             rec = om.SqliteRecorder(str(Path(recorder).resolve()))

@@ -45,12 +45,17 @@ class MarginsComp(om.ExplicitComponent):
         for name, shape in pencil_shapes(m).items():
             self.add_input(name, shape=shape)
         self.add_input("G", val=m.G, units=self.options["g_units"], desc="control gains (actuators x sensors)")
-        self.add_input("q_design", val=1.0, units=self.options["q_units"], desc="design dynamic pressure")
+        self.add_input("q_design", val=np.nan, units=self.options["q_units"], desc="design dynamic pressure")
         for _, out, unit in KEYS:
             self.add_output(out, shape=nl, units=unit, desc=f"{out.replace('_', ' ')} per loop [{unit or 'dB'}]")
             self.declare_partials(out, list(PENCIL_ARRAYS) + ["G", "q_design"])
         declare_eig_checks(self, m)
         self._cache = None
+
+    @property
+    def result(self):
+        """The core result (MarginsResult) of the last evaluation, for reports and the exact check (None before)."""
+        return None if self._cache is None else self._cache[1]
 
     def _solve(self, inputs):
         key = tuple(np.asarray(inputs[k]).tobytes() for k in list(PENCIL_ARRAYS) + ["G", "q_design"])

@@ -23,18 +23,26 @@ def ase_report(prob) -> None:
     out.mkdir(parents=True, exist_ok=True)
     lines = ["# omase: ASE state at the final point", ""]
     for comp in _components(prob.model, FlutterComp):
-        if comp._cache is None:
+        res = comp.result
+        if res is None:
             continue
-        res = comp._cache[1]
         qu = comp.options["q_units"] or ""
         name = comp.pathname.replace(".", "_")
         png = root_locus(res, out / f"{name}_rootlocus.png", title=f"{comp.pathname}: root loci", q_unit=qu)
         qf = "none below q_max" if res.q_f is None else f"{res.q_f:.6g} {qu} at {res.omega_f:.5g} rad/s"
-        lines += [f"## {comp.pathname}", "", f"q_f = {qf}", "", f"![root loci]({png.name})", ""]
+        qi = "none below q_max" if res.q_inst is None else f"{res.q_inst:.6g} {qu} ({res.kind})"
+        lines += [
+            f"## {comp.pathname}",
+            "",
+            f"q_f = {qf}; lowest instability: {qi}",
+            "",
+            f"![root loci]({png.name})",
+            "",
+        ]
     for comp in _components(prob.model, MarginsComp):
-        if comp._cache is None:
+        res = comp.result
+        if res is None:
             continue
-        res = comp._cache[1]
         lines += [
             f"## {comp.pathname}: margins at q_d = {res.q_design:g}",
             "",

@@ -44,16 +44,30 @@ class StructuralModificationComp(om.ExplicitComponent):
 
 
 class GeneralizedStructureComp(om.ExplicitComponent):
-    """Pass-through for cases given as generalized matrices: ``Ms_gen, Ks_gen, Mc_gen`` -> ``Ms, Ks, Mc``."""
+    """Pass-through for cases given as generalized matrices: ``Ms_gen, Ks_gen, Mc_gen`` -> ``Ms, Ks, Mc``.
+
+    The inputs default to the option ``values`` (the case's matrices); without it they are NaN until set, and
+    the stability components refuse them by name: no default can pass for a structure."""
 
     def initialize(self):
-        self.options.declare("n", types=int)
-        self.options.declare("nc", types=int)
+        self.options.declare("n", types=int, desc="generalized coordinates")
+        self.options.declare("nc", types=int, desc="control modes")
+        self.options.declare(
+            "values",
+            types=dict,
+            default=None,
+            allow_none=True,
+            recordable=False,
+            desc="{'Ms': ..., 'Ks': ..., 'Mc': ...}: the inputs' defaults (default: NaN, to be set)",
+        )
 
     def setup(self):
         n, nc = self.options["n"], self.options["nc"]
+        vals = self.options["values"] or {}
         for name, shape in (("Ms", (n, n)), ("Ks", (n, n)), ("Mc", (n, nc))):
-            self.add_input(f"{name}_gen", shape=shape, desc=f"given {name}")
+            v = vals.get(name)
+            val = np.full(shape, np.nan) if v is None else np.asarray(v, float).reshape(shape)
+            self.add_input(f"{name}_gen", val=val, desc=f"given {name}")
             self.add_output(name, shape=shape, desc=f"generalized {name}")
             size = int(np.prod(shape))
             if size:  # an open-loop model has no control modes (Mc is n x 0)

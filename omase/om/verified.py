@@ -26,79 +26,113 @@ from pathlib import Path
 import numpy as np
 
 from ..autofit import Condition, auto_fit
+from ..optimality import Optimality
 from ..rfa import fit_settings, stamp
 from ..statespace import ASEModel, model_inputs, model_with_inputs
 from ..verification import Verification, tolerance_of, verify
+from .optimality import driver_optimality
 
 
-def design_model(prob) -> ASEModel:
+def design_group(prob, group=None):
+    """The :class:`~omase.om.group.ASEDesignGroup` of a problem: ``group`` itself (a group or its pathname), else
+    the only one in the model, wherever it sits and whatever its name (an error names the ones found)."""
+    from .group import ASEDesignGroup
+
+    if group is not None and not isinstance(group, str):
+        return group
+    if isinstance(group, str):
+        return prob.model._get_subsystem(group) if group else prob.model
+    found = [s for s in prob.model.system_iter(include_self=True, recurse=True, typ=ASEDesignGroup)]
+    if len(found) != 1:
+        names = ", ".join(s.pathname or "<model>" for s in found) or "none"
+        raise ValueError(f"the problem has {len(found)} ASEDesignGroup(s) ({names}): pass group= to say which")
+    return found[0]
+
+
+def _val(prob, group, name: str) -> np.ndarray:
+    """A group variable by its promoted name inside the group."""
+    return np.array(prob.get_val(f"{group.pathname}.{name}" if group.pathname else name), float)
+
+
+def design_model(prob, group=None) -> ASEModel:
     """The ASE model at the problem's current design: the case's model with the problem's structure,
     actuators, sensor rows and closed-loop gains ``G_closed``."""
-    group = prob.model.ase
+    group = design_group(prob, group)
     m = group.options["model"]
-    vals = {k: np.array(prob.get_val(k), float) for k in model_inputs(m)}
-    return model_with_inputs(m, vals).with_(G=np.array(prob.get_val("G_closed"), float))
+    vals = {k: _val(prob, group, k) for k in model_inputs(m)}
+    return model_with_inputs(m, vals).with_(G=_val(prob, group, "G_closed"))
 
 
-def _results(prob):
-    """The state-space flutter and margins results the optimiser saw at the current point."""
-    group = prob.model.ase
-    fr = group.flutter._cache[1] if getattr(group.flutter, "_cache", None) else None
-    mr = None
-    if hasattr(group, "margins") and getattr(group.margins, "_cache", None):
-        mr = group.margins._cache[1]
+def _results(group):
+    """The state-space flutter and margins results the optimiser saw at the current point (the components'
+    documented ``result``)."""
+    fr = group.flutter.result
+    mr = group.margins.result if hasattr(group, "margins") else None
     return fr, mr
 
 
-def verify_design(prob, tolerance: dict | None = None) -> Verification:
+def verify_design(prob, tolerance: dict | None = None, group=None) -> Verification:
     """The exact check of the problem's current design: its state-space q_f, omega_f and margins (the values
-    the optimiser saw) against the frequency-domain solution of the case's tabulated Q(ik) at that design."""
-    case = prob.omase_case
-    fr, mr = _results(prob)
-    model = design_model(prob)
+    the optimiser saw) against the frequency-domain solution of the case's tabulated Q(ik) at that design.
+    Works on any problem holding one :class:`~omase.om.group.ASEDesignGroup` (``group`` says which of several)."""
+    from ..analysis import Q_UNITS
+
+    group = design_group(prob, group)
+    case = group.options["case"]
+    fr, mr = _results(group)
+    model = design_model(prob, group)
     if fr is None:
         from ..stability.flutter import flutter
 
-        fr = flutter(model, prob.omase_q_max)
+        fr = flutter(model, group.options["q_max"])
+    units = Q_UNITS.get(case.units, "") if case is not None else (group.options["q_units"] or "")
+    return verify(model, fr, mr, tolerance_of(case, tolerance), q_unit=units)
+
+
+def design_record(prob, study: str, design: str, v: Verification | None = None, optimality=None, **extra) -> dict:
+    """The problem's current design as a ``designs.json`` entry (state-space and exact values side by side,
+    ``cleared`` by the rule of ``omase analyse``), with the structural variables when the problem has them and
+    the ``optimality`` object of the driver's end (:class:`omase.optimality.Optimality`, or what
+    :func:`optimise_verified` returned)."""
     from ..analysis import Q_UNITS
-
-    return verify(model, fr, mr, tolerance_of(case, tolerance), q_unit=Q_UNITS.get(case.units, ""))
-
-
-def design_record(prob, study: str, design: str, v: Verification | None = None, **extra) -> dict:
-    """The problem's current design as a ``designs.json`` entry (state-space and exact values side by side),
-    with the structural variables when the problem has them."""
-    from ..verification import design_record as record
+    from ..analysis import design_record as record
 
     v = verify_design(prob) if v is None else v
-    fr, mr = _results(prob)
+    group = design_group(prob)
+    fr, mr = _results(group)
     vals = design_values(prob)
     if "p_struct" in vals:
         extra = {"p_struct": vals["p_struct"].tolist(), **extra}
-    m = prob.model.ase.options["model"]
+    m = group.options["model"]
     if "law" in vals and m.law is not None:
         names = [n for n, _, _ in m.law.parameters([a.surface for a in m.actuators], [x.name for x in m.sensors])]
         extra = {"law": dict(zip(names, vals["law"].tolist())), **extra}
-        comp = getattr(prob.model.ase, "structure", None)
+        comp = getattr(group, "structure", None)
         if comp is not None and "basis" in comp.options:
             extra["struct_names"] = list(comp.options["basis"].names)
-    return record(study, design, design_model(prob), fr, mr, v, **extra)
+    if optimality is not None:
+        extra["optimality"] = optimality.to_json() if hasattr(optimality, "to_json") else dict(optimality)
+    case = group.options["case"]
+    unit = Q_UNITS.get(case.units, "") if case is not None else (group.options["q_units"] or "")
+    q_d = float(_val(prob, group, "q_design")[0])
+    return record(study, design, design_model(prob), fr, mr, v, group.options["q_max"], unit, q_design=q_d, **extra)
 
 
 def design_condition(prob, label: str) -> Condition:
     """The problem's current design as a condition of the automatic fit (gains, structure, loops, q_d)."""
-    m = design_model(prob)
-    q_d = float(prob.get_val("q_design")[0])
+    group = design_group(prob)
+    m = design_model(prob, group)
+    q_d = float(_val(prob, group, "q_design")[0])
     return Condition(
         label,
         np.array(m.G, float),
-        prob.omase_q_max,
+        group.options["q_max"],
         None,
         q_d,
         np.array(m.Ms, float),
         np.array(m.Ks, float),
         np.array(m.Mc, float),
-        [tuple(map(int, ij)) for ij in prob.model.ase.loops],
+        [tuple(map(int, ij)) for ij in group.loops],
         m.law,
     )
 
@@ -141,6 +175,7 @@ class VerifiedOptimisation:
     verified: bool
     message: str
     drivers: list = field(default_factory=list)
+    optimality: object = None  # omase.optimality.Optimality of the final design (first-order conditions)
 
     def history_lines(self) -> list[str]:
         """One line per round, for reports and logs."""
@@ -206,7 +241,7 @@ def optimise_verified(
         n_lags, k_max = _fit_summary(rfa)
         rd = Round(0, n_lags, k_max, begin, design_values(prob), msg, False, ["not verified (--no-verify)"])
         v = unverified("not verified (--no-verify): the design rests on the rational approximation alone")
-        return VerifiedOptimisation(prob, drv, [rd], v, rfa, False, msg, [drv])
+        return VerifiedOptimisation(prob, drv, [rd], v, rfa, False, msg, [drv], driver_optimality(prob, msg))
     values = dict(start or {})
     rounds: list[Round] = []
     drivers = []
@@ -243,7 +278,9 @@ def optimise_verified(
         rounds.append(rd)
         say(f"round {r}: {msg}; final design {'verified' if v.ok else 'NOT verified: ' + '; '.join(v.problems[:2])}")
         if v.ok:
-            return VerifiedOptimisation(prob, drv, rounds, v, rfa, True, msg, drivers)
+            opt = driver_optimality(prob, msg)
+            say(f"round {r}: {opt.message}")
+            return VerifiedOptimisation(prob, drv, rounds, v, rfa, True, msg, drivers, opt)
         if r == max_refits:
             break
         # The new fit serves the design reached (where the optimiser goes on from), not the case's start.
@@ -269,13 +306,14 @@ def optimise_verified(
                 f"with up to the maximum number of lags holds ({v.problems[0]})"
             )
             rd.refit += "; kept the last verified design"
-            return VerifiedOptimisation(back, drv, rounds, vb, rfa, bool(vb.ok), msg, drivers)
+            opt = Optimality(False, None, 0.0, "NOT converged: " + msg)
+            return VerifiedOptimisation(back, drv, rounds, vb, rfa, bool(vb.ok), msg, drivers, opt)
         rfa = stamp(case, new, fit_settings(case, True))
         values = design_values(prob)
         step = getattr(drv, "last_step", None)
         prob.cleanup()
     message = f"the final design is not verified after {max_refits} refit(s)"
-    return VerifiedOptimisation(prob, drv, rounds, v, rfa, False, message, drivers)
+    return VerifiedOptimisation(prob, drv, rounds, v, rfa, False, message, drivers, driver_optimality(prob, msg))
 
 
 def _driver_message(drv) -> str:

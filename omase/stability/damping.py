@@ -1,19 +1,20 @@
-"""Smooth stability constraints: KS aggregates of root damping over a grid of dynamic pressures (flutter) and
-over perturbed loop gains at q_d (margins, :func:`margin_damping_ks`).
+"""Smooth stability constraints: KS aggregates of root damping over a grid of dynamic pressures (flutter and
+divergence) and over perturbed loop gains at q_d (margins, :func:`margin_damping_ks`).
 
-An alternative to the flutter dynamic pressure q_f (Eq. 10) as a design constraint. Instead of
-finding the lowest crossing, every root's damping indicator ``sigma = Re(lambda)/|lambda|``
-(minus the damping ratio) is evaluated at fixed points ``q_k = q_d (1 + FM_req) k / n_q`` and the
-Kreisselmeier-Steinhauser function
+An alternative to the lowest instability q_inst (Eq. 10) as a design constraint. Instead of finding the lowest
+crossing, every root's damping indicator ``sigma = Re(lambda)/sqrt(|lambda|^2 + omega_ref^2)`` (minus the
+damping ratio for ``|lambda| >> omega_ref``, ``Re(lambda)/omega_ref`` for a slow real root) is evaluated at fixed
+points ``q_k = q_d (1 + FM_req) k / n_q`` and the Kreisselmeier-Steinhauser function
 
     KS = sigma_max + ln( sum_jk exp(rho (sigma_jk - sigma_max)) ) / rho
 
 bounds their maximum from above. ``KS <= -zeta_req`` asks every root to keep at least the damping
-ratio ``zeta_req`` up to ``q_d (1 + FM_req)``. Oscillatory roots only, as for q_f. No root
-finding and no mode tracking: the value and its gradient are smooth through a change of flutter
-mechanism, where q_f has a kink. The gradient comes from the same eigen-solutions (Eq. 15 for
-every root that carries weight). Like any grid method it can miss a hump mode that is unstable
-only between two grid points.
+ratio ``zeta_req`` up to ``q_d (1 + FM_req)``. Every root counts, as in Eq. 10: oscillatory ones (flutter) and
+real ones (divergence, a roll-subsidence root destabilised by feedback through a reversing surface); only the
+neutral roots at the origin (rigid-body integrators) are left out. No root finding and no mode tracking: the
+value and its gradient are smooth through a change of mechanism, where q_inst has a kink. The gradient comes
+from the same eigen-solutions (Eq. 15 for every root that carries weight). Like any grid method it can miss a
+hump mode that is unstable only between two grid points.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ class DampingKS:
     sigma: np.ndarray
     lam: np.ndarray
     derivatives: dict[str, np.ndarray | float] = field(default_factory=dict)
+    omega_ref: float = 1.0
 
     @property
     def critical(self) -> tuple[float, complex]:
@@ -57,13 +59,16 @@ def damping_ks(
     rho: float = RHO,
     n_q: int = N_Q,
     derivatives: bool = True,
+    omega_ref: float = 1.0,
 ) -> DampingKS:
-    """KS of ``sigma = Re(lambda)/|lambda|`` over the closed-loop roots at ``q_k``, k = 1..n_q.
+    """KS of ``sigma = Re(lambda)/sqrt(|lambda|^2 + omega_ref^2)`` (:func:`damping_indicator`) over every
+    closed-loop root at ``q_k``, k = 1..n_q: oscillatory and real, elastic and rigid-body branches (the neutral
+    roots at the origin, ``|lambda| < 1e-8`` of the largest, and the lower-half-plane conjugates left out).
 
     The grid ends at ``q_d (1 + fm_req)``, the dynamic pressure the flutter-margin requirement
     (Eq. 10) protects, and moves with ``q_design``. Derivatives: ``dsigma = Re(c dlambda)`` with
-    ``c = 1/|lambda| - Re(lambda) conj(lambda)/|lambda|^3`` and ``dlambda`` from Eq. 15 with the
-    left and right eigenvectors of that root; ``dq_k/dq_d = (1 + fm_req) k/n_q``.
+    ``c = 1/r - Re(lambda) conj(lambda)/r^3``, ``r^2 = |lambda|^2 + omega_ref^2``, and ``dlambda`` from Eq. 15
+    with the left and right eigenvectors of that root; ``dq_k/dq_d = (1 + fm_req) k/n_q``.
     """
     G = np.asarray(G, float)
     s = np.arange(1, n_q + 1) / n_q
@@ -75,16 +80,16 @@ def damping_ks(
     for k, qk in enumerate(q):
         lam, X, Y = eig_lr(*pencil.closed(qk, G))
         scale = max(np.max(np.abs(lam)), 1e-300)
-        # Oscillatory roots only (upper half-plane): like q_f, the constraint is about flutter; real
-        # roots (divergence, roll subsidence and the roll-loop reversal of a free-rolling wing) are not in it.
-        keep = lam.imag > 1e-7 * scale
-        sigma[k, keep] = lam[keep].real / np.abs(lam[keep])
+        # Every root of the upper half-plane or the real axis (a real pencil gives exact conjugates), real
+        # roots included (divergence, the roll-subsidence root through a reversing surface): Eq. 10.
+        keep = (lam.imag >= 0) & (np.abs(lam) >= 1e-8 * scale)
+        sigma[k, keep] = lam[keep].real / np.sqrt(np.abs(lam[keep]) ** 2 + omega_ref**2)
         lams[k] = lam
         vecs.append((X, Y))
     smax = float(np.nanmax(sigma))
     e = np.where(np.isnan(sigma), 0.0, np.exp(rho * (np.nan_to_num(sigma, nan=-np.inf) - smax)))
     total = e.sum()
-    out = DampingKS(float(smax + np.log(total) / rho), smax, q, sigma, lams)
+    out = DampingKS(float(smax + np.log(total) / rho), smax, q, sigma, lams, omega_ref=omega_ref)
     if not derivatives:
         return out
     w = e / total  # dKS/dsigma_jk
@@ -92,8 +97,7 @@ def damping_ks(
     acc["q_design"] = 0.0
     for k, j in zip(*np.nonzero(w > 1e-12)):
         lam = lams[k, j]
-        r = abs(lam)
-        c = 1.0 / r - lam.real * np.conj(lam) / r**3
+        c = damping_indicator(lam, omega_ref)[1]
         X, Y = vecs[k]
         d = pencil_eigen_derivatives(pencil, q[k], G, lam, X[:, j], Y[:, j])
         for n in (*PENCIL_ARRAYS, "G"):

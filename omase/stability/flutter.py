@@ -2,8 +2,11 @@
 
 q varies at fixed Mach number and true airspeed V (the paper's analysis). The flutter dynamic
 pressure ``q_f`` is the lowest q in (0, q_max] at which a root crosses to the right half-plane
-with ``omega > 0``; a crossing at ``omega = 0`` is divergence. Roots at the origin for every q
-(rigid-body modes without aerodynamic stiffness) are neutral, not flutter.
+with ``omega > 0``; a crossing at ``omega = 0`` is divergence (a static divergence, a rigid-body or
+roll-subsidence root destabilised by feedback, a control reversal). Eq. 10 counts every root: the
+lowest instability of either kind is ``q_inst`` (``kind`` 'flutter' or 'divergence'), the one a flutter
+margin and a clearance are judged on. Roots at the origin for every q (rigid-body modes without
+aerodynamic stiffness) are neutral, not instabilities.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import numpy as np
 
 from ..statespace import ASEModel, Pencil
 from .eigen import EIG_COUNT, Crossing, Sweep, find_crossings, sweep
+from .instability import lowest_instability
 
 DEFAULT_N_Q = 61
 Q_START = 1e-6  # the sweep starts at q_max * Q_START: a long range (q_max >> q_f) does not hide the flutter point
@@ -67,6 +71,7 @@ class FlutterResult:
     mode: int | None = None
     divergence_q: float | None = None
     critical: Crossing | None = None
+    divergence: Crossing | None = None  # the refined lowest zero-frequency crossing (its Eq. 18 derivative)
     eig_refine: int = 0
     V_f: float | None = None
     density: float | None = None
@@ -80,6 +85,21 @@ class FlutterResult:
     def k_f(self) -> float | None:
         return None if self.omega_f is None else self.omega_f * self.b / self.V
 
+    @property
+    def q_inst(self) -> float | None:
+        """The lowest instability of any kind (Eq. 10 counts every root): ``min(q_f, divergence_q)``."""
+        return lowest_instability(self.q_f, self.divergence_q)[0]
+
+    @property
+    def kind(self) -> str | None:
+        """What the lowest instability is: 'flutter' (omega > 0), 'divergence' (omega = 0) or None."""
+        return lowest_instability(self.q_f, self.divergence_q)[1]
+
+    @property
+    def instability(self) -> Crossing | None:
+        """The refined crossing of the lowest instability (flutter or divergence), for its derivatives."""
+        return None if self.kind is None else (self.critical if self.kind == "flutter" else self.divergence)
+
     def to_json(self) -> dict:
         """The CLI contract of ``omase flutter --json`` (docs/conventions.md)."""
         out = {
@@ -88,6 +108,7 @@ class FlutterResult:
             "k_f": self.k_f,
             "mode": self.mode,
             "divergence_q": self.divergence_q,
+            "lowest_instability": {"q": self.q_inst, "kind": self.kind},
             "crossings": [
                 {"q": float(c.t), "omega": c.omega, "direction": c.direction}
                 | ({} if c.refined else {"refined": False})  # large-model path: not refined on the full model
@@ -200,8 +221,8 @@ def _rigid_branches(sw: Sweep, pencil: Pencil) -> set[int]:
 
 
 def _classify(res: FlutterResult, sw: Sweep, pencil: Pencil, crossings: list[Crossing], q_of) -> None:
-    """Fill q_f (lowest destabilising crossing with omega > 0), divergence (the lowest with omega = 0) and
-    the roots unstable from the start.
+    """Fill q_f (lowest destabilising crossing with omega > 0), divergence (the lowest with omega = 0; with
+    q_f, the lowest instability ``q_inst``) and the roots unstable from the start.
 
     Every crossing at q > 0 is an instability, whatever branch it is on (an elastic mode, a rigid-body
     root, a lag or actuator root): only roots already unstable at the smallest q analysed do not cross,
@@ -220,7 +241,8 @@ def _classify(res: FlutterResult, sw: Sweep, pencil: Pencil, crossings: list[Cro
         res.q_f, res.omega_f, res.critical = float(q_of(c)), float(abs(c.lam.imag)), c
         res.mode = _mode_of_branch(pencil, sw.lam[0, c.branch], c.x)
     if div:
-        res.divergence_q = float(min(q_of(c) for c in div))
+        c = min(div, key=q_of)
+        res.divergence_q, res.divergence = float(q_of(c)), c
 
 
 class MatchedFamily:

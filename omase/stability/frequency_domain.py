@@ -38,6 +38,7 @@ from scipy.optimize import brentq
 
 from ..case import Actuator, Sensor
 from .eigen import find_crossings, sweep
+from .instability import lowest_instability
 
 DB = 20.0 / np.log(10.0)
 DEG = 180.0 / np.pi
@@ -365,6 +366,16 @@ class ExactFlutter:
     omega_f: float | None = None
     divergence_q: float | None = None
     V_f: float | None = None
+
+    @property
+    def q_inst(self) -> float | None:
+        """The lowest exact instability of any kind (Eq. 10): ``min(q_f, divergence_q)``."""
+        return lowest_instability(self.q_f, self.divergence_q)[0]
+
+    @property
+    def kind(self) -> str | None:
+        """'flutter', 'divergence' or None: what the lowest exact instability is."""
+        return lowest_instability(self.q_f, self.divergence_q)[1]
 
 
 def _summarise(res: ExactFlutter) -> ExactFlutter:

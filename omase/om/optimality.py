@@ -1,0 +1,60 @@
+"""The first-order optimality of a problem's current point, from its driver's design variables, constraints and
+objective (scaled as the driver sees them): :func:`omase.optimality.kkt_residual` on OpenMDAO's totals."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..optimality import Constraint, Optimality, kkt_residual
+
+
+def driver_optimality(prob, driver_message: str = "") -> Optimality:
+    """The KKT residual at the problem's current point (run the model there first): the objective's and every
+    constraint's total derivatives with respect to the design variables, in the driver's scaling."""
+    drv = prob.driver
+    dvs = prob.model.get_design_vars(recurse=True, get_sizes=True)
+    cons = prob.model.get_constraints(recurse=True)
+    objs = prob.model.get_objectives(recurse=True)
+    if not dvs or not objs:
+        return Optimality(False, None, 0.0, "no design variables or no objective: nothing to check")
+    obj = next(iter(objs))
+    of = [obj, *cons]
+    wrt = list(dvs)
+    J = prob.compute_totals(of=of, wrt=wrt, return_format="dict", driver_scaling=True)
+    xv = drv.get_design_var_values(driver_scaling=True)
+    cv = drv.get_constraint_values(driver_scaling=True)
+
+    def row(name: str) -> np.ndarray:
+        return np.hstack([np.atleast_2d(J[name][w]) for w in wrt])
+
+    x = np.concatenate([np.ravel(xv[w]) for w in wrt])
+    lo = np.concatenate([_bounds(dvs[w], "lower", dvs[w]["size"], -np.inf) for w in wrt])
+    hi = np.concatenate([_bounds(dvs[w], "upper", dvs[w]["size"], np.inf) for w in wrt])
+    constraints = []
+    for name, meta in cons.items():
+        vals, grads = np.ravel(cv[name]), row(name)
+        eq = _bounds(meta, "equals", vals.size, np.nan)
+        lo_c, hi_c = _bounds(meta, "lower", vals.size, np.nan), _bounds(meta, "upper", vals.size, np.nan)
+        for k in range(vals.size):
+            label = name if vals.size == 1 else f"{name}[{k}]"
+            c = Constraint(label, float(vals[k]), grads[k])
+            if np.isfinite(eq[k]):
+                c.equals = float(eq[k])
+            else:
+                c.lower = float(lo_c[k]) if np.isfinite(lo_c[k]) else None
+                c.upper = float(hi_c[k]) if np.isfinite(hi_c[k]) else None
+            constraints.append(c)
+    return kkt_residual(row(obj)[0], x, lo, hi, constraints, driver_message)
+
+
+def _bounds(meta: dict, key: str, size: int, absent: float) -> np.ndarray:
+    """A bound of a design variable or constraint in the driver's scaling, ``(v + total_adder) total_scaler``
+    (OpenMDAO keeps them unscaled, and +-1e30 or None for an absent one), one entry per element."""
+    v = meta.get(key)
+    if v is None:
+        return np.full(size, absent)
+    a = np.broadcast_to(np.asarray(v, float).ravel(), (size,)).astype(float)
+    adder = np.asarray(meta.get("total_adder") if meta.get("total_adder") is not None else 0.0, float)
+    scaler = np.asarray(meta.get("total_scaler") if meta.get("total_scaler") is not None else 1.0, float)
+    scaled = (a + adder) * scaler
+    return np.where(np.abs(a) >= 1e29, absent, scaled)
