@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import numpy as np
-from openmdao.core.driver import Driver, RecordingDebugging
+import openmdao.api as om
+from openmdao.core.driver import Driver
 
 
 class SteepestDescentDriver(Driver):
     """Steepest descent on one objective within the design-variable bounds.
 
     From the current point, step ``step`` (initially 0.01, in the design variables' driver-scaled
-    units) along the negative normalised gradient, clipped to the bounds. A step that raises the
+    units: :func:`~omase.om.group.problem_from_case` scales gains by ``gain_bound``, so the paper's 0.01
+    rad/(rad/s) is ``0.01 / gain_bound``) along the negative normalised gradient, clipped to the bounds. A step that raises the
     objective is rejected: the design returns to the previous point and the step is halved (the
     paper's rule, which is also how it recovers from a change of flutter mechanism). Stops when the
     step falls below ``step_tol``, the projected gradient below ``grad_tol``, or after ``maxiter``
@@ -41,7 +43,9 @@ class SteepestDescentDriver(Driver):
         self.history: list[tuple[int, np.ndarray, float, float, bool, float]] = []
 
     def _declare_options(self):
-        self.options.declare("step", types=float, default=0.01, lower=0.0, desc="initial step length")
+        self.options.declare(
+            "step", types=float, default=0.01, lower=0.0, desc="initial step length, driver-scaled (default 0.01)"
+        )
         self.options.declare("step_tol", types=float, default=1e-4, lower=0.0, desc="stop when the step is smaller")
         self.options.declare("grad_tol", types=float, default=1e-10, lower=0.0, desc="stop on a smaller gradient")
         self.options.declare("maxiter", types=int, default=50, lower=0, desc="maximum iterations")
@@ -61,35 +65,55 @@ class SteepestDescentDriver(Driver):
             "with that message (problem_from_case sets it to the design's stability at q_d)",
         )
 
+    # Through the Problem, System and Driver interfaces OpenMDAO documents (design variables, totals, recording).
+
+    def _dvs(self) -> dict:
+        return self._problem().model.get_design_vars(recurse=True, get_sizes=True)
+
     def _flat(self):
-        vals = self.get_design_var_values()
-        return np.concatenate([np.atleast_1d(v).ravel() for v in vals.values()])
+        vals = self.get_design_var_values(driver_scaling=True)
+        return np.concatenate([np.atleast_1d(vals[n]).ravel() for n in self._dvs()])
 
     def _set(self, x):
         i = 0
-        for name, meta in self._designvars.items():
+        for name, meta in self._dvs().items():
             n = meta["size"]
-            self._set_design_var(name, x[i : i + n])
+            scaler = 1.0 if meta.get("total_scaler") is None else meta["total_scaler"]
+            adder = 0.0 if meta.get("total_adder") is None else meta["total_adder"]
+            # OpenMDAO's interface for driver subclasses (its public set_design_var is deprecated for drivers); it
+            # takes the model's (unscaled) value: x is driver-scaled, (v + adder) * scaler.
+            self._set_design_var(name, x[i : i + n] / scaler - adder)
             i += n
 
     def _bounds(self):
-        lo, hi = [], []
-        for meta in self._designvars.values():
-            n = meta["size"]
-            lo.append(np.broadcast_to(-np.inf if meta["lower"] is None else meta["lower"], n))
-            hi.append(np.broadcast_to(np.inf if meta["upper"] is None else meta["upper"], n))
+        """The bounds in the driver's scaling (OpenMDAO keeps them unscaled: ``(v + total_adder) total_scaler``)."""
+        from .optimality import _bounds
+
+        dvs = self._dvs().values()
+        lo = [_bounds(m, "lower", m["size"], -np.inf) for m in dvs]
+        hi = [_bounds(m, "upper", m["size"], np.inf) for m in dvs]
         return np.concatenate(lo), np.concatenate(hi)
 
     def _evaluate(self):
-        with RecordingDebugging(self._get_name(), self.iter_count, self):
-            self._run_solve_nonlinear()
-            self.iter_count += 1
-        return float(next(iter(self.get_objective_values().values()))[0])
+        """The objective at the current design, or inf where the model refuses it (an ``AnalysisError``: a trial
+        step is then rejected like one that raises the objective)."""
+        prob = self._problem()
+        self.iter_count += 1
+        self.result.model_evals += 1
+        try:
+            prob.model.run_solve_nonlinear()
+        except om.AnalysisError as exc:
+            self.analysis_error = str(exc)
+            return np.inf
+        self.record_iteration()
+        return float(next(iter(self.get_objective_values(driver_scaling=True).values()))[0])
 
     def _gradient(self):
-        obj = next(iter(self._objs))
-        dvs = list(self._designvars)
-        tot = self._compute_totals(of=[obj], wrt=dvs, return_format="flat_dict")
+        prob = self._problem()
+        obj = next(iter(prob.model.get_objectives(recurse=True)))
+        dvs = list(self._dvs())
+        self.result.deriv_evals += 1
+        tot = prob.compute_totals(of=[obj], wrt=dvs, return_format="flat_dict", driver_scaling=True)
         return np.concatenate([np.atleast_1d(tot[obj, d]).ravel() for d in dvs])
 
     def run(self):
@@ -97,12 +121,16 @@ class SteepestDescentDriver(Driver):
         self.iter_count = 0
         self.history = []
         self.message = ""
+        self.analysis_error = ""
         self.stopped_by_check = False
-        self._check_for_missing_objective()
+        if not self._problem().model.get_objectives(recurse=True):
+            return self._fail("no objective: add one with add_objective")
         lo, hi = self._bounds()
         x = np.clip(self._flat(), lo, hi)
         self._set(x)
         J = self._evaluate()
+        if not np.isfinite(J):
+            return self._fail(f"the start design cannot be analysed: {self.analysis_error or 'J is not finite'}")
         step = self.options["step"]
         self.last_step = step
         self.history.append((0, x.copy(), J, step, True, J))
@@ -157,6 +185,13 @@ class SteepestDescentDriver(Driver):
                         return self._stop(x, True, "step below step_tol (no smaller step lowers the objective)")
                     return self._stop(x, False, "no step lowered the objective from the start design")
         return self._stop(x, False, f"iteration limit ({self.options['maxiter']}) reached")
+
+    def _fail(self, message: str) -> bool:
+        """A run that could not start: a failure with the message, no traceback."""
+        self.result.success = False
+        self.result.exit_status = "FAIL"
+        self.message = message
+        return True
 
     def _stop(self, x, success: bool, message: str, by_check: bool = False) -> bool:
         """Leave the model at the best point and report: the failure flag OpenMDAO expects, the message (with the

@@ -139,7 +139,8 @@ def test_afw_like_start_law_unstable_at_q_d_is_left_for_a_stable_design(driver):
         drv = om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=20, disp=False)
         spec |= dict(roll_constraint=True, constraints={"FM": {"lower": 0.0}})
     else:
-        drv = SteepestDescentDriver(maxiter=15, disp=False)
+        # The paper's step, 0.01 in gain units: problem_from_case scales the gains by their bound (0.16).
+        drv = SteepestDescentDriver(maxiter=40, step=0.01 / 0.16, disp=False)  # converges in 17
     p = problem_from_case(case, driver=drv, **spec)
     p.run_model()
     assert p.get_val("FM")[0] < 0
