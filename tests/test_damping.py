@@ -94,3 +94,43 @@ def test_smooth_where_q_f_has_a_kink():
     fd = (ks(peak + hk) - ks(peak - hk)) / (2 * hk)
     # Central differences of a smooth function: error O(h^2), round-off ~1e-12/h; seen 2e-7 relative.
     assert ks_slope(peak) == pytest.approx(fd, rel=1e-5)
+
+
+def test_reversal_pressure_against_the_steady_eigenproblem():
+    """The control-reversal q of each AFW-like surface against an independent route: the moment vanishes with the
+    elastic equilibrium where det([[Ks_ee + q As0_ee, q Ac0_e], [a^T, r Ac0]]) = 0, the real positive generalized
+    eigenvalues of the steady tables (scipy's QZ), for the trailing-edge surfaces (the leading edges do not
+    reverse below q_max)."""
+    import scipy.linalg as sla
+
+    from omase.analysis import model_of
+    from omase.case import load_case
+    from omase.static_aeroelastic import reversal_q
+    from omase_test_support import ROOT, load_script
+
+    gen = load_script(ROOT / "cases" / "afw_like" / "generate.py", "afw_like_generate")
+    case = load_case(ROOT / "cases" / "afw_like" / "afw_like.yaml")
+    m = model_of(case)
+    spec = gen.roll_spec(case)
+    r, rigid = np.array(spec["r"]), spec["rigid"]
+    got = reversal_q(m.Ks, m.rfa.A0, r, rigid, case.q_max)
+    n = m.n
+    As0, Ac0 = m.rfa.A0[:, :n], m.rfa.A0[:, n:]
+    e = [i for i in range(n) if i not in rigid]
+    for j, q_r in enumerate(got):
+        K = np.zeros((len(e) + 1, len(e) + 1))
+        A = np.zeros_like(K)
+        K[: len(e), : len(e)] = m.Ks[np.ix_(e, e)]
+        A[: len(e), : len(e)] = As0[np.ix_(e, e)]
+        A[: len(e), -1] = Ac0[e, j]
+        K[-1, : len(e)] = r @ As0[:, e]
+        K[-1, -1] = r @ Ac0[:, j]
+        q = sla.eigvals(K, -A)
+        q = np.sort(q[np.isfinite(q) & (np.abs(q.imag) < 1e-9 * np.abs(q)) & (q.real > 0)].real)
+        q = q[q <= case.q_max]
+        if q_r is None:
+            assert q.size == 0
+        else:
+            assert q_r == pytest.approx(q[0], rel=1e-9)  # both to round-off of the steady tables
+    assert got[1] is not None and got[3] is not None  # TE_in, TE_out reverse below q_d (1 + 0.44) = 2.16 psi
+    assert max(got[1], got[3]) < 1.44 * case.q_design

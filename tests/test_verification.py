@@ -191,3 +191,23 @@ def test_margins_alone_check_the_stability_of_the_nominal_loop_exactly():
     q_mid = 0.5 * (q_exact + q_ss)
     v = verify(m, None, margins(m, q_mid))
     assert not v.ok and any("stable at q_d" in p and "unstable in the exact solution" in p for p in v.problems)
+
+
+def test_stability_at_q_d_counts_roots_unstable_from_the_start():
+    """AFW-like G = [0.0808, 0.0738, 0.1496, 0.0894]: a rigid root unstable from the smallest q (restabilising at
+    1.26 psi) and flutter at 0.0908 psi (exact), so at q_d = 1.5 psi a conjugate pair (two roots) is in the right
+    half-plane in the exact solution as in the state space (net crossings below q_d: 0, plus the one from the
+    start). The check must not call the exact loop stable there."""
+    from omase.analysis import clearance, model_of
+    from omase.case import load_case
+    from omase.verification import unstable_count
+
+    case = load_case(ROOT / "cases" / "afw_like" / "afw_like.yaml")
+    m = model_of(case)
+    G = np.array([[0.0808], [0.0738], [0.1496], [0.0894]])
+    cl = clearance(case, m, case.q_max, case.q_design, G=G)
+    v = cl.verification
+    assert v.n_start == 1 and v.exact.q_f == pytest.approx(0.0908, rel=1e-3)
+    assert not any("stable in the exact solution" in p for p in v.problems), v.problems
+    assert unstable_count(m.pencil(), case.q_design, G) == 1  # the state space at q_d: one per conjugate pair
+    assert not cl.cleared
