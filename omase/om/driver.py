@@ -12,8 +12,8 @@ class SteepestDescentDriver(Driver):
 
     From the current point, step ``step`` (initially 0.01, in the design variables' driver-scaled
     units: :func:`~omase.om.group.problem_from_case` scales gains by ``gain_bound``, so the paper's 0.01
-    rad/(rad/s) is ``0.01 / gain_bound``) along the negative normalised gradient, clipped to the bounds. A step that raises the
-    objective is rejected: the design returns to the previous point and the step is halved (the
+    rad/(rad/s) is ``0.01 / gain_bound``) along the negative normalised gradient, clipped to the bounds.
+    A step that raises the objective is rejected: the design returns to the previous point and the step is halved (the
     paper's rule, which is also how it recovers from a change of flutter mechanism). Stops when the
     step falls below ``step_tol``, the projected gradient below ``grad_tol``, or after ``maxiter``
     iterations. Every evaluated point is recorded through the driver's recorders; ``history``
