@@ -119,6 +119,9 @@ def readme(out: Path, quick: bool, records: list[dict]) -> Path:
     from omase.case import write_atomic_text
 
     ok = sum(1 for r in records if r["verified"])
+    n_clear = sum(1 for r in records if r.get("cleared"))
+    opt = [r for r in records if "optimality" in r]
+    n_conv = sum(1 for r in opt if r["optimality"]["converged"])
     lines = [
         "# AFW-like wing: the paper's design study, and beyond",
         "",
@@ -133,17 +136,27 @@ def readme(out: Path, quick: bool, records: list[dict]) -> Path:
         f"critical reduced frequencies and the run goes on from there. Verified final designs: {ok} of {len(records)}",
         "(all listed, with the state-space and exact values, in [`designs.json`](designs.json)).",
         "",
-        "| study | design | q_f [psi] | exact q_f | omega_f [rad/s] | exact omega_f | verified |",
-        "|---|---|---|---|---|---|---|",
+        'A design is cleared by the rule of `omase analyse` (docs/conventions.md, "Instabilities and clearance"): in',
+        "the exact solution no instability of any kind (flutter, or a zero-frequency root such as the roll",
+        "subsidence destabilised past a control reversal) below (1 + 0.44) q_d, no root unstable at q_d, every",
+        f"margin met. Cleared: {n_clear} of {len(records)}. Optimisation ends at a first-order optimum (the KKT",
+        f"residual in the driver's scaled variables, `omase.optimality`): {n_conv} of {len(opt)}.",
+        "",
+        "| study | design | q_f [psi] | exact q_f | lowest instability, exact [psi] | verified | cleared | converged |",
+        "|---|---|---|---|---|---|---|---|",
     ]
 
     def f(v, sp=".3f"):
         return "none" if v is None else format(v, sp)
 
     for r in records:
+        li = r["lowest_instability"]
+        inst = "none" if li["q_exact"] is None else f"{li['q_exact']:.3f} ({li['kind_exact']})"
+        conv = "-" if "optimality" not in r else ("yes" if r["optimality"]["converged"] else "NO")
         lines.append(
-            f"| {r['study']} | {r['design']} | {f(r['q_f'])} | {f(r['q_f_exact'])} | {f(r['omega_f'], '.1f')} | "
-            f"{f(r['omega_f_exact'], '.1f')} | {'yes' if r['verified'] else 'NO: ' + '; '.join(r['problems'][:2])} |"
+            f"| {r['study']} | {r['design']} | {f(r['q_f'])} | {f(r['q_f_exact'])} | {inst} | "
+            f"{'yes' if r['verified'] else 'NO: ' + '; '.join(r['problems'][:2])} | "
+            f"{'yes' if r['cleared'] else 'NO: ' + (r['reasons'][0] if r['reasons'] else '')} | {conv} |"
         )
     if any(r["q_f"] is None or r["q_f_exact"] is None for r in records):
         from omase.case import load_case
@@ -204,14 +217,19 @@ def main(argv: list[str] | None = None) -> int:
     path = readme(out, args.quick, records)
     n_ok = sum(1 for r in records if r["verified"])
     print(f"wrote {path} and {dpath.name} ({time.perf_counter() - t0:.0f} s)", flush=True)
-    print(f"summary: {len(records)} final designs, {n_ok} verified against the exact solution", flush=True)
+    n_clear = sum(1 for r in records if r.get("cleared"))
+    print(
+        f"summary: {len(records)} final designs, {n_ok} verified against the exact solution, {n_clear} cleared",
+        flush=True,
+    )
     for r in records:
-        q = "none" if r["q_f"] is None else f"{r['q_f']:.3f}"  # none: no flutter below the case's q_max (README)
-        qx = "none" if r["q_f_exact"] is None else f"{r['q_f_exact']:.3f}"
-        print(
-            f"  {r['study']:13s} {r['design']:40s} q_f {q:>6} psi (exact {qx:>6})  "
-            + ("verified" if r["verified"] else "NOT verified")
-        )
+        li = r["lowest_instability"]
+        q = "none" if li["q_exact"] is None else f"{li['q_exact']:.3f}"  # none: nothing below the case's q_max
+        kind = f" ({li['kind_exact']})" if li["kind_exact"] else ""
+        state = ("verified" if r["verified"] else "NOT verified") + (", cleared" if r["cleared"] else ", NOT cleared")
+        if "optimality" in r and not r["optimality"]["converged"]:
+            state += ", NOT converged"
+        print(f"  {r['study']:13s} {r['design']:40s} lowest instability {q:>6} psi{kind} (exact)  {state}")
     if failed:
         return 1
     return 0 if n_ok == len(records) else 3

@@ -33,3 +33,9 @@ def optimality_cell(opt) -> str:
     if opt.kkt is None:
         return "NO"
     return f"NO (KKT {opt.kkt:.0e}" + (f", infeasible by {opt.feasibility:.0e}" if opt.feasibility > 1e-4 else "") + ")"
+
+
+# J's GM_m (Eq. 43) as the KS lower bound of the gain margins, rho per dB: at most ln(2)/rho = 0.07 dB below the
+# smaller of two. The paper's min has a kink where two margins are equal (GM_2 = GM_4 at its minimum-J designs):
+# an optimum there has no zero gradient for a first-order check to show, and SLSQP creeps along the kink.
+GM_KS_RHO = 10.0

@@ -85,8 +85,9 @@ def write_designs(out: Path, study: str, records: list[dict]) -> Path:
     return path
 
 
-def record(study: str, design: str, m, fr, mr, v, **extra) -> dict:
-    return design_record(study, design, m, fr, mr, v, **extra)
+def record(study: str, design: str, m, fr, mr, v, q_design: float | None = None, **extra) -> dict:
+    """A designs.json entry judged by the rule of ``omase analyse`` (psi, the case's q_max)."""
+    return design_record(study, design, m, fr, mr, v, fr.q_max, "psi", q_design=q_design, **extra)
 
 
 def _num(x):
@@ -95,3 +96,28 @@ def _num(x):
     if isinstance(x, np.ndarray):
         return x.tolist()
     raise TypeError(type(x))
+
+
+def instability_text(rec: dict) -> str:
+    """The lowest instability of a design record in words: kind and q, exact first, the state space beside."""
+    li = rec["lowest_instability"]
+    if li["q_exact"] is None and li["q"] is None:
+        return "none below q_max"
+    ex = "none" if li["q_exact"] is None else f"{li['kind_exact']} at {li['q_exact']:.3f} psi"
+    ss = "none" if li["q"] is None else f"{li['kind']} at {li['q']:.3f}"
+    return f"{ex} (exact; state space {ss})"
+
+
+def instability_cell(rec: dict) -> str:
+    """A table cell: the exact lowest instability and its kind, the state-space q in brackets."""
+    li = rec["lowest_instability"]
+    q, qx = li["q"], li["q_exact"]
+    kind = li["kind_exact"] or li["kind"] or ""
+    f = "none" if qx is None else f"{qx:.3f}"
+    g = "none" if q is None else f"{q:.3f}"
+    return f"{f} ({kind}) [{g}]" if kind else f"{f} [{g}]"
+
+
+def verdict_cell(rec: dict) -> str:
+    """'yes', or 'NO' with the first reason (the rule of omase analyse)."""
+    return "yes" if rec["cleared"] else "NO: " + (rec["reasons"][0] if rec["reasons"] else "")

@@ -25,7 +25,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-import openmdao.api as om  # noqa: E402
 
 from omase.case import load_case, write_atomic_text  # noqa: E402
 from omase.control_law import Block, ControlLaw, Loop  # noqa: E402
@@ -37,7 +36,6 @@ from omase.verification import check_disk, tolerance_of  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
-SLSQP_TOL = 1e-4
 LOWPASS = {"omega": 250.0, "zeta": 0.7}  # above the flutter frequencies (184-214 rad/s), below the actuators'
 NOTCH_DAMPING = {"zeta_zero": 0.1, "zeta_pole": 0.5}
 ROLL_OMEGA = 2 * np.pi  # rad/s: the roll response's band (1 Hz) where the filters' phase lag is read
@@ -63,15 +61,15 @@ def filtered(case):
     return c
 
 
-def run(case, G0, law: bool, label: str, maxiter: int = 40) -> dict:
+def run(case, G0, law: bool, label: str, maxiter: int = 200) -> dict:
     os.environ.setdefault("OPENMDAO_REPORTS", "0")
-    gen = _load("generate")
-    spec = gen.te_loops_spec(case)
+    gen, drivers = _load("generate"), _load("drivers")
+    spec = gen.te_loops_spec(case) | dict(ks_rho=drivers.GM_KS_RHO)
     if law:
         spec |= dict(law=True, law_bounds=(0.5, 2.0))
     res = optimise_verified(
         case,
-        lambda: om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=maxiter, tol=SLSQP_TOL, disp=False),
+        lambda: drivers.slsqp(maxiter),
         start={"G": G0},
         verify=_load("exact_check").VERIFY,
         **spec,
@@ -81,12 +79,13 @@ def run(case, G0, law: bool, label: str, maxiter: int = 40) -> dict:
     dres = disk_analysis(m, case.q_design)
     ditems, dprob = check_disk(m, dres, tolerance_of(case)) if res.verified else ([], [])
     out = {k: np.array(p.get_val(k)).ravel().copy() for k in ("G_closed", "q_f", "FM", "gm_pos_db", "J", "roll_moment")}
+    out["optimality"] = res.optimality
     out |= {
         "L_req": p.model.ase.gains.options["L_req"],
         "q_max": p.model.ase.flutter.options["q_max"],
         "verified": res.verified and not dprob,
         "rounds": res.history_lines(),
-        "record": design_record(p, "filter", label, res.verification),
+        "record": design_record(p, "filter", label, res.verification, res.optimality),
         "disk": dres,
         "disk_exact": ditems,
         "disk_problems": dprob,
@@ -114,16 +113,18 @@ def report(case, G0, results: dict) -> list[str]:
         f"({first_elastic_frequency(case):.2f} rad/s,",
         f"zeta_zero {NOTCH_DAMPING['zeta_zero']}, zeta_pole {NOTCH_DAMPING['zeta_pole']}) and a second-order roll-off "
         f"({LOWPASS['omega']:g} rad/s, zeta {LOWPASS['zeta']}), `omase.control_law`.",
-        "Every run: SLSQP on J = 0.1/FM + 1/GM_m (Eq. 42), the roll requirement an equality constraint, from the",
+        "Every run: SLSQP on J = 0.1/FM + 1/GM_m (Eq. 42; FM from the lowest instability of any kind, GM_m the KS",
+        "lower bound of the gain margins, rho = 10/dB), the roll requirement an equality constraint, from the",
         f"flutter-only path's first stable point (G2 = {G0[1, 0]:.4f}, G4 = {G0[3, 0]:.4f}), an optimise - verify - "
         "refit loop.",
         "State-space values with the exact ones of the tabulated doublet-lattice Q(ik) [in brackets]; disk margins",
         "alpha (skew 0) of each loop broken at its actuator command and of both loops at once (mu bound):",
         "",
-        "| design | G2 | G4 | q_f [psi] | FM | GM_2 [dB] | GM_4 [dB] | disk TE_in | disk TE_out | disk both | J | "
-        "verified |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| design | G2 | G4 | q_f [psi] | lowest instability [psi] | GM_2 [dB] | GM_4 [dB] | disk TE_in | "
+        "disk TE_out | disk both | J | verified | cleared | converged |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    chk, drivers = _load("exact_check"), _load("drivers")
     for label, r in results.items():
         g, rec, dres = r["G_closed"], r["record"], r["disk"]
         ex = {x["loop"]: x["alpha_exact"] for x in r["disk_exact"]}
@@ -132,9 +133,11 @@ def report(case, G0, results: dict) -> list[str]:
         both = _pair(dres.multi.alpha, ex.get("all loops at once"), ".3f") if dres.multi is not None else "-"
         gm = {lp["actuator"]: (lp["gm_pos_db"], lp["gm_pos_db_exact"]) for lp in rec["margins"]}
         lines.append(
-            f"| {label} | {g[1]:.4f} | {g[3]:.4f} | {_pair(rec['q_f'], rec['q_f_exact'])} | {r['FM'][0]:.3f} | "
+            f"| {label} | {g[1]:.4f} | {g[3]:.4f} | {_pair(rec['q_f'], rec['q_f_exact'])} | "
+            f"{chk.instability_cell(rec)} | "
             f"{_pair(*gm['TE_in'], '.2f')} | {_pair(*gm['TE_out'], '.2f')} | {disk[0]} | {disk[1]} | {both} | "
-            f"{r['J'][0]:.3f} | {'yes' if r['verified'] else 'NO'} |"
+            f"{r['J'][0]:.3f} | {'yes' if r['verified'] else 'NO'} | {chk.verdict_cell(rec)} | "
+            f"{drivers.optimality_cell(r['optimality'])} |"
         )
     f = results["gains and filters designed together"]
     law = f["model"].law
@@ -208,6 +211,18 @@ def report(case, G0, results: dict) -> list[str]:
         + " against the static-gain design, for the lag in the roll band above.",
         "- The disk margins (gain and phase varying together) say the same loop by loop and with both loops",
         "  varying at once (the last disk column, never larger than either loop's).",
+        "- Every instability counts: "
+        + "; ".join(f"{k}: {chk.instability_text(r['record'])}" for k, r in results.items())
+        + ". The notch and the roll-off have unit gain at zero frequency, so they leave the static roll-rate",
+        "  feedback through the reversing trailing-edge surfaces as it is: "
+        + (
+            "every design here is cleared."
+            if all(r["record"]["cleared"] for r in results.values())
+            else "not cleared: "
+            + "; ".join(f"{k} ({r['record']['reasons'][0]})" for k, r in results.items() if not r["record"]["cleared"])
+            + ". A filter shapes the loops at the elastic modes; the roll instability needs another surface"
+            " (`min_j.md`) or a stiffer wing (`structure.md`)."
+        ),
         "",
         "Verification rounds:",
         "",
@@ -247,7 +262,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
     ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
-    ap.add_argument("--maxiter", type=int, default=40, help="SLSQP iterations per run (default 40)")
+    ap.add_argument("--maxiter", type=int, default=200, help="SLSQP iteration limit per round (default 200)")
     args = ap.parse_args(argv)
     if args.no_verify:
         os.environ["OMASE_VERIFY"] = "0"

@@ -242,9 +242,18 @@ def main(argv=None) -> int:
         ]
     else:
         lines += [f"No change of mechanism before the gain bound; best point: step {best}.", ""]
+    rec = chk.record("flutter_path", "best point", *bp["analysis"])
     lines += [
         "Expected values agree with the calculated ones to first order away from the change; near it the",
         "derivatives change fast (the paper saw the same between G4 = 0.065 and 0.075).",
+        "",
+        "The path follows q_f, the oscillatory flutter point, as the paper's procedure does. Eq. 10 counts every",
+        f"root: at the best point the lowest instability is {chk.instability_text(rec)}, so the point is "
+        + (
+            "cleared by the rule of `omase analyse`."
+            if rec["cleared"]
+            else "not cleared by the rule of `omase analyse`: " + "; ".join(rec["reasons"]) + "."
+        ),
         "",
         "![flutter path](flutter-path.png)",
         "",

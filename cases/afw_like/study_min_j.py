@@ -5,7 +5,9 @@
 Start: the first point of the flutter-only path that is stable at q_d (Eq. 42 needs it; the paper took the
 end of its second step). Steepest descent with the paper's rule (initial step 0.01, halved whenever J rises),
 G2 dependent on the roll requirement (Eq. 40-41): (a) G1 = G3 = 0, G4 designed; (b) G1, G3, G4 designed.
-The same two problems with SLSQP and the roll requirement as an equality constraint.
+The same two problems with SLSQP and the roll requirement as an equality constraint. FM is that of the lowest
+instability of any kind (Eq. 10), GM_m the KS lower bound of the gain margins (rho = 10/dB, so that J is
+differentiable at its minimum; the paper's min has a kink there).
 """
 
 from __future__ import annotations
@@ -28,8 +30,9 @@ from omase.om import SteepestDescentDriver, optimise_verified  # noqa: E402
 from omase.om.verified import design_record  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
-SLSQP_TOL = 1e-4  # J and the margins to about four digits; tighter only creeps along a flat, non-smooth optimum
 ROOT = HERE.parents[1]
+GAIN_BOUND = 0.16  # |G| <= 0.16 (DesignSpec's default): the design variables are scaled by it
+SD_STEP = 0.01 / GAIN_BOUND  # the paper's initial step, 0.01 rad/(rad/s), in the driver's scaled units
 PAPER_TABLE3 = {
     "flutter only": [0, -0.150, 0, 0.070, 2.005, 0.336, 3.54, 1.27, 1.090],
     "min J, G1 = G3 = 0": [0, -0.145, 0, 0.057, 1.896, 0.264, 2.89, 2.90, 0.727],
@@ -48,11 +51,16 @@ def spec_for(case, free: list[str], constraint: bool) -> dict:
     gen = _load("generate")
     gains = [(s, "roll_rate") for s in ["TE_in"] + free]
     return dict(
-        gains=gains, dependent="TE_in", roll=gen.roll_spec(case), loops=[(1, 0), (3, 0)], roll_constraint=constraint
+        gains=gains,
+        dependent="TE_in",
+        roll=gen.roll_spec(case),
+        loops=[(1, 0), (3, 0)],
+        roll_constraint=constraint,
+        ks_rho=_load("drivers").GM_KS_RHO,  # a smooth J: its minimum has a gradient a first-order check can show
     )
 
 
-KEYS = ("G_closed", "q_f", "omega_f", "FM", "gm_pos_db", "pm_pos_deg", "pm_neg_deg", "J", "roll_moment")
+KEYS = ("G_closed", "q_f", "omega_f", "q_div", "FM", "gm_pos_db", "pm_pos_deg", "pm_neg_deg", "J", "roll_moment")
 
 
 def _joined_history(drivers, cases_by_round) -> tuple[list, list]:
@@ -103,7 +111,8 @@ def run(
     out["n_eval"] = sum(d.result.model_evals for d in res.drivers)
     out["n_grad"] = sum(d.result.deriv_evals for d in res.drivers)
     out["verified"], out["rounds"], out["verification"] = res.verified, res.history_lines(), res.verification
-    out["record"] = design_record(p, "min_j", label, res.verification)
+    out["record"] = design_record(p, "min_j", label, res.verification, res.optimality)
+    out["optimality"] = res.optimality
     out["drivers"] = res.drivers
     out["message"] = res.message
     p.cleanup()
@@ -182,8 +191,8 @@ def figures(h: list, cases: list[dict], out: Path) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--maxiter", type=int, default=25)
-    ap.add_argument("--slsqp-maxiter", type=int, default=25)
+    ap.add_argument("--maxiter", type=int, default=200, help="steepest-descent iteration limit (default 200)")
+    ap.add_argument("--slsqp-maxiter", type=int, default=200, help="SLSQP iteration limit (default 200)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
     ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
     args = ap.parse_args(argv)
@@ -202,10 +211,10 @@ def main(argv=None) -> int:
     for label, free, tag in (("min J, G1 = G3 = 0", ["TE_out"], "g4"), ("min J", ["LE_in", "LE_out", "TE_out"], "all")):
 
         def sd():
-            return SteepestDescentDriver(maxiter=args.maxiter, step=0.01, disp=False)
+            return SteepestDescentDriver(maxiter=args.maxiter, step=SD_STEP, disp=False)
 
         def slsqp():
-            return om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=args.slsqp_maxiter, tol=SLSQP_TOL, disp=False)
+            return _load("drivers").slsqp(args.slsqp_maxiter)
 
         name = f"{label} (steepest descent)"
         results[name] = r = run(case, G0, free, sd, recorder=rec / f"min_j_{tag}_sd.sql", label=name)
@@ -226,6 +235,16 @@ def main(argv=None) -> int:
     return 0
 
 
+def reversal_pressures(case) -> dict[str, float | None]:
+    """The control-reversal dynamic pressure of every surface of the baseline wing (psi; None: none below q_max)."""
+    from omase.analysis import model_of
+    from omase.static_aeroelastic import reversal_q
+
+    m, spec = model_of(case), _load("generate").roll_spec(case)
+    q = reversal_q(m.Ks, m.rfa.A0, np.asarray(spec["r"], float), spec["rigid"], float(case.q_max))
+    return {a.surface: q[m.surface_of[i]] for i, a in enumerate(m.actuators)}
+
+
 def _m(rec: dict, loop: int, name: str) -> tuple:
     """(state space, exact) of one margin of loop ``loop`` (actuator index) in a design record."""
     for lp in rec["margins"]:
@@ -241,38 +260,55 @@ def _pair(a, b, spec=".2f") -> str:
     return f"{f(a)} [{f(b)}]"
 
 
+def _fm(rec: dict, case) -> str:
+    """FM from the lowest instability of any kind (exact), the state space in brackets."""
+    li = rec["lowest_instability"]
+
+    def f(q):
+        return f"> {case.q_max / case.q_design - 1:.2f}" if q is None else f"{q / case.q_design - 1:.3f}"
+
+    return f"{f(li['q_exact'])} [{f(li['q'])}]"
+
+
 def report(case, fp: dict, start: int, G0: np.ndarray, results: dict) -> list[str]:
     """min_j.md from the verified results: state space beside the exact values, the paper's Table 3 apart."""
     path = fp["path"]
     best = path[fp["best"]]
+    chk, drivers = _load("exact_check"), _load("drivers")
+    brec = chk.record("flutter_path", "best point", *best["analysis"])
     lines = [
-        "# AFW-like wing: minimise J (the paper's Figs. 8-9 and Table 3), both drivers, every final design verified",
+        "# AFW-like wing: minimise J (the paper's Figs. 8-9 and Table 3), both drivers, every final design checked",
         "",
         "Written by `python cases/afw_like/study_min_j.py`. Not the AFW data. Start: step "
         f"{start} of the flutter-only path (G2 = {G0[1, 0]:.4f}, G4 = {G0[3, 0]:.4f}), its first point stable at",
         f"q_d = {case.q_design} psi. Every run is an optimise - verify - refit loop (`omase.om.optimise_verified`):",
         "the steepest descent checks every accepted design against the exact frequency-domain solution of the",
         "tabulated doublet-lattice Q(ik), SLSQP its final design; where a check fails the fit is refitted at that",
-        "design and the run continues from it. State-space values with the exact ones [in brackets]:",
+        "design and the run continues from it. J = 0.1/FM + 1/GM_m (Eq. 42) with FM from the lowest instability",
+        "of any kind (Eq. 10: flutter or a zero-frequency root) and GM_m the KS lower bound of GM_2 and GM_4",
+        "(rho = 10/dB, at most 0.07 dB below the smaller: J is then differentiable at its minimum, where the",
+        "paper's min has a kink). Cleared: the rule of `omase analyse` (every instability, every margin, exact",
+        "values); converged: the KKT residual of `omase.optimality`. State-space values with the exact ones [in",
+        "brackets] (lowest instability and FM: exact first, state space in brackets):",
         "",
-        "| design | G1 | G2 | G3 | G4 | q_f [psi] | omega_f [rad/s] | FM | GM_2 [dB] | GM_4 [dB] | PM+_2 [deg] | "
-        "PM-_4 [deg] | J | verified |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| design | G1 | G2 | G3 | G4 | q_f [psi] | omega_f [rad/s] | lowest instability [psi] | FM | GM_2 [dB] | "
+        "GM_4 [dB] | PM+_2 [deg] | PM-_4 [deg] | J | verified | cleared | converged |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         f"| flutter only, best point | 0 | {best['G'][1, 0]:.4f} | 0 | {best['G'][3, 0]:.4f} | "
         f"{_pair(best['q_f'], best['q_f_exact'], '.3f')} | {_pair(best['omega_f'], best['omega_f_exact'], '.1f')} | "
-        f"{(best['q_f'] - case.q_design) / case.q_design:.3f} | {best['gm_pos_2']:.2f} | {best['gm_pos_4']:.2f} | "
-        "- | - | - | "
-        f"{'yes' if best['verified'] else 'NO'} |",
+        f"{chk.instability_cell(brec)} | {_fm(brec, case)} | {best['gm_pos_2']:.2f} | {best['gm_pos_4']:.2f} | "
+        f"- | - | - | {'yes' if best['verified'] else 'NO'} | {'yes' if brec['cleared'] else 'NO'} | - |",
     ]
     for label, r in results.items():
         g, rec = r["G_closed"], r["record"]
         lines.append(
             f"| {label} | {g[0]:.4f} | {g[1]:.4f} | {g[2]:.4f} | {g[3]:.4f} | "
             f"{_pair(rec['q_f'], rec['q_f_exact'], '.3f')} | {_pair(rec['omega_f'], rec['omega_f_exact'], '.1f')} | "
-            f"{r['FM'][0]:.3f} | {_pair(*_m(rec, 1, 'gm_pos_db'))} | {_pair(*_m(rec, 3, 'gm_pos_db'))} | "
+            f"{chk.instability_cell(rec)} | {_fm(rec, case)} | {_pair(*_m(rec, 1, 'gm_pos_db'))} | "
+            f"{_pair(*_m(rec, 3, 'gm_pos_db'))} | "
             f"{_pair(*_m(rec, 1, 'pm_pos_deg'), '.1f')} | {_pair(*_m(rec, 3, 'pm_neg_deg'), '.1f')} | "
-            f"{r['J'][0]:.3f} | "
-            f"{'yes' if r['verified'] else 'NO'} |"
+            f"{r['J'][0]:.3f} | {'yes' if r['verified'] else 'NO'} | {'yes' if rec['cleared'] else 'NO'} | "
+            f"{drivers.optimality_cell(r['optimality'])} |"
         )
     lines += [
         "",
@@ -315,11 +351,24 @@ def report(case, fp: dict, start: int, G0: np.ndarray, results: dict) -> list[st
     gm2, gm4 = sd4["gm_pos_db"]
     j_all, j_4 = min(sdall["J"][0], slall["J"][0]), min(sd4["J"][0], sl4["J"][0])
     verified = [k for k, r in results.items() if r["verified"]]
+    cleared = [k for k, r in results.items() if r["record"]["cleared"]]
+    converged = [k for k, r in results.items() if r["optimality"] is not None and r["optimality"].converged]
+    qr = reversal_pressures(case)
+    te4 = [sd4["record"], sl4["record"]]
     lines += [
         "",
         f"Every design meets the roll requirement L_req = {L_req:.2f} lb in s/rad (the dependent G2 for steepest",
         "descent, an equality constraint for SLSQP). What the verified numbers say, beside the paper:",
         "",
+        "- Eq. 10 counts every root, and so do FM and the clearance here (the paper's own q_f is the lowest",
+        "  oscillatory crossing). With G1 = G3 = 0 the roll law acts through the trailing-edge surfaces alone, which",
+        f"  reverse at {qr['TE_in']:.3f} psi (TE_in) and {qr['TE_out']:.3f} psi (TE_out), below q_d (1 + 0.44) = "
+        f"{1.44 * case.q_design:.2f} psi.",
+        "  Past reversal the roll-rate feedback drives the roll-subsidence root to the right: "
+        + "; ".join(f"{r['design']}: {chk.instability_text(r)}" for r in te4)
+        + ". Minimising J trades that FM against the gain margins; no G1 = G3 = 0 design can hold the roll",
+        "  requirement without the roll instability below 2.16 psi (the study of the KS constraint, `ks.md`, shows the",
+        "  best FM a converged run reaches), so these designs are not cleared.",
         f"- Minimising J {'lowers' if sd4['q_f'][0] < best['q_f'] else 'raises'} q_f from the flutter-only best point "
         f"({best['q_f']:.3f} psi) to {sd4['q_f'][0]:.3f} psi (steepest descent, G1 = G3 = 0) while GM_2 rises from "
         f"{best['gm_pos_2']:.2f} to {gm2:.2f} dB: the trade the paper shows (2.005 -> 1.896 psi, 3.54 -> 2.89 dB).",
@@ -330,7 +379,37 @@ def report(case, fp: dict, start: int, G0: np.ndarray, results: dict) -> list[st
             else "not equal (the paper: 2.89 / 2.90 dB); here another margin or the flutter term is active."
         ),
         f"- Freeing the leading-edge gains {'lowers' if j_all < j_4 else 'does not lower'} J "
-        f"(best {j_all:.3f} against {j_4:.3f}); the paper: 0.656 against 0.727.",
+        f"(best {j_all:.3f} against {j_4:.3f}); the paper: 0.656 against 0.727. The leading-edge surfaces do not",
+        "  reverse below q_max (their effectiveness grows with q), so the free-gain designs take the roll moment",
+        "  without the roll instability: "
+        + "; ".join(f"{r['record']['design']}: {chk.instability_text(r['record'])}" for r in (sdall, slall))
+        + ".",
+        f"- Cleared by the rule of `omase analyse` (every instability, every margin, exact values): {len(cleared)} of "
+        f"{len(results)}"
+        + (f" ({', '.join(cleared)})" if cleared else "")
+        + ". Not cleared: "
+        + (
+            "none"
+            if len(cleared) == len(results)
+            else "; ".join(
+                f"{k}: {r['record']['reasons'][0]}" for k, r in results.items() if not r["record"]["cleared"]
+            )
+        )
+        + ".",
+        "- First-order optimality (KKT residual in the driver's scaled variables, `omase.optimality`): "
+        f"{len(converged)} "
+        f"of {len(results)} final designs converged"
+        + (
+            ""
+            if len(converged) == len(results)
+            else "; not converged: "
+            + "; ".join(
+                f"{k} ({r['optimality'].message if r['optimality'] is not None else 'not checked'})"
+                for k, r in results.items()
+                if k not in converged
+            )
+        )
+        + ".",
         f"- Verified final designs: {len(verified)} of {len(results)}"
         + ("" if len(verified) == len(results) else " (the others are listed with the disagreement that remained)")
         + ". The previous version of this study, on a 4-lag fit that nothing checked, reported 5.41 and",

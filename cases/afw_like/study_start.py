@@ -76,7 +76,7 @@ def table2(case, h: float = 1e-5) -> dict:
         "open_loop": open_loop,
         "refits": cm.refits,
         "records": [
-            chk.record("start", "open loop", *open_loop),
+            chk.record("start", "open loop", *open_loop, q_design=case.q_design),
             chk.record("start", "start law (G2 = -0.124)", model, res, mr, v),
         ],
         "L": L,

@@ -26,7 +26,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-import openmdao.api as om  # noqa: E402
 
 from omase.case import load_case, write_atomic_text  # noqa: E402
 from omase.om import optimise_verified  # noqa: E402
@@ -39,7 +38,6 @@ from omase.structure.beam import modal_analysis  # noqa: E402
 from omase.verification import tolerance_of, verify  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
-SLSQP_TOL = 1e-4  # J and the margins to about four digits; tighter only creeps along a flat, non-smooth optimum
 ROOT = HERE.parents[1]
 REQUIREMENTS = {
     "FM": {"lower": 0.44},
@@ -69,9 +67,9 @@ def design(
 ) -> dict:
     """One SLSQP run: ``weight`` None = control only (structure fixed), else the mass-penalty weight w."""
     os.environ.setdefault("OPENMDAO_REPORTS", "0")
-    gen = _load("generate")
+    gen, drivers = _load("generate"), _load("drivers")
     basis, p0, lo, hi = gen.structural_basis()
-    spec = gen.te_loops_spec(case)
+    spec = gen.te_loops_spec(case) | dict(ks_rho=drivers.GM_KS_RHO)
     if weight is not None:
         spec |= dict(basis=basis, struct_bounds=(lo, hi), mass_penalty=float(weight))
     G = (start_gains(case) if G0 is None else G0).copy()
@@ -79,7 +77,7 @@ def design(
     t0 = time.perf_counter()
     res = optimise_verified(
         case,
-        lambda: om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=maxiter, tol=SLSQP_TOL, disp=False),
+        lambda: drivers.slsqp(maxiter),
         start=start,
         verify=_load("exact_check").VERIFY,
         recorder=recorder,
@@ -107,22 +105,19 @@ def design(
         verified=res.verified,
         rounds=res.history_lines(),
         record=design_record(
-            p, "structure", label, res.verification, added_mass=float(basis.mass(out["p"]) / basis.mass(p0) - 1)
+            p,
+            "structure",
+            label,
+            res.verification,
+            res.optimality,
+            added_mass=float(basis.mass(out["p"]) / basis.mass(p0) - 1),
         ),
+        optimality=res.optimality,
         rfa=res.rfa,
     )
-    out["met"] = _met(out)
+    out["cleared"] = out["record"]["cleared"]
     p.cleanup()
     return out
-
-
-def _met(r: dict) -> dict[str, bool]:
-    tol = 0.05  # SLSQP meets active constraints to its own tolerance; the report shows 0.1 deg and 0.01 dB
-    return {
-        "FM": r["FM"][0] >= 0.44 - tol,
-        "GM": bool(np.all(r["gm_pos_db"] >= 6 - tol) and np.all(r["gm_neg_db"] <= -6 + tol)),
-        "PM": bool(np.all(r["pm_pos_deg"] >= 60 - tol) and np.all(r["pm_neg_deg"] <= -60 + tol)),
-    }
 
 
 def fresh_check(case, r: dict) -> dict:
@@ -143,7 +138,9 @@ def fresh_check(case, r: dict) -> dict:
         ex = {(x["actuator"]): x for x in v.loops}
         lp = {x.i: x for x in mg.loops}
         w2 = np.linalg.eigvals(np.linalg.solve(m.Ms, m.Ks)).real
+        rec = _load("exact_check").record("structure", label, m, f, mg, v)
         res[label] = {
+            "record": rec,
             "q_f": f.q_f,
             "omega_f": f.omega_f,
             "q_f_exact": v.q_f_exact,
@@ -170,7 +167,7 @@ def _fmt(v, spec=".2f"):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--weights", type=float, nargs="*", default=[4.0, 1.0, 0.25], help="mass-penalty weights w")
-    ap.add_argument("--maxiter", type=int, default=15)
+    ap.add_argument("--maxiter", type=int, default=200, help="SLSQP iteration limit per round (default 200)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
     ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
     args = ap.parse_args(argv)
@@ -184,15 +181,15 @@ def main(argv=None) -> int:
     runs = [design(case, None, args.maxiter, out / "histories" / "structure_control_only.sql", G0)]
     for w in args.weights:
         runs.append(design(case, w, args.maxiter, out / "histories" / f"structure_w{w:g}.sql", G0))
-    best = min((r for r in runs[1:] if all(r["met"].values())), key=lambda r: r["J"][0], default=runs[-1])
+    best = min((r for r in runs[1:] if r["cleared"]), key=lambda r: r["J"][0], default=runs[-1])
     chk = fresh_check(case, best)
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
     for r in runs:
         dm = 100 * (r["mass"] - r["mass0"]) / r["mass0"]
         lab = "control only" if r["weight"] is None else f"structure + control, w = {r['weight']:g}"
-        mk = "o" if all(r["met"].values()) else "x"
-        a1.plot(dm, r["J"][0], mk, ms=9, label=lab + ("" if all(r["met"].values()) else " (requirements not met)"))
+        mk = "o" if r["cleared"] else "x"
+        a1.plot(dm, r["J"][0], mk, ms=9, label=lab + ("" if r["cleared"] else " (not cleared)"))
         a2.plot(dm, min(r["gm_pos_db"]), mk, ms=9, color="C0")
         a2.plot(dm, min(abs(r["pm_neg_deg"][1]), r["pm_pos_deg"][0]) / 10, mk, ms=9, color="C1")
     a1.set_xlabel("added structural mass [% of the wing]")
@@ -208,7 +205,7 @@ def main(argv=None) -> int:
     fig.savefig(out / "structure-trade.png", dpi=130)
     plt.close(fig)
 
-    chk_mod = _load("exact_check")
+    chk_mod, drivers = _load("exact_check"), _load("drivers")
     chk_mod.write_designs(out, "structure", [r["record"] for r in runs])
     lines = [
         "# AFW-like wing: simultaneous structure/control design (beyond the paper)",
@@ -217,14 +214,17 @@ def main(argv=None) -> int:
         "requirement as an equality constraint (elastic L_delta of the current structure); skin gauges of four",
         "spanwise zones (EI, GJ and 30 % of the mass scale with the gauge, 0.5..2) and a leading-edge tip balance",
         "mass (0..5 % of the wing mass) in the fixed modal basis of the baseline wing (Eq. 25-26). SLSQP",
-        "minimises J + w (m - m0)/m0 subject to FM >= 0.44, GM >= 6 dB and |PM| >= 60 deg on loops 2 and 4,",
-        "each run an optimise - verify - refit loop (`omase.om.optimise_verified`). Start: the flutter-only path's",
+        "minimises J + w (m - m0)/m0 subject to FM >= 0.44 (FM from the lowest instability of any kind, Eq. 10),",
+        "GM >= 6 dB and |PM| >= 60 deg on loops 2 and 4 (GM_m in J the KS lower bound of the two gain margins,",
+        "rho = 10/dB), each run an optimise - verify - refit loop (`omase.om.optimise_verified`). A design is",
+        "cleared by the rule of `omase analyse` on the exact values. Start: the flutter-only path's",
         f"first point stable at q_d (G2 = {G0[1, 0]:.4f}, G4 = {G0[3, 0]:.4f}, baseline structure). State-space values",
         "with the exact frequency-domain ones of the tabulated Q(ik) at the same design [in brackets]:",
         "",
-        "| design | G2 | G4 | " + " | ".join(runs[-1]["names"]) + " | added mass | q_f [psi] | FM | GM_2 | GM_4 | "
-        "PM+_2 | PM-_2 | PM+_4 | PM-_4 | J | requirements | verified | SLSQP it. / f / grad |",
-        "|---|---|---|" + "---|" * len(runs[-1]["names"]) + "---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| design | G2 | G4 | " + " | ".join(runs[-1]["names"]) + " | added mass | q_f [psi] | lowest instability "
+        "[psi] | GM_2 | GM_4 | PM+_2 | PM-_2 | PM+_4 | PM-_4 | J | verified | cleared | converged | SLSQP it. / f / "
+        "grad |",
+        "|---|---|---|" + "---|" * len(runs[-1]["names"]) + "---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
 
     def mex(r, loop, name):
@@ -237,39 +237,40 @@ def main(argv=None) -> int:
     for r in runs:
         lab = "control only" if r["weight"] is None else f"structure + control, w = {r['weight']:g}"
         g = r["G_closed"]
-        met = ", ".join(f"{k} {'met' if v else 'NOT met'}" for k, v in r["met"].items())
         rec = r["record"]
         lines.append(
             f"| {lab} | {g[1]:.4f} | {g[3]:.4f} | " + " | ".join(f"{v:.3f}" for v in r["p"]) + " | "
             f"{100 * (r['mass'] - r['mass0']) / r['mass0']:+.2f} % | "
             f"{_fmt(rec['q_f'], '.3f')} [{_fmt(rec['q_f_exact'], '.3f')}] | "
-            f"{r['FM'][0]:.3f} | {mex(r, 'TE_in', 'gm_pos_db')} | {mex(r, 'TE_out', 'gm_pos_db')} | "
+            f"{chk_mod.instability_cell(rec)} | {mex(r, 'TE_in', 'gm_pos_db')} | {mex(r, 'TE_out', 'gm_pos_db')} | "
             f"{mex(r, 'TE_in', 'pm_pos_deg')} | {mex(r, 'TE_in', 'pm_neg_deg')} | {mex(r, 'TE_out', 'pm_pos_deg')} | "
-            f"{mex(r, 'TE_out', 'pm_neg_deg')} | {r['J'][0]:.3f} | {met} | {'yes' if r['verified'] else 'NO'} | "
+            f"{mex(r, 'TE_out', 'pm_neg_deg')} | {r['J'][0]:.3f} | {'yes' if r['verified'] else 'NO'} | "
+            f"{chk_mod.verdict_cell(rec)} | {drivers.optimality_cell(r['optimality'])} | "
             f"{r['iterations']} / {r['n_eval']} / {r['n_grad']} |"
         )
     fb, fr = chk["fixed basis"], chk["fresh modes"]
     control_only = runs[0]
-    structural = [r for r in runs[1:] if all(r["met"].values())]
+    structural = [r for r in runs[1:] if r["cleared"]]
+    qr = _load("study_min_j").reversal_pressures(case)
     lines += [
         "",
         "Roll requirement held in every run: L = "
         + ", ".join(f"{r['roll']:.2f}" for r in runs)
         + f" lb in s/rad (L_req = {runs[0]['L_req']:.2f}, SLSQP's tolerance).",
-        "Control alone (G1 = G3 = 0) "
+        f"The trailing-edge surfaces of the baseline wing reverse at {qr['TE_in']:.3f} psi (TE_in) and "
+        f"{qr['TE_out']:.3f} psi (TE_out), below q_d (1 + 0.44) = {1.44 * case.q_design:.2f} psi: past reversal the",
+        "roll-rate feedback drives the roll-subsidence root through zero frequency. Control alone (G1 = G3 = 0) "
         + (
-            "meets every requirement."
-            if all(control_only["met"].values())
-            else "does not meet every requirement ("
-            + ", ".join(k for k, v in control_only["met"].items() if not v)
-            + " not met at SLSQP's end)."
+            "is cleared."
+            if control_only["cleared"]
+            else "is not cleared: " + "; ".join(control_only["record"]["reasons"][:2]) + "."
         )
         + (
-            f" With the structural variables {len(structural)} of {len(runs) - 1} runs meet them all, trading added "
-            "mass "
-            "for margins (the trade plot)."
+            f" With the structural variables {len(structural)} of {len(runs) - 1} runs are cleared: the gauges stiffen "
+            "the wing, which moves the reversals and the roll instability up, and trade added mass for margins (the "
+            "trade plot)."
             if structural
-            else " With the structural variables no run meets them all within SLSQP's iteration limit."
+            else " With the structural variables no run is cleared (reasons in the table)."
         ),
         "",
         "Verification rounds of each run:",
@@ -290,21 +291,23 @@ def main(argv=None) -> int:
         "new doublet-lattice GAFs and a new automatic fit, at the same gains, beside the fixed-modal-basis prediction",
         "used by the optimiser (each with its exact frequency-domain value [in brackets]):",
         "",
-        "| | elastic frequencies [Hz] | q_f [psi] | omega_f [rad/s] | GM_2 [dB] | GM_4 [dB] | PM+_2 | PM-_4 | "
-        "verified |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| | elastic frequencies [Hz] | q_f [psi] | omega_f [rad/s] | lowest instability [psi] | GM_2 [dB] | "
+        "GM_4 [dB] | PM+_2 | PM-_4 | verified | cleared |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for label, v in (("fixed basis (optimiser)", fb), ("fresh modes (FE, DLM, fit)", fr)):
         lines.append(
             f"| {label} | {', '.join(f'{x:.2f}' for x in v['freq_hz'])} | "
             f"{_fmt(v['q_f'], '.3f')} [{_fmt(v['q_f_exact'], '.3f')}] | "
             f"{_fmt(v['omega_f'], '.1f')} [{_fmt(v['omega_f_exact'], '.1f')}] | "
-            f"{_fmt(v['gm2'])} [{_fmt(v['gm2_exact'])}] | "
+            f"{chk_mod.instability_cell(v['record'])} | {_fmt(v['gm2'])} [{_fmt(v['gm2_exact'])}] | "
             f"{_fmt(v['gm4'])} [{_fmt(v['gm4_exact'])}] | {_fmt(v['pm2'], '.1f')} [{_fmt(v['pm2_exact'], '.1f')}] | "
-            f"{_fmt(v['pm4'], '.1f')} [{_fmt(v['pm4_exact'], '.1f')}] | {'yes' if v['verified'] else 'NO'} |"
+            f"{_fmt(v['pm4'], '.1f')} [{_fmt(v['pm4_exact'], '.1f')}] | "
+            f"{'yes' if v['verified'] else 'NO: ' + '; '.join(v['record']['problems'][:2])} | "
+            f"{chk_mod.verdict_cell(v['record'])} |"
         )
     lines += [
-        f"| FE modal analysis | {', '.join(f'{x:.2f}' for x in chk['fe_hz'])} | | | | | | | |",
+        f"| FE modal analysis | {', '.join(f'{x:.2f}' for x in chk['fe_hz'])} | | | | | | | | | |",
         "",
         "Six modes span the baseline wing's deformations well but not every modified one: the differences between",
         "the two rows are the fixed-basis error the paper warns about (the exact values in brackets are the same",

@@ -301,6 +301,7 @@ def problem_from_case(
     objective: str = "J",
     constraints: dict | None = None,
     rfa=None,
+    objective_options: dict | None = None,
     **spec,
 ) -> om.Problem:
     """An ``om.Problem`` for a case, set up and ready; with no spec, the analysis of the case as it is.
@@ -311,7 +312,8 @@ def problem_from_case(
     ``roll_constraint``, ``roll_moment == L_req``. ``recorder`` names a SqliteRecorder file that
     records every driver iteration. ``reports`` is passed to ``om.Problem`` (None: no reports;
     True: OpenMDAO's reports plus the omase root-locus and margins report of each run).
-    ``objective`` names the output minimised (``J``, ``J_mass``, ...); ``constraints`` maps outputs
+    ``objective`` names the output minimised (``J``, ``J_mass``, ...; ``objective_options`` go to
+    ``add_objective``, e.g. ``{"scaler": -1.0}`` to maximise ``q_div``); ``constraints`` maps outputs
     to ``add_constraint`` keywords (``{"FM": {"lower": 0.44}, "gm_pos_db": {"lower": 6.0}}``).
     ``rfa`` replaces the case's stored fit (a refit of :func:`omase.om.verified.optimise_verified`).
     The problem keeps the case and the spec (``prob.omase_case``, ``prob.omase_spec``) for the exact check.
@@ -361,7 +363,7 @@ def problem_from_case(
         if s.law:
             idx, lo, hi = _law_design(model, s, file)
             prob.model.add_design_var("law", indices=idx, lower=lo, upper=hi, ref=np.maximum(np.abs(hi), 1e-300))
-        prob.model.add_objective(objective)
+        prob.model.add_objective(objective, **(objective_options or {}))
         if s.roll_constraint and s.roll is not None:
             prob.model.add_constraint("roll_moment", equals=s.L_req, ref=abs(s.L_req) or 1.0)
         for name, kw in (constraints or {}).items():
