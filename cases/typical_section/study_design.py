@@ -26,6 +26,7 @@ import openmdao.api as om  # noqa: E402
 
 from omase.case import load_case, write_atomic_text  # noqa: E402
 from omase.om import SteepestDescentDriver, optimise_verified, problem_from_case  # noqa: E402
+from omase.om.verified import design_record  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -97,7 +98,8 @@ def main() -> int:
         lambda: SteepestDescentDriver(maxiter=100, disp=False), SPEC, work, "steepest_descent"
     )
     sq_run, q0, q1, sq_path = run(
-        lambda: om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=50, tol=1e-7, disp=False),
+        # tol 1e-9 and a 200-iteration guard: a converged optimum (the report shows its KKT residual).
+        lambda: om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=200, tol=1e-9, disp=False),
         dict(SPEC, roll_constraint=True),
         work,
         "slsqp",
@@ -150,6 +152,17 @@ def main() -> int:
         return f"| {name} | " + " | ".join(cells) + " |"
 
     hist = [e for d in sd_run.drivers for e in d.history]
+
+    def verdict(run) -> str:
+        rec = design_record(run.problem, "design", "final", run.verification, run.optimality)
+        return "yes" if rec["cleared"] else "NO: " + "; ".join(rec["reasons"][:2])
+
+    def optimal(run) -> str:
+        o = run.optimality
+        if o is None:
+            return "not checked"
+        return "yes (KKT < 1e-3)" if o.converged else f"NO ({o.message})"
+
     vs, vq = sd_run.verification, sq_run.verification
 
     def exact(v, key):
@@ -184,6 +197,8 @@ def main() -> int:
         f"| exact q_f [Pa] (tabulated Q) | | {exact(vs, 'q_f')} | {exact(vq, 'q_f')} |",
         f"| exact GM+ inner loop [dB] | | {exact(vs, 'gm_pos_db')} | {exact(vq, 'gm_pos_db')} |",
         f"| verified | | {'yes' if sd_run.verified else 'NO'} | {'yes' if sq_run.verified else 'NO'} |",
+        f"| cleared (the rule of `omase analyse`) | | {verdict(sd_run)} | {verdict(sq_run)} |",
+        f"| first-order optimal (KKT residual, scaled) | | {optimal(sd_run)} | {optimal(sq_run)} |",
         "",
         f"Steepest descent: {len(hist) - 1} evaluations after the start ({sum(1 for h in hist if not h[4])} rejected "
         f"steps, each halving the step), {sd_run.message}. SLSQP: {sq_run.message}; model evaluations "

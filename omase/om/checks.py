@@ -14,27 +14,28 @@ def declare_cs_checks(comp: om.ExplicitComponent) -> None:
     comp.set_check_partial_options(wrt="*", method="cs")
 
 
-def declare_eig_checks(comp: om.ExplicitComponent, model: ASEModel, floors: dict[str, float] | None = None) -> None:
-    """check_partials defaults for eigen-based outputs: central FD (complex step is wrong through
-    eig, docs/libraries.md), steps of 1e-7 relative to each entry, with a floor per array for entries that are
-    zero (``floors`` overrides some). Zero entries of the kinematic rows can be extremely sensitive (a root
-    reaches the axis), so E0, F0 and G floors are small; B's zero entries are insensitive and need a floor near
-    its size. ``q_design`` is never zero (it is refused), so its step is always relative: the same in Pa and psi."""
+# Directional central differences, one random direction per pencil array (OpenMDAO's directional check): two
+# evaluations of the eigen-solution per array instead of two per entry (7 s instead of 262 s for a plain
+# check_partials of the README problem), and a derivative the sensitive entries dominate, so the solver's round-off
+# (about 1e-14 of q_f) stays below the default tolerance. The absolute steps are a measured window on the README
+# problem (ase2, 14 states, SI): 1e-9 on E0/F0 fails on noise in B, 1e-8 on Ca fails on truncation; these pass at
+# OpenMDAO's default 1e-6 for every component and every seed tried (5 of 5).
+EIG_STEPS = {"E0": 3e-9, "F0": 3e-9, "B": 1e-6, "Cv": 3e-9, "Ca": 1e-10, "G": 3e-7}
+
+
+def declare_eig_checks(comp: om.ExplicitComponent, model: ASEModel, steps: dict[str, float] | None = None) -> None:
+    """check_partials defaults for eigen-based outputs: central FD (complex step is wrong through eig,
+    docs/libraries.md), directional with the absolute steps of ``EIG_STEPS`` (``steps`` overrides some) for the
+    pencil arrays and G, relative 1e-7 for ``q_design`` (never zero: it is refused; the same in Pa and psi)."""
     from .statespace import pencil_shapes  # statespace.py itself uses declare_cs_checks
 
-    B = np.abs(model.pencil().B)
-    floors = {
-        "E0": 1e-9,
-        "F0": 1e-9,
-        "B": 1e-12 * max(B.max() if B.size else 0.0, 1.0),
-        "Cv": 1e-9,
-        "Ca": 1e-11,
-        "G": 1e-9,
-        "q_design": 1e-300,
-    } | (floors or {})
-    sizes = {**{k: int(np.prod(s)) for k, s in pencil_shapes(model).items()}, "G": int(np.size(model.G)), "q_design": 1}
-    for wrt, floor in floors.items():
-        if wrt in comp._var_rel_names["input"] and sizes.get(wrt, 1) > 0:
+    steps = EIG_STEPS | (steps or {})
+    sizes = {**{k: int(np.prod(s)) for k, s in pencil_shapes(model).items()}, "G": int(np.size(model.G))}
+    names = comp._var_rel_names["input"]
+    for wrt, h in steps.items():
+        if wrt in names and sizes.get(wrt, 1) > 0:
             comp.set_check_partial_options(
-                wrt=wrt, method="fd", form="central", step=1e-7, step_calc="rel_element", minimum_step=floor
+                wrt=wrt, method="fd", form="central", step=h, step_calc="abs", directional=True
             )
+    if "q_design" in names:
+        comp.set_check_partial_options(wrt="q_design", method="fd", form="central", step=1e-7, step_calc="rel_element")

@@ -12,8 +12,8 @@ from .checks import declare_eig_checks
 from .flutter import check_inputs, nonempty_inputs, pencil_of
 from .statespace import pencil_shapes
 
-# The KS functions amplify eigenvalue round-off (exp and log of the aggregation): FD steps on zero entries of
-# Cv and Ca of 1e-9 are well inside the linear range, the eigen defaults (1e-9, 1e-11) are at round-off level.
+# The KS functions amplify eigenvalue round-off (exp and log of the aggregation): larger directional steps on Cv
+# and Ca than the eigen defaults, still well inside the linear range.
 KS_FLOORS = {"Cv": 1e-7, "Ca": 1e-9}
 
 

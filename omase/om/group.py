@@ -212,14 +212,20 @@ class ASEDesignGroup(om.Group):
         )
         closed = [("G", "G_closed")]
         reads = [*PENCIL_ARRAYS, "q_design", *closed]  # what every stability component reads
-        self.add_subsystem(
-            "flutter",
-            FlutterComp(model=m, q_max=self.options["q_max"], n_q=spec.n_q, q_units=qu, g_units=gu),
-            promotes_inputs=reads,
-            promotes_outputs=["*"],
-        )
         loops = spec.loops if spec.loops is not None else [tuple(map(int, ij)) for ij in zip(*np.nonzero(m.G))]
         self.loops = loops
+        # A flutter-only group of a case without a design dynamic pressure has no FM (nothing to make one of); any
+        # output that needs q_d makes it an input that must be set.
+        uses = [loops, has_roll, spec.ks_damping is not None, spec.ks_margins is not None, spec.disk is not None]
+        self.with_q_design = self.options["q_design"] is not None or any(bool(u) for u in uses)
+        self.add_subsystem(
+            "flutter",
+            FlutterComp(
+                model=m, q_max=self.options["q_max"], n_q=spec.n_q, q_units=qu, g_units=gu, with_fm=self.with_q_design
+            ),
+            promotes_inputs=reads if self.with_q_design else [*PENCIL_ARRAYS, *closed],
+            promotes_outputs=["*"],
+        )
         if loops:
             self.add_subsystem(
                 "margins",
@@ -281,8 +287,8 @@ class ASEDesignGroup(om.Group):
             )
         self.set_input_defaults("G", val=m.G, units=gu)
         q_d = self.options["q_design"]
-        # No plausible default: NaN until set (every stability component refuses it by name).
-        self.set_input_defaults("q_design", val=np.nan if q_d is None else q_d, units=qu)
+        if self.with_q_design:  # no plausible default: NaN until set (every stability component refuses it by name)
+            self.set_input_defaults("q_design", val=np.nan if q_d is None else q_d, units=qu)
 
 
 def _find(items: list[str], name, what: str, file: str) -> int:

@@ -245,6 +245,16 @@ def test_design_quick_runs_every_study_and_writes_the_readme(tmp_path):
     ex = exact_flutter(FDSystem.from_case(case, np.array(start["G"])), case.q_max)
     assert start["q_f_exact"] == pytest.approx(ex.q_f, rel=1e-6)
     assert start["q_f"] == pytest.approx(ex.q_f, rel=5e-3)  # the automatic fit's target at the case's own gains
+    # Every record carries the clearance of omase analyse and its lowest instability of any kind; a TE-only design
+    # is judged on its exact lowest instability, recomputed here from the tables (flutter or divergence).
+    assert all({"cleared", "reasons", "lowest_instability"} <= set(d) for d in designs)
+    te = next(d for d in designs if d["study"] == "min_j" and d["design"].startswith("min J, G1 = G3 = 0"))
+    ex = exact_flutter(FDSystem.from_case(case, np.array(te["G"])), case.q_max)
+    li = te["lowest_instability"]
+    assert li["kind_exact"] == ex.kind and li["q_exact"] == pytest.approx(ex.q_inst, rel=1e-6)
+    if ex.q_inst < 1.44 * case.q_design:
+        assert not te["cleared"] and any(li["kind_exact"] in r for r in te["reasons"])
+    assert all("optimality" in d for d in designs if d["study"] in ("min_j", "structure", "ks", "filter"))
     # A filter design's exact flutter point, recomputed with its filters' transfer functions (designs.json
     # names every filter parameter): the exact value the report shows belongs to the law it lists.
     import copy
