@@ -5,7 +5,10 @@ SLSQP's ``tol`` is its accuracy on the (scaled) objective: 1e-9 takes J and the 
 digits the reports print (a looser 1e-4 stopped the minimum-J run where dJ/dG4 = +11 with no bound active).
 The design variables and constraints are scaled in ``problem_from_case`` (gains by their bound, margins by
 their requirement), so one tolerance serves gains, gauges and filter frequencies. The iteration limit is a
-guard, not a stopping rule: a run that reaches it is reported as not converged.
+guard, not a stopping rule: a run that reaches it is reported as not converged, with its KKT residual (each
+SLSQP iteration here costs about five evaluations of flutter, margins and gradients, 1 s each; 30 per round, with
+up to three refits of the fit, keeps `omase design` within the hour on two cores, and a run that needs more is
+said to be unconverged rather than called optimal).
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from __future__ import annotations
 import openmdao.api as om
 
 SLSQP_TOL = 1e-9
-SLSQP_MAXITER = 200
+SLSQP_MAXITER = 30
 
 
 def slsqp(maxiter: int = SLSQP_MAXITER) -> om.ScipyOptimizeDriver:

@@ -61,7 +61,7 @@ def filtered(case):
     return c
 
 
-def run(case, G0, law: bool, label: str, maxiter: int = 200) -> dict:
+def run(case, G0, law: bool, label: str, maxiter: int = 30) -> dict:
     os.environ.setdefault("OPENMDAO_REPORTS", "0")
     gen, drivers = _load("generate"), _load("drivers")
     spec = gen.te_loops_spec(case) | dict(ks_rho=drivers.GM_KS_RHO)
@@ -262,7 +262,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
     ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
-    ap.add_argument("--maxiter", type=int, default=200, help="SLSQP iteration limit per round (default 200)")
+    ap.add_argument("--maxiter", type=int, default=30, help="SLSQP iteration limit per round (default 30)")
     args = ap.parse_args(argv)
     if args.no_verify:
         os.environ["OMASE_VERIFY"] = "0"

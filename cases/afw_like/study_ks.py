@@ -140,7 +140,7 @@ def scan(case, g4: np.ndarray) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--maxiter", type=int, default=200, help="SLSQP iteration limit per round (default 200)")
+    ap.add_argument("--maxiter", type=int, default=30, help="SLSQP iteration limit per round (default 30)")
     ap.add_argument("--scan", type=int, default=41, help="points of the G4 scan")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
     ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")

@@ -192,7 +192,7 @@ def figures(h: list, cases: list[dict], out: Path) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--maxiter", type=int, default=200, help="steepest-descent iteration limit (default 200)")
-    ap.add_argument("--slsqp-maxiter", type=int, default=200, help="SLSQP iteration limit (default 200)")
+    ap.add_argument("--slsqp-maxiter", type=int, default=30, help="SLSQP iteration limit (default 30)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
     ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
     args = ap.parse_args(argv)

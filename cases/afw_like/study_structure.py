@@ -166,8 +166,8 @@ def _fmt(v, spec=".2f"):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--weights", type=float, nargs="*", default=[4.0, 1.0, 0.25], help="mass-penalty weights w")
-    ap.add_argument("--maxiter", type=int, default=200, help="SLSQP iteration limit per round (default 200)")
+    ap.add_argument("--weights", type=float, nargs="*", default=[4.0, 0.25], help="mass-penalty weights w")
+    ap.add_argument("--maxiter", type=int, default=30, help="SLSQP iteration limit per round (default 30)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
     ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
     args = ap.parse_args(argv)
