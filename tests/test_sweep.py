@@ -54,7 +54,8 @@ def test_executors_agree_and_nominal_matches_the_exact_flutter_point(tmp_path, a
     for r in nominal:
         assert r["q_f"] == pytest.approx(q_ref, rel=1e-3)
         assert r["q_f_exact"] == pytest.approx(q_ref, rel=1e-4) and r["verified"]
-        assert r["FM"] == pytest.approx((r["q_f"] - r["q_design"]) / r["q_design"], rel=1e-12)
+        # FM is judged on the exact lowest instability (here the flutter point: the section has no divergence).
+        assert r["FM"] == pytest.approx((r["q_f_exact"] - r["q_design"]) / r["q_design"], rel=1e-12)
     table = list(csv.DictReader((tmp_path / "sweep.csv").open()))
     # The table keeps 10 significant digits.
     assert len(table) == 4 and float(table[0]["q_f"]) == pytest.approx(rows["serial"][0]["q_f"], rel=1e-10)
