@@ -18,7 +18,7 @@ import numpy as np
 
 from ..statespace import ASEModel, Pencil
 from .eigen import EIG_COUNT, Crossing, Sweep, find_crossings, sweep
-from .instability import lowest_instability
+from .instability import LowestInstability
 
 DEFAULT_N_Q = 61
 Q_START = 1e-6  # the sweep starts at q_max * Q_START: a long range (q_max >> q_f) does not hide the flutter point
@@ -52,7 +52,7 @@ class QFamily:
 
 
 @dataclass
-class FlutterResult:
+class FlutterResult(LowestInstability):
     """Outcome of a flutter search; ``q_f is None`` means no flutter below ``q_max``.
 
     ``critical`` is the refined flutter crossing (eigenvalue, right and left vectors) from which
@@ -84,16 +84,6 @@ class FlutterResult:
     @property
     def k_f(self) -> float | None:
         return None if self.omega_f is None else self.omega_f * self.b / self.V
-
-    @property
-    def q_inst(self) -> float | None:
-        """The lowest instability of any kind (Eq. 10 counts every root): ``min(q_f, divergence_q)``."""
-        return lowest_instability(self.q_f, self.divergence_q)[0]
-
-    @property
-    def kind(self) -> str | None:
-        """What the lowest instability is: 'flutter' (omega > 0), 'divergence' (omega = 0) or None."""
-        return lowest_instability(self.q_f, self.divergence_q)[1]
 
     @property
     def instability(self) -> Crossing | None:

@@ -38,7 +38,7 @@ from scipy.optimize import brentq
 
 from ..case import Actuator, Sensor
 from .eigen import find_crossings, sweep
-from .instability import lowest_instability
+from .instability import LowestInstability
 
 DB = 20.0 / np.log(10.0)
 DEG = 180.0 / np.pi
@@ -353,7 +353,7 @@ def omega_grid(lo: float, hi: float, n_log: int = 120, n_lin: int = 240) -> np.n
 
 
 @dataclass
-class ExactFlutter:
+class ExactFlutter(LowestInstability):
     """Every exact boundary point at fixed V with q in ``(q_min, q_max]`` and omega in ``[0, omega_max]``;
     ``q_f``, ``omega_f``: the lowest destabilising crossing with omega > 0; ``divergence_q``: the lowest
     destabilising real-root crossing (omega = 0)."""
@@ -366,16 +366,6 @@ class ExactFlutter:
     omega_f: float | None = None
     divergence_q: float | None = None
     V_f: float | None = None
-
-    @property
-    def q_inst(self) -> float | None:
-        """The lowest exact instability of any kind (Eq. 10): ``min(q_f, divergence_q)``."""
-        return lowest_instability(self.q_f, self.divergence_q)[0]
-
-    @property
-    def kind(self) -> str | None:
-        """'flutter', 'divergence' or None: what the lowest exact instability is."""
-        return lowest_instability(self.q_f, self.divergence_q)[1]
 
 
 def _summarise(res: ExactFlutter) -> ExactFlutter:
