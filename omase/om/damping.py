@@ -14,7 +14,7 @@ from .statespace import pencil_shapes
 
 # The KS functions amplify eigenvalue round-off (exp and log of the aggregation): larger directional steps on Cv
 # and Ca than the eigen defaults, still well inside the linear range.
-KS_FLOORS = {"Cv": 1e-7, "Ca": 1e-9}
+KS_STEPS = {"Cv": 1e-7, "Ca": 1e-9}
 
 
 class _KSComp(om.ExplicitComponent):
@@ -49,7 +49,7 @@ class _KSComp(om.ExplicitComponent):
         self.add_output(self.OUT, val=0.0, desc=self.__doc__.split("\n")[0])
         self._wrt = [*nonempty_inputs(m), "q_design"]
         self.declare_partials(self.OUT, self._wrt)
-        declare_eig_checks(self, m, KS_FLOORS)
+        declare_eig_checks(self, m, KS_STEPS)
         self._cache = None
 
     @property

@@ -87,11 +87,11 @@ class SteepestDescentDriver(Driver):
 
     def _bounds(self):
         """The bounds in the driver's scaling (OpenMDAO keeps them unscaled: ``(v + total_adder) total_scaler``)."""
-        from .optimality import _bounds
+        from .optimality import scaled_bounds
 
         dvs = self._dvs().values()
-        lo = [_bounds(m, "lower", m["size"], -np.inf) for m in dvs]
-        hi = [_bounds(m, "upper", m["size"], np.inf) for m in dvs]
+        lo = [scaled_bounds(m, "lower", m["size"], -np.inf) for m in dvs]
+        hi = [scaled_bounds(m, "upper", m["size"], np.inf) for m in dvs]
         return np.concatenate(lo), np.concatenate(hi)
 
     def _evaluate(self):

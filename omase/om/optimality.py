@@ -28,13 +28,13 @@ def driver_optimality(prob, driver_message: str = "") -> Optimality:
         return np.hstack([np.atleast_2d(J[name][w]) for w in wrt])
 
     x = np.concatenate([np.ravel(xv[w]) for w in wrt])
-    lo = np.concatenate([_bounds(dvs[w], "lower", dvs[w]["size"], -np.inf) for w in wrt])
-    hi = np.concatenate([_bounds(dvs[w], "upper", dvs[w]["size"], np.inf) for w in wrt])
+    lo = np.concatenate([scaled_bounds(dvs[w], "lower", dvs[w]["size"], -np.inf) for w in wrt])
+    hi = np.concatenate([scaled_bounds(dvs[w], "upper", dvs[w]["size"], np.inf) for w in wrt])
     constraints = []
     for name, meta in cons.items():
         vals, grads = np.ravel(cv[name]), row(name)
-        eq = _bounds(meta, "equals", vals.size, np.nan)
-        lo_c, hi_c = _bounds(meta, "lower", vals.size, np.nan), _bounds(meta, "upper", vals.size, np.nan)
+        eq = scaled_bounds(meta, "equals", vals.size, np.nan)
+        lo_c, hi_c = scaled_bounds(meta, "lower", vals.size, np.nan), scaled_bounds(meta, "upper", vals.size, np.nan)
         for k in range(vals.size):
             label = name if vals.size == 1 else f"{name}[{k}]"
             c = Constraint(label, float(vals[k]), grads[k])
@@ -47,7 +47,7 @@ def driver_optimality(prob, driver_message: str = "") -> Optimality:
     return kkt_residual(row(obj)[0], x, lo, hi, constraints, driver_message)
 
 
-def _bounds(meta: dict, key: str, size: int, absent: float) -> np.ndarray:
+def scaled_bounds(meta: dict, key: str, size: int, absent: float) -> np.ndarray:
     """A bound of a design variable or constraint in the driver's scaling, ``(v + total_adder) total_scaler``
     (OpenMDAO keeps them unscaled, and +-1e30 or None for an absent one), one entry per element."""
     v = meta.get(key)
