@@ -232,9 +232,10 @@ def auto_fit(
     ranges = fit_ranges(case, conditions, kc)
     best = None
     target = {k: TARGET * v for k, v in tol.items()}
-    for k_top in ranges:
-        if int(np.sum(case.k <= k_top * (1 + 1e-12))) < 4:
-            continue
+    usable = [k_top for k_top in ranges if int(np.sum(case.k <= k_top * (1 + 1e-12))) >= 4]
+    # Conditions whose every root sits at a tiny k (a reference velocity of 1e6 m/s) leave no range with four
+    # tabulated points: fit the whole table, and let the check say how good that is.
+    for k_top in usable or [float(case.k[-1])]:
         for n_lags in range(2, max_lags + 1):
             rfa = _fit(case, n_lags, k_top, kc, method)
             ok, worst, problems = _check(case, rfa, conditions, target)

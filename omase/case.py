@@ -23,6 +23,9 @@ FORMAT = "omase-case/1"
 MAGNITUDE = 1e30  # every number of a case lies in [-1e30, 1e30]; positive quantities at least 1e-30 (README)
 MAX_LAGS_LIMIT = 30
 UNITS = ("SI", "in-lb-s")
+# No fluid is denser than 1e5 kg/m^3 (water 1000, mercury 13 600): a larger density is a unit slip, and it puts
+# V_max = sqrt(2 q_max / rho) so low that every root lies beyond the tabulated reduced frequencies.
+DENSITY_MAX = {"SI": 1e5, "in-lb-s": 1e5 * 9.357e-8}  # kg/m^3; lb-s^2/in^4 (1 kg/m^3 = 9.357e-8 lb-s^2/in^4)
 RFA_METHODS = ("minimum-state", "roger")
 SENSOR_KINDS = ("rate", "acceleration")
 
@@ -171,7 +174,14 @@ def _real(file: str, where: str, value: Any, positive: bool = False, allow_zero:
         if isinstance(value, complex):
             raise CaseError(file, where, f"must be real, got complex {short(value)}")
         raise CaseError(file, where, f"expected a number, got {short(value)}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an integer of hundreds of digits
+        raise CaseError(
+            file,
+            where,
+            f"an integer of {len(str(abs(value)))} digits is outside the magnitudes omase works with (1e-30 .. 1e30)",
+        ) from None
     if not math.isfinite(v):
         raise CaseError(file, where, f"must be finite, got {short(value)}")
     if positive and (v < 0 or (v == 0 and not allow_zero)):
@@ -179,6 +189,17 @@ def _real(file: str, where: str, value: Any, positive: bool = False, allow_zero:
     if abs(v) > MAGNITUDE or (positive and 0 < v < 1 / MAGNITUDE):
         raise CaseError(file, where, f"{v:g} is outside the magnitudes omase works with (1e-30 .. 1e30)")
     return v
+
+
+def density_value(file: str, where: str, value: float, units: str) -> float:
+    """A fluid density (already a valid positive number), at most :data:`DENSITY_MAX` in the case's units."""
+    top = DENSITY_MAX[units]
+    if value > top:
+        unit = "kg/m^3" if units == "SI" else "lb-s^2/in^4"
+        raise CaseError(
+            file, where, f"{value:g} {unit} is denser than any fluid (at most {top:g} {unit}); check the units"
+        )
+    return value
 
 
 def _array(file: str, where: str, value: Any, shape: tuple, real: bool = True) -> np.ndarray:
@@ -231,15 +252,30 @@ def _structural(file: str, Ms: np.ndarray, Ks: np.ndarray) -> None:
         raise CaseError(file, "Ks", f"not positive semidefinite (eigenvalue {w.min():.3g}): a stiffness is negative")
 
 
+NAME_MAX = 255  # bytes in one path component (Linux, macOS, Windows)
+
+
+def path_text(file: str, where: str, value: Any) -> str:
+    """A file name given in an input: a non-empty string without NUL or control characters whose every component
+    fits the file system's limit (else a CaseError naming the field, exit 2, instead of an OS error later)."""
+    if not isinstance(value, str) or not value:
+        raise CaseError(file, where, f"expected a file name, got {short(value)}")
+    if any(ord(ch) < 32 for ch in value):
+        raise CaseError(file, where, f"a file name with a control character (NUL, newline): {value!r}")
+    for part in Path(value).parts:
+        if len(part.encode("utf-8", "surrogateescape")) > NAME_MAX:
+            raise CaseError(file, where, f"a path component of {len(part)} characters (at most {NAME_MAX} bytes)")
+    return value
+
+
 def _load_npz(file: str, yaml_dir: Path, rel: Any, where: str) -> tuple[str, dict[str, np.ndarray]]:
-    if not isinstance(rel, str) or not rel:
-        raise CaseError(file, where, f"expected a file name, got {short(rel)}")
-    path = yaml_dir / rel
+    path = yaml_dir / path_text(file, where, rel)
     if not path.is_file():
         raise CaseError(file, where, f"file not found: {path}")
     with open(path, "rb") as fh:
         if fh.read(4) != b"PK\x03\x04":
             raise CaseError(str(path), "", "not an NPZ archive (numpy.savez writes a zip file)")
+    _npz_sizes(str(path))
     try:
         with np.load(path, allow_pickle=False) as data:
             return str(path), {k: data[k] for k in data.files}
@@ -247,7 +283,41 @@ def _load_npz(file: str, yaml_dir: Path, rel: Any, where: str) -> tuple[str, dic
         raise CaseError(str(path), "", f"not a readable NPZ file ({exc})") from None
 
 
-MAX_YAML_BYTES = 10_000_000  # a case or sweep spec is text of a few kB; refuse what cannot be one
+MAX_NPZ_ELEMENTS = 20_000_000  # in all arrays of one NPZ file (160 MB of float64): far above any modal model
+
+
+def _npz_sizes(file: str) -> None:
+    """Read every member's header (shape and dtype) before anything is decompressed: a small archive that declares
+    a huge array is refused in milliseconds, not after gigabytes of inflation."""
+    import zipfile
+
+    total = 0
+    try:
+        with zipfile.ZipFile(file) as zf:
+            for info in zf.infolist():
+                with zf.open(info) as fh:
+                    version = np.lib.format.read_magic(fh)
+                    read = (
+                        np.lib.format.read_array_header_1_0
+                        if version == (1, 0)
+                        else np.lib.format.read_array_header_2_0
+                    )
+                    shape, _, _ = read(fh)  # the header only
+                total += math.prod(shape)
+                if total > MAX_NPZ_ELEMENTS:
+                    raise CaseError(
+                        file,
+                        info.filename.removesuffix(".npy"),
+                        f"declares shape {shape}: more than {MAX_NPZ_ELEMENTS:,} numbers in the file, refused unread",
+                    )
+    except CaseError:
+        raise
+    except Exception as exc:
+        raise CaseError(file, "", f"not a readable NPZ file ({exc})") from None
+
+
+# A case or sweep spec is text of a few kB (matrices live in NPZ files); 256 kB parse in about 5 s.
+MAX_YAML_BYTES = 256_000
 MAX_ALIASES = 50  # YAML aliases a file may use (none is needed; a few nested ones can expand to gigabytes)
 
 
@@ -289,7 +359,9 @@ def read_yaml(path: str | os.PathLike):
     if not path.is_file():
         raise CaseError(file, "", "file not found")
     if path.stat().st_size > MAX_YAML_BYTES:
-        raise CaseError(file, "", f"larger than {MAX_YAML_BYTES // 1_000_000} MB: not a case or spec file")
+        raise CaseError(
+            file, "", f"larger than {MAX_YAML_BYTES // 1000} kB: not a case or spec file (matrices go in NPZ)"
+        )
     try:
         return yaml.load(path.read_text(), Loader=_StrictLoader)  # noqa: S506 (a SafeLoader subclass)
     except _YamlRefused as exc:
@@ -300,6 +372,8 @@ def read_yaml(path: str | os.PathLike):
         raise CaseError(file, "", f"not valid YAML{line}") from None
     except UnicodeDecodeError:
         raise CaseError(file, "", "not a text file") from None
+    except RecursionError:
+        raise CaseError(file, "", "YAML nested too deep (a case is a few levels deep)") from None
 
 
 def load_case(path: str | os.PathLike) -> Case:
@@ -371,6 +445,7 @@ def load_case(path: str | os.PathLike) -> Case:
     rfa = _check_keys(file, "aerodynamics.rfa", rfa, "aerodynamics.rfa")
     _validate_rfa(file, rfa)
     if "fit" in rfa:
+        path_text(file, "aerodynamics.rfa.fit", rfa["fit"])
         reads = {path.name, Path(st["npz"]).name, Path(ae["npz"]).name} | (
             {Path(st["design"]).name} if "design" in st else set()
         )
@@ -497,11 +572,16 @@ def load_case(path: str | os.PathLike) -> Case:
     an = _check_keys(file, "analysis", an, "analysis")
     q_design = _real(file, "analysis.q_design", an["q_design"], positive=True) if "q_design" in an else None
     q_max = _real(file, "analysis.q_max", an["q_max"], positive=True) if "q_max" in an else None
-    density = _real(file, "analysis.density", an["density"], positive=True) if "density" in an else None
+    density = None
+    if "density" in an:
+        density = density_value(file, "analysis.density", _real(file, "analysis.density", an["density"], True), units)
     densities = []
     if "densities" in an:
         _real_list(file, "analysis.densities", an["densities"])
-        densities = [_real(file, "analysis.densities", d, positive=True) for d in an["densities"]]
+        densities = [
+            density_value(file, "analysis.densities", _real(file, "analysis.densities", d, positive=True), units)
+            for d in an["densities"]
+        ]
     tolerance = None
     if "tolerance" in an:
         tol = _check_keys(file, "analysis.tolerance", an["tolerance"], "analysis.tolerance")

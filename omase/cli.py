@@ -86,6 +86,23 @@ def _float_option(value, option: str, positive: bool = True) -> float | None:
     return float(value)
 
 
+def _workers_option(value: int, option: str) -> int:
+    """A number of worker processes: 1 to sweep.MAX_WORKERS (a larger one would fork until the process limit)."""
+    from .sweep import MAX_WORKERS
+
+    if not 1 <= value <= MAX_WORKERS:
+        raise CaseError(option, "", f"must be a number of worker processes, 1 to {MAX_WORKERS}; got {value}")
+    return value
+
+
+def _density_option(value, case) -> float | None:
+    """``--density``: a positive finite number no denser than any fluid (in the case's units)."""
+    from .case import density_value
+
+    v = _float_option(value, "--density")
+    return None if v is None else density_value("--density", "", v, case.units)
+
+
 def _warn_verification(v, case, model=None, **question) -> None:
     """Each failed check on stderr, then what to do."""
     from .analysis import advice
@@ -96,6 +113,9 @@ def _warn_verification(v, case, model=None, **question) -> None:
         return
     for p in v.problems:
         _eprint(f"omase: warning: {p}")
+    if v.beyond_tables and len(v.problems) == 1:  # no refit can help: the tables stop below those roots
+        _eprint("omase: warning: the answer above is not verified: the exact solution does not reach those roots")
+        return
     _eprint(f"omase: warning: the answer above disagrees with the exact solution; {advice(case, model, **question)}")
 
 
@@ -110,6 +130,8 @@ def _verified_line(v, what: str) -> str:
             if what == "flutter"
             else f"ok: within {tol['gm_db']:g} dB and {tol['pm_deg']:g} deg of the exact broken-loop margins"
         )
+    if v.beyond_tables and len(v.problems) == 1:
+        return "NOT verified: roots beyond the tabulated reduced frequencies (see the warnings)"
     return f"FAILED ({len(v.problems)} disagreement(s) with the exact solution, see the warnings)"
 
 
@@ -128,7 +150,7 @@ def cmd_flutter(args) -> int:
 
     case = _load(args.case)
     q_max = require(case, args.q_max, "q_max", "--q-max")
-    density = _float_option(args.density, "--density")
+    density = _density_option(args.density, case)
     model = model_of(case, _eprint)
     prog = _Progress("flutter sweep")
     try:
@@ -464,7 +486,7 @@ def cmd_rootlocus(args) -> int:
 
     case = _load(args.case)
     q_max = require(case, args.q_max, "q_max", "--q-max")
-    density = _float_option(args.density, "--density")
+    density = _density_option(args.density, case)
     _float_option(args.max_omega, "--max-omega")
     if not 2 <= args.n_q <= 10000:
         raise CaseError("--n-q", "", f"expected 2 .. 10000 sweep points, got {args.n_q}")
@@ -586,9 +608,7 @@ def cmd_sweep(args) -> int:
     if args.executor:
         spec.executor = args.executor
     if args.workers is not None:
-        if args.workers < 1:
-            raise CaseError("--workers", "", f"must be at least 1, got {args.workers}")
-        spec.workers = args.workers
+        spec.workers = _workers_option(args.workers, "--workers")
     if args.scheduler:
         spec.executor, spec.scheduler = "dask", args.scheduler
     if args.no_verify:
@@ -692,8 +712,7 @@ def cmd_design(args) -> int:
     script = d / "design.py"
     if not script.is_file():
         raise CaseError(str(d), "design.py", "missing: the directory holds no design study")
-    if args.jobs < 1:
-        raise CaseError("--jobs", "", f"must be at least 1, got {args.jobs}")
+    _workers_option(args.jobs, "--jobs")
     spec = importlib.util.spec_from_file_location(f"omase_design_{d.resolve().name}", script)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = mod  # worker processes find the study's functions by module name
@@ -1026,10 +1045,14 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``omase`` console script."""
     from threadpoolctl import threadpool_limits
 
+    from .stability.eigen import blas_thread_count
+
     args = build_parser().parse_args(argv)
+    stdout = sys.stdout
+    sys.stdout = _ReaderMayLeave(stdout)
     try:
         # Small dense eigenproblems: one BLAS thread is fastest and repeatable (docs/libraries.md).
-        with threadpool_limits(limits=int(os.environ.get("OMASE_BLAS_THREADS", "1")), user_api="blas"):
+        with threadpool_limits(limits=blas_thread_count(), user_api="blas"):
             return int(args.func(args) or 0)
     except CaseError as exc:
         _eprint(f"omase: error: {exc}")
@@ -1040,17 +1063,47 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         _eprint("omase: interrupted")
         return 130
-    except BrokenPipeError:  # `omase flutter ... | head`: the reader left; nothing to report
-        try:
-            sys.stdout = open(os.devnull, "w")  # noqa: SIM115 (stdout is closed at exit)
-        except OSError:
-            pass
-        return 0
+    except BrokenPipeError:  # a closed pipe that did not pass through stdout: the verdict is unknown, never 'done'
+        return 1
     except Exception as exc:  # a bug: one line unless asked for the traceback
         if os.environ.get("OMASE_DEBUG"):
             raise
         _eprint(f"omase: internal error: {type(exc).__name__}: {exc} (set OMASE_DEBUG=1 for the traceback)")
         return 1
+    finally:
+        if sys.stdout.left:  # the reader closed the pipe: nothing more to show; at exit Python must not flush there
+            try:
+                os.dup2(os.open(os.devnull, os.O_WRONLY), stdout.fileno())
+            except (OSError, ValueError):
+                pass
+        sys.stdout = stdout
+
+
+class _ReaderMayLeave:
+    """stdout that a reader may close (``omase analyse case.yaml | head -1``): the rest of the output is dropped and
+    the command runs to its end, so the exit status is still the verdict (3 stays 3), never 'done'."""
+
+    def __init__(self, stream):
+        self._stream = stream
+        self.left = False
+
+    def write(self, text: str) -> int:
+        if not self.left:
+            try:
+                return self._stream.write(text)
+            except BrokenPipeError:
+                self.left = True
+        return len(text)
+
+    def flush(self) -> None:
+        if not self.left:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self.left = True
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
 
 
 if __name__ == "__main__":

@@ -30,7 +30,8 @@ class CaseError(ValueError):
         if len(problem) > MESSAGE_LIMIT:
             problem = problem[: MESSAGE_LIMIT - 3] + "..."
         self.problem = problem
-        where = f"{self.file}: {field}" if field else self.file
+        shown = self.file.replace("\n", "\\n").replace("\r", "\\r")  # a path with a newline: still one line
+        where = f"{shown}: {field}" if field else shown
         super().__init__(f"{where}: {problem}")
 
 

@@ -18,6 +18,7 @@ from pathlib import Path
 from .errors import CaseError
 
 TMP_SUFFIX = ".omase.tmp"
+NAME_MAX = 255  # bytes in one path component
 STALE_SECONDS = 3600.0  # a temporary of omase's own naming older than this was left by a killed write
 
 
@@ -34,11 +35,19 @@ def target(path: str | os.PathLike, option: str, protected: Iterable[str | os.Pa
     """Check an output path before anything is computed: not one of ``protected`` (the inputs), a folder that
     exists or can be made, writable. Returns the path; raises a CaseError naming ``option`` (exit 2)."""
     p = Path(path)
+    if "\x00" in str(p):
+        raise CaseError(option, "", f"a file name with a NUL character: {str(p)!r}")
+    if len(p.name.encode("utf-8", "surrogateescape")) > NAME_MAX:
+        raise CaseError(
+            option, "", f"the file name {p.name[:40]}... is {len(p.name)} characters (at most {NAME_MAX} bytes)"
+        )
     for inp in protected:
         if inp is not None and _same(p, Path(inp)):
             raise CaseError(option, "", f"{p} is an input of this command; write the output elsewhere")
     if p.exists() and p.is_dir():
         raise CaseError(option, "", f"{p} is a folder, not a file")
+    if p.exists() and not p.is_file():  # a device, FIFO or socket: a rename would replace it with a regular file
+        raise CaseError(option, "", f"{p} exists and is not a regular file; name a file")
     folder(p.parent, option)
     if p.exists() and not os.access(p, os.W_OK):
         raise CaseError(option, "", f"{p} is not writable")
@@ -89,7 +98,8 @@ def write_atomic(path: Path, write) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     clean_stale(path.parent)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TMP_SUFFIX)
+    # The temporary's name must fit the 255-byte limit too: a long target name is shortened in it.
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name[:200]}.", suffix=TMP_SUFFIX)
     umask = os.umask(0)
     os.umask(umask)
     os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs get the usual permissions

@@ -522,7 +522,17 @@ def stored_fit_path(case):
     if name:
         return case.directory / name
     stem = case.path.stem if case.path is not None else case.name
-    return case.directory / f"{stem}.rfa.npz"
+    name = f"{stem}.rfa.npz"
+    if len(name.encode("utf-8", "surrogateescape")) > 255:  # the file system's limit on one name
+        from .errors import CaseError
+
+        raise CaseError(
+            str(case.path),
+            "aerodynamics.rfa.fit",
+            f"the fit's default name {stem[:20]}....rfa.npz is longer than "
+            "255 bytes; name the fit (aerodynamics.rfa.fit) or shorten the case file name",
+        )
+    return case.directory / name
 
 
 def save_fit(case, rfa: RFA):

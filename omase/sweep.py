@@ -45,6 +45,7 @@ FORMAT = "omase-sweep/1"
 EXECUTORS = ("serial", "process", "dask")
 SPEC_KEYS = ("format", "cases", "q_design", "gains", "requirements", "executor", "output", "plot", "verify")
 EXECUTOR_KEYS = ("kind", "workers", "scheduler")
+MAX_WORKERS = 1024  # worker processes of a sweep or a design run (spec and command-line options alike)
 MAX_TASKS = 100_000  # conditions in one spec
 MAX_GAIN_ENTRIES = 10_000  # entries of one gain matrix
 COLUMNS = [
@@ -111,7 +112,7 @@ def load_spec(path: str | os.PathLike) -> SweepSpec:
     """Read and validate a sweep spec before anything runs; every error names the file and the field
     (CaseError, exit 2): unknown or misspelt keys, wrong types, NaN, sizes beyond the limits, outputs that
     cannot be written."""
-    from .case import read_yaml
+    from .case import path_text, read_yaml
     from .outputs import target
 
     path = Path(path)
@@ -130,7 +131,7 @@ def load_spec(path: str | os.PathLike) -> SweepSpec:
         raise CaseError(file, "cases", "must be a non-empty list of case files")
     case_paths = []
     for i, c in enumerate(cases):
-        p = (base / c).resolve()
+        p = (base / path_text(file, f"cases[{i}]", c)).resolve()
         if not p.is_file():
             raise CaseError(file, f"cases[{i}]", f"case file {c!r} not found")
         case_paths.append(str(p))
@@ -179,8 +180,8 @@ def load_spec(path: str | os.PathLike) -> SweepSpec:
     if not isinstance(kind, str) or kind not in EXECUTORS:
         raise CaseError(file, "executor.kind", f"must be one of {', '.join(EXECUTORS)}, got {kind!r}")
     workers = ex.get("workers", os.cpu_count() or 1)
-    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 1024:
-        raise CaseError(file, "executor.workers", f"must be an integer in 1..1024, got {workers!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
+        raise CaseError(file, "executor.workers", f"must be an integer in 1..{MAX_WORKERS}, got {workers!r}")
     scheduler = ex.get("scheduler")
     if scheduler is not None and not isinstance(scheduler, str):
         raise CaseError(file, "executor.scheduler", f"must be an address such as tcp://host:8786, got {scheduler!r}")
@@ -191,10 +192,12 @@ def load_spec(path: str | os.PathLike) -> SweepSpec:
     if n_tasks > MAX_TASKS:
         raise CaseError(file, "cases", f"{n_tasks} conditions, more than the limit of {MAX_TASKS}")
     out = data.get("output")
-    if out is not None and (not isinstance(out, str) or not out.endswith((".csv", ".parquet"))):
+    if out is not None and (
+        not isinstance(out, str) or not path_text(file, "output", out).endswith((".csv", ".parquet"))
+    ):
         raise CaseError(file, "output", f"must end in .csv or .parquet, got {out!r}")
     plot = data.get("plot")
-    if plot is not None and (not isinstance(plot, str) or not plot.endswith(".png")):
+    if plot is not None and (not isinstance(plot, str) or not path_text(file, "plot", plot).endswith(".png")):
         raise CaseError(file, "plot", f"must be a .png file, got {plot!r}")
     inputs = [file, *case_paths]
     out_p = None if out is None else target((base / out).resolve(), f"{file}: output", inputs)

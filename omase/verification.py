@@ -59,6 +59,7 @@ class Verification:
     divergence_q_exact: float | None = None
     missed: list[dict] = field(default_factory=list)
     spurious: list[dict] = field(default_factory=list)
+    beyond_tables: list[dict] = field(default_factory=list)  # roots the checked frequency range does not reach
     loops: list[dict] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
@@ -83,6 +84,7 @@ class Verification:
             "loops": list(self.loops),
             "divergence_q_exact": self.divergence_q_exact,
             "spurious": list(self.spurious),
+            "beyond_tables": list(self.beyond_tables),
             "scope": self.scope,
             "omega_max": self.omega_max,
             "problems": list(self.problems),
@@ -189,6 +191,7 @@ def check_flutter(
         w = c.omega
         k = w * sysx.b / (float(np.sqrt(2 * c.t / result.density)) if matched else sysx.V)
         (ss if k <= sysx.Q.k_max * (1 + 1e-9) else outside).append((float(c.t), w, c.direction))
+    _beyond_tables(v, result, sysx, q_unit)
     for q, w, _ in outside:
         if result.q_f is not None and q == result.q_f:
             v.problems.append(
@@ -219,6 +222,42 @@ def check_flutter(
     _start_check(v, result, sysx, q_unit)
     v.ok = not v.problems
     return v
+
+
+def _beyond_tables(v: Verification, result, sysx: FDSystem, unit: str) -> None:
+    """Roots the exact check cannot see: oscillatory roots above the top of the checked range k <= k_max at the
+    lowest instability (else at the end of the sweep; at a matched point the range widens with V). Their
+    aerodynamics are the fit's extrapolation, a crossing of theirs can be neither found nor refuted, so nothing
+    that rests on them is verified (the case's tables must reach their reduced frequency)."""
+    # Up to the lowest instability (the answer), else to the end of the sweep: roots far above q_f do not change it.
+    t = np.asarray(result.sweep.t, float)
+    limit = result.q_inst if result.q_inst is not None else result.q_max
+    if result.density is not None:
+        limit = float(np.sqrt(2 * limit / result.density))
+    i = max(int(np.searchsorted(t, limit * (1 + 1e-12), side="right")) - 1, 0)
+    lam = np.asarray(result.sweep.lam[i])
+    rigid = set(result.rigid_branches)
+    where = float(t[i])  # q, or V at a matched point
+    V = where if result.density is not None else sysx.V
+    for i, root in enumerate(lam):
+        if i in rigid or root.imag <= 0 or root.imag * sysx.b / V <= sysx.Q.k_max * (1 + 1e-9):
+            continue
+        v.beyond_tables.append(
+            {
+                "q" if result.density is None else "V": where,
+                "omega": float(root.imag),
+                "k": float(root.imag * sysx.b / V),
+            }
+        )
+    if v.beyond_tables:
+        ks = [r["k"] for r in v.beyond_tables]
+        at = f"q = {_qfmt(where, unit)}" if result.density is None else f"V = {where:.6g}"
+        v.problems.append(
+            f"{len(ks)} root(s) at {at} lie beyond the tabulated reduced frequencies: "
+            f"k = {min(ks):.3g}{'' if len(ks) == 1 else f'-{max(ks):.3g}'} > {sysx.Q.k_max:g} "
+            f"(omega up to {max(r['omega'] for r in v.beyond_tables):.5g} rad/s); the exact check cannot cover them: "
+            "extend the case's tables to that k"
+        )
 
 
 def _flutter_problems(v: Verification, result, unit: str, tol: dict) -> None:

@@ -28,9 +28,12 @@ EI, GJ, MASS, I_ALPHA = 9.77e6, 0.99e6, 35.71, 8.64
 N_EL, N_MODES = 40, 6
 B = CHORD / 2
 A = (EA - 0.5) * 2  # elastic axis in semichords from mid-chord
-K_TABLE = np.array(
-    [0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.7, 0.8, 1.0, 1.2, 1.5, 2.0]
-)
+# Up to k = 5: every root must lie inside the tables for the exact check to cover it; the sixth mode (603 rad/s)
+# has k = 2.5 at the matched sweeps' V_max and k = 4.0 at the fixed V = 140 m/s.
+K_TABLE = np.r_[
+    [0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.7, 0.8, 1.0, 1.2, 1.5, 2.0],
+    [2.5, 3.0, 4.0, 5.0],
+]
 
 
 def beam() -> Beam:

@@ -162,7 +162,21 @@ def blas_threads():
     global _CONTROLLER
     if _CONTROLLER is None:  # inspecting the loaded libraries costs ~1 ms: once per process
         _CONTROLLER = ThreadpoolController()
-    return _CONTROLLER.limit(limits=int(os.environ.get("OMASE_BLAS_THREADS", "1")), user_api="blas")
+    return _CONTROLLER.limit(limits=blas_thread_count(), user_api="blas")
+
+
+def blas_thread_count() -> int:
+    """``OMASE_BLAS_THREADS`` (default 1): a positive integer, else a CaseError naming the variable (exit 2)."""
+    from ..errors import CaseError
+
+    text = os.environ.get("OMASE_BLAS_THREADS", "1")
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if not 1 <= n <= 1024:
+        raise CaseError("OMASE_BLAS_THREADS", "", f"must be a whole number of threads, 1 to 1024; got {text!r}")
+    return n
 
 
 _CONTROLLER = None

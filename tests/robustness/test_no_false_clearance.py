@@ -200,3 +200,64 @@ def test_a_bounded_message_for_a_huge_value(tmp_path, run):
     status, _, err = run(["analyse", case])
     assert status == 2
     one_error_line(err, str(case))
+
+
+def _section_with(tmp_path, **reference):
+    case = copy_case(tmp_path)
+    doc = yaml.safe_load(case.read_text())
+    doc["reference"].update(reference)
+    doc["control"]["gains"] = [[0.015]]
+    case.write_text(yaml.safe_dump(doc))
+    return case
+
+
+def test_roots_beyond_the_tables_are_not_verified_and_never_cleared(tmp_path, run):
+    """Semichord 100 m puts the section's structural roots above the tables (in vacuo k = omega b / V above
+    k_max = 2, computed here from Ms, Ks): the exact check covers omega <= 6 rad/s and sees none of them.
+    Before, 'CLEARED ... verified', exit 0."""
+    case = _section_with(tmp_path, semichord=100.0)
+    with np.load(case.with_suffix(".npz")) as d:
+        from scipy.linalg import eigh
+
+        k_vac = np.sqrt(eigh(d["Ks"], d["Ms"], eigvals_only=True)) * 100.0 / 300.0
+        assert k_vac.max() > d["k"].max()  # the premise: a structural mode beyond the tables
+    status, out, err = run(["analyse", case])
+    assert status == 3 and "NOT cleared" in out and "CLEARED" not in out.replace("NOT cleared", "")
+    assert any("beyond the tabulated reduced frequencies" in e for e in err)
+    status, out, _ = run(["flutter", case, "--json"])
+    v = json.loads(out)["verification"]
+    assert not v["ok"] and v["beyond_tables"] and all(r["k"] > 2.0 for r in v["beyond_tables"])
+
+
+def test_a_matched_point_whose_speed_puts_every_root_beyond_the_tables_is_not_verified(tmp_path, run):
+    """--density 1e4 kg/m^3: V_max = 5.5 m/s, the oscillatory roots at k = 2.0-79 (before, at 1e30: 'verified')."""
+    case = copy_case(tmp_path)
+    status, out, _ = run(["flutter", case, "--density", "1e4", "--json"])
+    v = json.loads(out)["verification"]
+    assert status == 0 and not v["ok"] and min(r["k"] for r in v["beyond_tables"]) > 2.0
+
+
+@pytest.mark.parametrize("where", ["option", "case"])
+def test_a_density_denser_than_any_fluid_is_refused(tmp_path, run, where):
+    """1e30 kg/m^3 (a unit slip): before, a 100 s exact sweep at V_max = 5e-13 m/s and 'verified'."""
+    case = copy_case(tmp_path)
+    if where == "case":
+        doc = yaml.safe_load(case.read_text())
+        doc["analysis"]["density"] = 1e30
+        case.write_text(yaml.safe_dump(doc))
+        status, _, err = run(["flutter", case])
+        one_error_line(err, "analysis.density", "denser than any fluid")
+    else:
+        status, _, err = run(["flutter", case, "--density", "1e30"])
+        one_error_line(err, "--density", "denser than any fluid")
+    assert status == 2
+
+
+def test_an_integer_of_400_digits_is_refused(tmp_path, run):
+    case = copy_case(tmp_path)
+    doc = yaml.safe_load(case.read_text())
+    doc["analysis"]["q_max"] = 10**400
+    case.write_text(yaml.safe_dump(doc))
+    status, _, err = run(["analyse", case])
+    assert status == 2
+    one_error_line(err, "analysis.q_max", "401 digits")  # 10**400 has 401

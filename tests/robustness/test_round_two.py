@@ -1,0 +1,185 @@
+"""The second hostile-input campaign: a closed pipe never turns a verdict into success, resources are bounded
+(refused in seconds, in a child process with an address-space limit), malformed names and settings are refused
+in one line naming the field, and outputs never replace what is not a regular file."""
+
+from __future__ import annotations
+
+import io
+import os
+import subprocess
+import sys
+import time
+import zipfile
+
+import numpy as np
+import pytest
+import yaml
+from hostile_support import SECTION, copy_case, fingerprint, one_error_line
+
+LIMITED = """
+import resource, sys
+resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))  # 2 GiB: the refusal must not need more
+from omase.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def _omase_limited(args, cwd, timeout=60):
+    """The omase command line in a child process with a 2 GiB address-space limit: (status, stderr, seconds)."""
+    t0 = time.perf_counter()
+    r = subprocess.run(
+        [sys.executable, "-c", LIMITED, *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=timeout
+    )
+    return r.returncode, [ln for ln in r.stderr.splitlines() if ln.strip()], time.perf_counter() - t0
+
+
+@pytest.mark.parametrize("command", ["analyse", "sweep"])
+def test_a_closed_pipe_never_turns_a_verdict_into_success(tmp_path, command):
+    """`omase analyse case.yaml | true` exited 0 where the unpiped run exits 3 (ase.yaml: GM+ 5.41 dB < 6 dB)."""
+    case = copy_case(tmp_path)
+    if command == "sweep":
+        spec = tmp_path / "spec.yaml"
+        spec.write_text(f"format: omase-sweep/1\ncases: [{case}]\nexecutor: serial\noutput: sweep.csv\n")
+        target = spec
+    else:
+        target = case
+    alone = subprocess.run(["omase", command, str(target)], capture_output=True, cwd=tmp_path)
+    piped = subprocess.run(
+        f"omase {command} {target} | true; exit ${{PIPESTATUS[0]}}",
+        shell=True,
+        executable="/bin/bash",
+        cwd=tmp_path,
+        capture_output=True,
+    )
+    assert alone.returncode == 3 and piped.returncode == 3
+
+
+@pytest.mark.parametrize("args", [["sweep", "SPEC", "--workers", "100000"], ["design", "--jobs", "100000"]])
+def test_worker_counts_are_bounded(tmp_path, run, args):
+    """--workers 100000 / --jobs 100000 forked until the process limit."""
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(f"format: omase-sweep/1\ncases: [{copy_case(tmp_path)}]\nexecutor: serial\n")
+    status, _, err = run([str(spec) if a == "SPEC" else a for a in args])
+    assert status == 2
+    one_error_line(err, args[-2], "1 to 1024")
+
+
+def test_an_npz_declaring_a_huge_array_is_refused_unread(tmp_path):
+    """A few-kB NPZ whose Ms.npy declares (16384, 16384): before, 14.6 s and > 4 GiB before a MemoryError."""
+    case = copy_case(tmp_path)
+    with np.load(case.with_suffix(".npz")) as d:
+        arrays = {k: d[k] for k in d.files}
+    header = io.BytesIO()
+    np.lib.format.write_array_header_1_0(header, {"descr": "<f8", "fortran_order": False, "shape": (16384, 16384)})
+    with zipfile.ZipFile(case.with_suffix(".npz"), "w", zipfile.ZIP_DEFLATED) as zf:
+        for k, v in arrays.items():
+            if k != "Ms":
+                b = io.BytesIO()
+                np.save(b, v)
+                zf.writestr(f"{k}.npy", b.getvalue())
+        zf.writestr("Ms.npy", header.getvalue() + bytes(2_000_000))
+    status, err, seconds = _omase_limited(["analyse", case], tmp_path)
+    assert status == 2 and seconds < 10
+    one_error_line(err, "ase.npz", "Ms", "16384")
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("gains: [" + ", ".join(["[" + ", ".join(["0.0"] * 1000) + "]"] * 1000) + "]\n", ["larger than", "kB"]),
+        ("a: " + "[" * 5000 + "]" * 5000 + "\n", ["nested too deep"]),
+    ],
+    ids=["1000x1000 gains", "nested 5000 deep"],
+)
+def test_an_oversized_or_deep_yaml_is_refused_in_seconds(tmp_path, text, words):
+    """Before: 43.6 s and 760 MB before the shape error; RecursionError (internal error, exit 1)."""
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text)
+    status, err, seconds = _omase_limited(["analyse", bad], tmp_path)
+    assert status == 2 and seconds < 10
+    one_error_line(err, "bad.yaml", *words)
+
+
+@pytest.mark.parametrize("field", ["output", "cases"])
+def test_a_nul_byte_in_a_sweep_path_is_refused(tmp_path, run, field):
+    case = copy_case(tmp_path)
+    doc = {"format": "omase-sweep/1", "cases": [str(case)], "executor": "serial", "output": "sweep.csv"}
+    doc[field] = "bad\x00.csv" if field == "output" else [f"{case}\x00"]
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump(doc))
+    status, _, err = run(["sweep", spec])
+    assert status == 2
+    one_error_line(err, "control character")
+
+
+def test_a_nul_byte_in_the_fit_name_is_refused(tmp_path, run):
+    case = copy_case(tmp_path)
+    doc = yaml.safe_load(case.read_text())
+    doc["aerodynamics"]["rfa"]["fit"] = "fit\x00.npz"
+    case.write_text(yaml.safe_dump(doc))
+    status, _, err = run(["analyse", case])
+    assert status == 2
+    one_error_line(err, "aerodynamics.rfa.fit", "control character")
+
+
+def test_a_case_name_too_long_for_its_derived_fit_is_refused(tmp_path, run):
+    """A 255-byte case file name: its fit's default name `<stem>.rfa.npz` (258 bytes) cannot exist (before: an
+    OSError, internal error); a 250-byte one (fit name 253 bytes, its temporary longer) is written."""
+    copy_case(tmp_path)
+    text = (tmp_path / "ase.yaml").read_text()
+    too_long = tmp_path / ("c" * 250 + ".yaml")
+    too_long.write_text(text)
+    status, _, err = run(["fit", too_long])
+    assert status == 2
+    one_error_line(err, "aerodynamics.rfa.fit", "255 bytes")
+    fits = tmp_path / ("c" * 245 + ".yaml")
+    fits.write_text(text)
+    status, _, _ = run(["fit", fits])
+    assert status in (0, 3) and (tmp_path / ("c" * 245 + ".rfa.npz")).is_file()
+
+
+def test_a_malformed_blas_thread_count_is_refused(tmp_path, run, monkeypatch):
+    monkeypatch.setenv("OMASE_BLAS_THREADS", "abc")
+    status, _, err = run(["flutter", copy_case(tmp_path)])
+    assert status == 2
+    one_error_line(err, "OMASE_BLAS_THREADS", "'abc'")
+
+
+def test_an_output_that_is_not_a_regular_file_is_never_replaced(tmp_path, run):
+    """`rootlocus -o` onto a FIFO (as onto /dev/null as root) replaced it with a regular file."""
+    fifo = tmp_path / "plot.png"
+    os.mkfifo(fifo)
+    before = os.stat(fifo)
+    status, _, err = run(["rootlocus", copy_case(tmp_path), "-o", fifo])
+    assert status == 2
+    one_error_line(err, "-o", "not a regular file")
+    assert os.stat(fifo).st_ino == before.st_ino and not fifo.is_file()
+
+
+def test_a_path_with_a_newline_gives_a_one_line_error(tmp_path, run):
+    folder = tmp_path / "two\nlines"
+    folder.mkdir()
+    status, _, err = run(["analyse", folder / "missing.yaml"])
+    assert status == 2
+    one_error_line(err, "two\\nlines", "not found")
+
+
+def test_refusals_leave_the_case_folder_as_it_was(tmp_path, run):
+    case = copy_case(tmp_path)
+    before = fingerprint(tmp_path)
+    run(["sweep", case, "--workers", "0"])
+    run(["flutter", case, "--density", "1e30"])
+    assert fingerprint(tmp_path) == before
+    assert SECTION.is_dir()
+
+
+def test_a_reference_velocity_that_leaves_no_fit_range_still_answers(tmp_path, run):
+    """velocity 1e6 m/s with no stored fit: every root at k < 1e-3, no fit range with four tabulated points (before:
+    TypeError in autofit, internal error). The whole table is fitted and the check judges it: not cleared."""
+    case = copy_case(tmp_path)
+    (tmp_path / "ase.rfa.npz").unlink()
+    doc = yaml.safe_load(case.read_text())
+    doc["reference"]["velocity"] = 1.0e6
+    case.write_text(yaml.safe_dump(doc))
+    status, out, _ = run(["analyse", case])
+    assert status == 3 and "NOT cleared" in out
