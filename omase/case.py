@@ -191,6 +191,12 @@ def _real(file: str, where: str, value: Any, positive: bool = False, allow_zero:
     return v
 
 
+def number(file: str, where: str, value: Any, positive: bool = False) -> float:
+    """A real number of an input file (any omase input): finite, within 1e-30 .. 1e30 in magnitude, positive when
+    asked; else a CaseError naming the file and the field."""
+    return _real(file, where, value, positive=positive)
+
+
 def density_value(file: str, where: str, value: float, units: str) -> float:
     """A fluid density (already a valid positive number), at most :data:`DENSITY_MAX` in the case's units."""
     top = DENSITY_MAX[units]

@@ -28,7 +28,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 import os
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -103,9 +102,13 @@ class SweepSpec:
 
 
 def _number(file: str, where: str, v, positive: bool = True) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (positive and v <= 0):
-        raise CaseError(file, where, f"must be a {'positive ' if positive else ''}finite number, got {v!r}")
-    return float(v)
+    """A number of the spec, by the case reader's rule (finite, at most 1e30 in magnitude: a gain scale of 1e300
+    or a q_design of 1e308 is refused, not computed)."""
+    from .case import number
+
+    if positive and isinstance(v, (int, float)) and not isinstance(v, bool) and v == 0:
+        raise CaseError(file, where, f"must be a positive finite number, got {v!r}")
+    return number(file, where, v, positive=positive)
 
 
 def load_spec(path: str | os.PathLike) -> SweepSpec:

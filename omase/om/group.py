@@ -292,7 +292,11 @@ class ASEDesignGroup(om.Group):
 
 
 def _find(items: list[str], name, what: str, file: str) -> int:
-    if isinstance(name, (int, np.integer)):
+    if isinstance(name, (int, np.integer)) and not isinstance(name, bool):
+        if not 0 <= int(name) < len(items):  # indices are checked like names (an IndexError deep inside otherwise)
+            raise CaseError(
+                file, what, f"{what} index {int(name)} out of range 0..{len(items) - 1} ({', '.join(items)})"
+            )
         return int(name)
     if name not in items:
         raise CaseError(file, what, f"unknown {what} {name!r} (known: {', '.join(items)})")

@@ -81,11 +81,26 @@ class ModalBasis:
         Ks0, Ms0, Mc0 = Ks.copy(), Ms.copy(), Mc.copy()
         for v, name in enumerate(names):
             for mat, d, fixed in (("Ks", dKs, Ks0), ("Ms", dMs, Ms0), ("Mc", dMc, Mc0)):
-                for k, l in variables[name].get(mat, []):
+                shape = {"Ks": Ks, "Ms": Ms, "Mc": Mc}[mat].shape
+                for entry in variables[name].get(mat, []):
+                    k, l = _entry(entry, shape, f"{name}.{mat}")
                     nominal = {"Ks": Ks, "Ms": Ms, "Mc": Mc}[mat][k, l]
                     d[v, k, l] = nominal
                     fixed[k, l] -= nominal
         return cls(names, Ks0, Ms0, Mc0, dKs, dMs, dMc)
+
+
+def _entry(entry, shape: tuple, where: str) -> tuple[int, int]:
+    """A matrix entry ``[k, l]`` of a structural design variable: two integer indices inside ``shape``."""
+    from ..errors import CaseError
+
+    ok = isinstance(entry, (list, tuple)) and len(entry) == 2
+    ok = ok and all(isinstance(i, (int, np.integer)) and not isinstance(i, bool) for i in entry)
+    if not ok or not all(0 <= int(i) < m for i, m in zip(entry, shape)):
+        raise CaseError(
+            "struct", where, f"entry {entry!r} is not an index pair [k, l] of a {shape[0]} x {shape[1]} matrix"
+        )
+    return int(entry[0]), int(entry[1])
 
 
 def modified_matrices(basis: ModalBasis, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

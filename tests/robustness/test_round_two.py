@@ -183,3 +183,37 @@ def test_a_reference_velocity_that_leaves_no_fit_range_still_answers(tmp_path, r
     case.write_text(yaml.safe_dump(doc))
     status, out, _ = run(["analyse", case])
     assert status == 3 and "NOT cleared" in out
+
+
+@pytest.mark.parametrize("field, value", [("gains.big.scale", 1e300), ("q_design[0]", 1e308)])
+def test_sweep_spec_numbers_beyond_any_magnitude_are_refused(tmp_path, run, field, value):
+    """A gain scale of 1e300 and a q_design of 1e308 were accepted and computed."""
+    doc = {"format": "omase-sweep/1", "cases": [str(copy_case(tmp_path))], "executor": "serial"}
+    if field.startswith("gains"):
+        doc["gains"] = {"big": {"scale": value}}
+    else:
+        doc["q_design"] = [value]
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump(doc))
+    status, _, err = run(["sweep", spec])
+    assert status == 2
+    one_error_line(err, field, "1e-30 .. 1e30")
+
+
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        ({"gains": [(5, 0)]}, ["actuator", "index 5"]),
+        ({"struct": {"k": {"Ks": [[5, 5]]}}}, ["k.Ks", "[5, 5]"]),
+    ],
+    ids=["gain index", "struct entry"],
+)
+def test_integer_indices_are_validated_like_names(tmp_path, kwargs, words):
+    """problem_from_case(..., gains=[(5, 0)]) and struct entries out of range raised IndexError deep inside."""
+    from omase.errors import CaseError
+    from omase.om import problem_from_case
+
+    with pytest.raises(CaseError) as err:
+        problem_from_case(copy_case(tmp_path), **kwargs)
+    for w in words:
+        assert w in str(err.value)
