@@ -63,6 +63,7 @@ COLUMNS = [
     "cleared",
     "reasons",
     "error",
+    "key",
 ]
 
 
@@ -76,10 +77,41 @@ class Task:
     gain_rule: dict | None  # None: the case's gains; {"scale": s} or {"G": [[...]]}
     requirements: dict
     verify: bool = True
+    files: dict = field(default_factory=dict)  # sha256 of the case's files when the spec was read
 
     @property
-    def key(self) -> tuple:
-        return (self.case, self.q_design, self.gains)
+    def key(self) -> str:
+        """A fingerprint of everything that determines this condition's row: the case's files (YAML, NPZ, stored
+        fit) by content, the design dynamic pressure, the gain rule, the requirements and whether it is verified.
+        ``--resume`` keeps a row only when its key is this one, so a changed spec or case is recomputed."""
+        import hashlib
+
+        doc = {  # by content only (file names without folders): the same key on every machine and clone
+            "files": self.files,
+            "q_design": self.q_design,
+            "gains": self.gains,
+            "rule": self.gain_rule,
+            "requirements": self.requirements,
+            "verify": self.verify,
+        }
+        return hashlib.sha256(json.dumps(doc, sort_keys=True, default=float).encode()).hexdigest()[:32]
+
+
+def case_digest(case_path: str) -> dict[str, str]:
+    """sha256 of every file the case reads and of its stored fit (only the YAML's when the case does not load:
+    that condition's row reports the error)."""
+    import hashlib
+
+    from .case import load_case
+    from .outputs import case_files
+    from .rfa import stored_fit_path
+
+    try:
+        case = load_case(case_path)
+        files = case_files(case) + [stored_fit_path(case)]
+    except CaseError:
+        files = [Path(case_path)]
+    return {f.name: hashlib.sha256(f.read_bytes()).hexdigest() for f in files if f.is_file()}
 
 
 @dataclass
@@ -205,7 +237,10 @@ def load_spec(path: str | os.PathLike) -> SweepSpec:
     inputs = [file, *case_paths]
     out_p = None if out is None else target((base / out).resolve(), f"{file}: output", inputs)
     plot_p = None if plot is None else target((base / plot).resolve(), f"{file}: plot", inputs)
-    tasks = [Task(c, q, str(g), rule, req, verify) for c in case_paths for q in qd for g, rule in gains.items()]
+    digests = {c: case_digest(c) for c in case_paths}  # read once, when the spec is: the key of every row
+    tasks = [
+        Task(c, q, str(g), rule, req, verify, digests[c]) for c in case_paths for q in qd for g, rule in gains.items()
+    ]
     return SweepSpec(file, tasks, kind, workers, scheduler, out_p, plot_p, req, verify)
 
 
@@ -225,6 +260,7 @@ def run_task(task: Task) -> dict:
 
     row = dict.fromkeys(COLUMNS, None)
     row |= {"case": task.case, "q_design": task.q_design, "gains": task.gains, "error": "", "reasons": ""}
+    row["key"] = task.key  # before the model is built (an automatic fit stored on the way changes the files)
     try:
         case, model = _model(task.case)
         row["case_name"] = case.name
@@ -451,27 +487,44 @@ def _partial_path(output: Path) -> Path:
     return output.with_name(output.name + ".partial.jsonl")
 
 
-def _resumed(spec: SweepSpec) -> dict[tuple, dict]:
-    """Rows of a previous run of this spec that completed without error (the table, then the partial log)."""
+def _resumed(spec: SweepSpec) -> dict[str, dict]:
+    """Rows of a previous run of this spec that completed without error, by their key (the table, then the partial
+    log). A row without a key, or one that cannot be read back, is recomputed; a table this sweep did not write
+    (another header) is refused rather than overwritten."""
     if spec.output is None:
         return {}
     rows: list[dict] = []
     if spec.output.is_file():
-        for r in read_table(spec.output):
-            rows.append(_typed(r))
+        try:
+            table = read_table(spec.output)
+        except Exception as exc:
+            raise CaseError(str(spec.output), "", f"--resume: not a table omase sweep wrote ({exc})") from None
+        if table and set(table[0]) != set(COLUMNS):
+            raise CaseError(
+                str(spec.output),
+                "",
+                "--resume: not a table this version of omase sweep wrote (other columns); "
+                "move it away or name another output",
+            )
+        for r in table:
+            try:
+                rows.append(_typed(r))
+            except (TypeError, ValueError):
+                continue  # a cell that is not a number: recompute that condition
     part = _partial_path(spec.output)
     if part.is_file():
-        for line in part.read_text().splitlines():
+        for line in part.read_bytes().decode("utf-8", "replace").splitlines():
             try:
-                rows.append(json.loads(line))
+                r = json.loads(line)
             except json.JSONDecodeError:
                 continue  # the last line of a killed run may be cut short
+            if isinstance(r, dict):
+                rows.append(r)
     out = {}
     for r in rows:
-        if r.get("error"):
+        if r.get("error") or not isinstance(r.get("key"), str):
             continue
-        case = str(Path(r["case"]).resolve())
-        out[(case, None if r["q_design"] in (None, "") else float(r["q_design"]), str(r["gains"]))] = r | {"case": case}
+        out[r["key"]] = r | {"case": str(Path(str(r.get("case"))).resolve())}
     return out
 
 
@@ -499,16 +552,14 @@ def run_sweep(spec: SweepSpec, progress: Callable[[int, int], None] | None = Non
     rows: list[dict | None] = []
     todo: list[tuple[int, Task]] = []
     for i, t in enumerate(spec.tasks):
-        prev = done.get((t.case, t.q_design, t.gains))
-        if prev is None and t.q_design is None:
-            prev = next((r for k, r in done.items() if k[0] == t.case and k[2] == t.gains), None)
+        prev = done.get(t.key) if done else None
         rows.append(prev)
         if prev is None:
             todo.append((i, t))
     part = _partial_path(spec.output) if spec.output is not None else None
     log: list[str] = []
     if part is not None and part.is_file() and resume:
-        log = [ln for ln in part.read_text().splitlines() if ln.strip()]
+        log = [json.dumps(r, default=float) for r in rows if r is not None]  # the rows kept, nothing unreadable
 
     def on_result(j, r):
         rows[todo[j][0]] = r
@@ -518,7 +569,7 @@ def run_sweep(spec: SweepSpec, progress: Callable[[int, int], None] | None = Non
 
     def on_lost(j, reason):
         t = todo[j][1]
-        row = dict.fromkeys(COLUMNS, None) | {"case": t.case, "q_design": t.q_design, "gains": t.gains}
+        row = dict.fromkeys(COLUMNS, None) | {"case": t.case, "q_design": t.q_design, "gains": t.gains, "key": t.key}
         return row | {"error": reason + " (rerun with --resume)", "cleared": False, "reasons": ""}
 
     execute(run_task, [t for _, t in todo], spec.executor, spec.workers, spec.scheduler, progress, on_result, on_lost)

@@ -217,3 +217,85 @@ def test_integer_indices_are_validated_like_names(tmp_path, kwargs, words):
         problem_from_case(copy_case(tmp_path), **kwargs)
     for w in words:
         assert w in str(err.value)
+
+
+def _sweep_spec(tmp_path, gains: str, requirements: str = "") -> tuple:
+    case = copy_case(tmp_path)
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(
+        f"format: omase-sweep/1\ncases: [{case}]\nq_design: [30000.0]\ngains: {gains}\n{requirements}"
+        "executor: serial\noutput: sweep.csv\n"
+    )
+    return spec, tmp_path / "sweep.csv"
+
+
+def _csv_rows(path):
+    import csv
+
+    with path.open() as fh:
+        return {r["gains"]: r for r in csv.DictReader(fh)}
+
+
+@pytest.mark.parametrize(
+    "before, after",
+    [
+        (("{g: {scale: 1.0}}", ""), ("{g: {scale: 2.0}}", "")),  # a gain set redefined under the same name
+        (("{g: null}", ""), ("{g: null}", "requirements: {FM: 0.44, GM: 4.0, PM: 60.0}\n")),  # new requirements
+    ],
+    ids=["gain set redefined", "requirements changed"],
+)
+def test_resume_recomputes_what_the_spec_changed(tmp_path, run, before, after):
+    """Rows were keyed by (case, q_d, gain-set name) only: --resume kept the stale verdicts. The resumed table must
+    equal a clean run of the new spec (run here in another folder)."""
+    spec, out = _sweep_spec(tmp_path, *before)
+    run(["sweep", spec])
+    spec, out = _sweep_spec(tmp_path, *after)
+    run(["sweep", spec, "--resume"])
+    clean = tmp_path / "clean"
+    clean.mkdir()
+    cspec, cout = _sweep_spec(clean, *after)
+    run(["sweep", cspec])
+    got, want = _csv_rows(out), _csv_rows(cout)
+    for k in ("q_f", "gm_min_db", "cleared", "reasons", "key"):
+        assert got["g"][k] == want["g"][k], k
+
+
+def test_resume_keeps_rows_whose_key_is_unchanged(tmp_path, run, monkeypatch):
+    """The other half: nothing recomputed when nothing changed (run_task is not called again)."""
+    import omase.sweep as sw
+
+    spec, out = _sweep_spec(tmp_path, "{g: null, h: {scale: 0.5}}")
+    run(["sweep", spec])
+    first = out.read_bytes()
+    monkeypatch.setattr(sw, "run_task", lambda task: pytest.fail(f"recomputed {task.gains}"))
+    status, _, _ = run(["sweep", spec, "--resume"])
+    assert out.read_bytes() == first
+
+
+@pytest.mark.parametrize(
+    "damage",
+    ["foreign csv", "non-utf8 log", "log line not an object", "bad number"],
+)
+def test_resume_over_damaged_or_foreign_outputs(tmp_path, run, damage):
+    """Each was an internal error (exit 1). A table omase did not write is refused (exit 2, naming it) and left as it
+    was; damaged rows of its own are recomputed, and the result equals a clean run."""
+    spec, out = _sweep_spec(tmp_path, "{g: null}")
+    if damage == "foreign csv":
+        out.write_text("a,b\n1,2\n")
+        before = out.read_bytes()
+        status, _, err = run(["sweep", spec, "--resume"])
+        assert status == 2 and out.read_bytes() == before
+        one_error_line([e for e in err if not e.startswith("omase sweep:")], "sweep.csv", "--resume")  # past the banner
+        return
+    run(["sweep", spec])
+    clean = out.read_bytes()
+    part = out.with_name("sweep.csv.partial.jsonl")
+    if damage == "bad number":
+        out.write_text(out.read_text().replace(_csv_rows(out)["g"]["q_f"], "1.2.3"))
+        assert "1.2.3" in out.read_text()
+    else:
+        out.unlink()
+        part.write_bytes(b"\xff\xfe garbage\n" if damage == "non-utf8 log" else b"[1, 2, 3]\n")
+    status, _, err = run(["sweep", spec, "--resume"])
+    assert status in (0, 3) and not any("internal error" in e for e in err)
+    assert out.read_bytes() == clean
