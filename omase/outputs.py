@@ -115,6 +115,13 @@ def write_atomic(path: Path, write) -> None:
         raise
 
 
+def save_png(fig, path: str | os.PathLike, dpi: int = 130, **savefig) -> Path:
+    """A matplotlib figure as a PNG, atomically (a full disk or a kill leaves the old picture, never half of one)."""
+    path = Path(path)
+    write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=dpi, **savefig))
+    return path
+
+
 def write_atomic_text(path: str | os.PathLike, text: str) -> None:
     """Write a text file atomically."""
     write_atomic(Path(path), lambda fh: fh.write(text.encode()))

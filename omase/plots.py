@@ -11,12 +11,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .outputs import write_atomic  # noqa: E402
+from .outputs import save_png  # noqa: E402
 
 
 def _save(fig, path: str | os.PathLike) -> Path:
-    path = Path(path)
-    write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=130, bbox_inches="tight"))
+    path = save_png(fig, path, dpi=130, bbox_inches="tight")
     plt.close(fig)
     return path
 

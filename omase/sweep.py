@@ -454,7 +454,7 @@ def clearance_plot(rows: list[dict], path: Path, fm_req: float = 0.44) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .outputs import write_atomic
+    from .outputs import save_png
 
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
     groups: dict[tuple[str, str], list[dict]] = {}
@@ -479,7 +479,7 @@ def clearance_plot(rows: list[dict], path: Path, fm_req: float = 0.44) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=120))
+    save_png(fig, path, dpi=120)
     plt.close(fig)
 
 

@@ -25,6 +25,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+from omase.outputs import write_atomic_text
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 
@@ -65,7 +67,7 @@ def _run(name: str, argv: list[str], out: Path) -> tuple[str, float, int]:
             print(f"{name} failed: {type(exc).__name__}: {exc}")
             rc = 1
     (out / "histories").mkdir(parents=True, exist_ok=True)
-    (out / "histories" / f"{name}.log").write_text(log.getvalue())
+    write_atomic_text(out / "histories" / f"{name}.log", log.getvalue())  # atomic: a full disk keeps the old log
     return name, time.perf_counter() - t0, int(rc or 0)
 
 
@@ -101,8 +103,6 @@ def designs_json(out: Path) -> tuple[Path, list[dict]]:
     """``out/designs.json``: every study's final designs (state-space and exact values side by side)."""
     import json
 
-    from omase.case import write_atomic_text
-
     order = [name.removeprefix("study_") for name, _, _ in STUDIES[::-1]]
     records = []
     for name in order:
@@ -116,7 +116,6 @@ def designs_json(out: Path) -> tuple[Path, list[dict]]:
 
 def readme(out: Path, quick: bool, records: list[dict]) -> Path:
     """``out/README.md``: every study's report in the paper's order, and the verified final designs."""
-    from omase.case import write_atomic_text
 
     ok = sum(1 for r in records if r["verified"])
     n_clear = sum(1 for r in records if r.get("cleared"))
@@ -201,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     except CaseError as exc:
         print(f"omase: error: {exc}", file=sys.stderr)
         return 2
-    (out / MARKER).write_text("written by omase design; its files are regenerated on every run\n")
+    write_atomic_text(out / MARKER, "written by omase design; its files are regenerated on every run\n")
     t0 = time.perf_counter()
     failed = []
     print(f"omase design: {len(STUDIES)} studies of the AFW-like wing on {args.jobs} processes -> {out}", flush=True)

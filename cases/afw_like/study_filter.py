@@ -30,6 +30,7 @@ from omase.case import load_case, write_atomic_text  # noqa: E402
 from omase.control_law import Block, ControlLaw, Loop  # noqa: E402
 from omase.om import optimise_verified  # noqa: E402
 from omase.om.verified import design_model, design_record  # noqa: E402
+from omase.outputs import save_png  # noqa: E402
 from omase.stability.damping import lowest_elastic_frequency  # noqa: E402
 from omase.stability.disk import disk_analysis  # noqa: E402
 from omase.verification import check_disk, tolerance_of  # noqa: E402
@@ -254,7 +255,7 @@ def figure(case, results: dict, out: Path) -> None:
     ax[0].legend(fontsize=7)
     fig.suptitle("AFW-like wing: the roll-rate loop filters, held and designed", wrap=True)
     fig.tight_layout()
-    fig.savefig(out / "filter.png", dpi=130)
+    save_png(fig, out / "filter.png")  # atomic: never half a picture
     plt.close(fig)
 
 

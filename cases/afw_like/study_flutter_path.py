@@ -25,6 +25,7 @@ import numpy as np  # noqa: E402
 
 from omase.analysis import sensitivities  # noqa: E402
 from omase.case import load_case, write_atomic_text  # noqa: E402
+from omase.outputs import save_png  # noqa: E402
 from omase.rfa import load_or_fit  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -190,7 +191,7 @@ def main(argv=None) -> int:
         a.legend(fontsize=8)
     fig.suptitle("AFW-like wing: design for flutter margin only (G1 = G3 = 0, G2 dependent)", wrap=True)
     fig.tight_layout()
-    fig.savefig(out / "flutter-path.png", dpi=130)
+    save_png(fig, out / "flutter-path.png")  # atomic: never half a picture
     plt.close(fig)
 
     lines = [

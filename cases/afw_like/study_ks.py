@@ -36,6 +36,7 @@ from omase.analysis import model_of  # noqa: E402
 from omase.case import load_case, write_atomic_text  # noqa: E402
 from omase.om import optimise_verified  # noqa: E402
 from omase.om.verified import design_record  # noqa: E402
+from omase.outputs import save_png  # noqa: E402
 from omase.stability.damping import damping_ks, reference_frequency  # noqa: E402
 from omase.stability.flutter import flutter  # noqa: E402
 from omase.stability.frequency_domain import FDSystem, exact_flutter  # noqa: E402
@@ -184,7 +185,7 @@ def main(argv=None) -> int:
         x.grid(alpha=0.3)
     fig.suptitle("AFW-like wing: maximise GM_m subject to the flutter requirement, FM vs KS damping", wrap=True)
     fig.tight_layout()
-    fig.savefig(out / "ks.png", dpi=130)
+    save_png(fig, out / "ks.png")  # atomic: never half a picture
     plt.close(fig)
 
     i_kink = int(np.argmax(sc["q_f"]))

@@ -28,6 +28,7 @@ import openmdao.api as om  # noqa: E402
 from omase.case import load_case, write_atomic_text  # noqa: E402
 from omase.om import SteepestDescentDriver, optimise_verified  # noqa: E402
 from omase.om.verified import design_record  # noqa: E402
+from omase.outputs import save_png  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -155,7 +156,7 @@ def figures(h: list, cases: list[dict], out: Path) -> None:
         a.set_xlabel("steepest-descent evaluation")
     fig.suptitle("Fig. 8 (this wing): G1 = G3 = 0, steepest descent on J, step 0.01 halved on a rise", wrap=True)
     fig.tight_layout()
-    fig.savefig(out / "min-j-steps.png", dpi=130)
+    save_png(fig, out / "min-j-steps.png")  # atomic: never half a picture
     plt.close(fig)
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
@@ -185,7 +186,7 @@ def figures(h: list, cases: list[dict], out: Path) -> None:
             a.legend()
     fig.suptitle("Fig. 9 (this wing): J versus G4 with the expected-next-J segments", wrap=True)
     fig.tight_layout()
-    fig.savefig(out / "min-j-g4.png", dpi=130)
+    save_png(fig, out / "min-j-g4.png")  # atomic: never half a picture
     plt.close(fig)
 
 

@@ -30,6 +30,7 @@ import numpy as np  # noqa: E402
 from omase.case import load_case, write_atomic_text  # noqa: E402
 from omase.om import optimise_verified  # noqa: E402
 from omase.om.verified import design_record  # noqa: E402
+from omase.outputs import save_png  # noqa: E402
 from omase.rfa import fit_case  # noqa: E402
 from omase.stability.flutter import flutter  # noqa: E402
 from omase.stability.margins import margins  # noqa: E402
@@ -202,7 +203,7 @@ def main(argv=None) -> int:
         a.grid(alpha=0.3)
     fig.suptitle("AFW-like wing: structure/control trade (SLSQP, FM >= 0.44, GM >= 6 dB, |PM| >= 60 deg)", wrap=True)
     fig.tight_layout()
-    fig.savefig(out / "structure-trade.png", dpi=130)
+    save_png(fig, out / "structure-trade.png")  # atomic: never half a picture
     plt.close(fig)
 
     chk_mod, drivers = _load("exact_check"), _load("drivers")

@@ -27,6 +27,7 @@ import openmdao.api as om  # noqa: E402
 from omase.case import load_case, write_atomic_text  # noqa: E402
 from omase.om import SteepestDescentDriver, optimise_verified, problem_from_case  # noqa: E402
 from omase.om.verified import design_record  # noqa: E402
+from omase.outputs import save_png  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -136,7 +137,7 @@ def main() -> int:
     a2.grid(alpha=0.3)
     a2.legend()
     fig.tight_layout()
-    fig.savefig(out / "design-path.png", dpi=130)
+    save_png(fig, out / "design-path.png")  # atomic: never half a picture
     plt.close(fig)
 
     caps = {"gm_pos_db": 40.0, "pm_pos_deg": 180.0, "pm_neg_deg": -180.0}  # MarginsComp's no-crossing bounds

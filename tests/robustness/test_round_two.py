@@ -299,3 +299,46 @@ def test_resume_over_damaged_or_foreign_outputs(tmp_path, run, damage):
     status, _, err = run(["sweep", spec, "--resume"])
     assert status in (0, 3) and not any("internal error" in e for e in err)
     assert out.read_bytes() == clean
+
+
+def test_a_picture_write_that_fails_half_way_leaves_the_old_picture(tmp_path):
+    """On a full disk a complete ks.png became a truncated one (plain savefig): through save_png the old file stays."""
+    import errno
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from omase.outputs import save_png
+
+    target = tmp_path / "ks.png"
+    fig = plt.figure()
+    save_png(fig, target)
+    old = target.read_bytes()
+
+    def full_disk(fh, **_):
+        fh.write(b"\x89PNG half")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    fig.savefig = full_disk
+    with pytest.raises(OSError):
+        save_png(fig, target)
+    plt.close(fig)
+    assert target.read_bytes() == old and [p.name for p in tmp_path.iterdir()] == ["ks.png"]
+
+
+def test_study_scripts_write_only_through_the_atomic_writer():
+    """Every picture, log and marker of the study scripts goes through omase.outputs (save_png, write_atomic_text)."""
+    import re
+
+    from omase_test_support import ROOT
+
+    plain = re.compile(r"\.savefig\(|\.write_text\(|\.write_bytes\(|open\([^)]*['\"][wa]b?['\"]")
+    offenders = [
+        f"{p.relative_to(ROOT)}:{i}"
+        for p in sorted((ROOT / "cases").rglob("*.py"))
+        for i, line in enumerate(p.read_text().splitlines(), 1)
+        if plain.search(line)
+    ]
+    assert offenders == []
