@@ -530,11 +530,11 @@ def cmd_rootlocus(args) -> int:
 
 def cmd_import_nastran(args) -> int:
     """Import a SOL 145 run: QHH (OP4), generalized mass/stiffness (f06), Machs and k (deck); fit and verify."""
-    import tempfile
+    import shutil
 
     from .case import load_case, save_case
     from .nastran import import_nastran
-    from .outputs import target
+    from .outputs import publish_case, staging_folder, target
     from .rfa import fit_case, is_auto
 
     out = target(args.output, "-o", [args.deck, args.op4, args.f06])
@@ -553,14 +553,17 @@ def cmd_import_nastran(args) -> int:
     else:
         case.rfa = {"method": "minimum-state", "auto": True}
     # Validate and fit in a scratch folder first: a failure leaves the user's files as they were.
-    with tempfile.TemporaryDirectory(dir=out.parent, prefix=".omase-import-") as tmp:
-        staged = save_case(case, Path(tmp) / out.name)
+    tmp = staging_folder(out.parent)
+    try:
+        staged = save_case(case, tmp / out.name)
         staged_case = load_case(staged)
         rfa = fit_case(staged_case, progress=None)
         from .rfa import save_fit
 
         save_fit(staged_case, rfa)
-        final = _publish_case(Path(tmp), out)
+        final = publish_case(tmp, out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
     case = load_case(final)
     prov = json.loads(rfa.provenance) if rfa.provenance else {}
     n_rigid = int(sum(1 for v in case.Ks.diagonal() if v == 0.0))
@@ -587,17 +590,6 @@ def cmd_import_nastran(args) -> int:
         for p in prov["problems"][:5]:
             _eprint(f"omase: warning: {p}")
     return 0
-
-
-def _publish_case(staging: Path, out: Path) -> Path:
-    """Move a staged case (YAML, NPZ files, fit) next to ``out``: the data first, the YAML last, each by rename."""
-    names = sorted(p.name for p in staging.iterdir())
-    yaml_name = out.name
-    for name in names:
-        if name != yaml_name:
-            os.replace(staging / name, out.parent / name)
-    os.replace(staging / yaml_name, out)
-    return out
 
 
 def cmd_sweep(args) -> int:

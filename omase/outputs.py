@@ -142,3 +142,98 @@ def case_files(case) -> list[Path]:
     for name in getattr(case, "input_files", []) or []:
         out.append(case.directory / name)
     return out
+
+
+SCRATCH_PREFIX = ".omase-import-"  # staging folders of `omase import-nastran`, beside the case they publish
+_DATA_SUFFIXES = (".npz", ".rfa.npz", ".design.npz", ".law.npz")  # the data files save_case and save_fit name
+
+
+def staging_folder(parent: Path) -> Path:
+    """A scratch folder in ``parent`` marked with this process's id; scratch folders of processes that are gone
+    (an import killed half-way) are removed first."""
+    import shutil
+
+    for d in parent.glob(SCRATCH_PREFIX + "*"):
+        try:
+            pid = int((d / "owner.pid").read_text())
+            os.kill(pid, 0)  # alive: another import is running here
+            continue
+        except (OSError, ValueError):
+            pass
+        shutil.rmtree(d, ignore_errors=True)
+    d = Path(tempfile.mkdtemp(dir=parent, prefix=SCRATCH_PREFIX))
+    (d / "owner.pid").write_text(str(os.getpid()))
+    return d
+
+
+def _data_name(name: str, stem: str, generation: str) -> str:
+    rest = name[len(stem) :]
+    return f"{stem}.{generation}{rest}"
+
+
+def _case_data(doc: dict) -> list[tuple[tuple[str, ...], str]]:
+    """(key path, file name) of every data file a case YAML names."""
+    out = []
+    for path in (("structure", "npz"), ("structure", "design"), ("aerodynamics", "npz"), ("control", "law", "npz")):
+        node = doc
+        for k in path:
+            node = node.get(k) if isinstance(node, dict) else None
+        if isinstance(node, str):
+            out.append((path, node))
+    return out
+
+
+def publish_case(staging: Path, out: Path) -> Path:
+    """Publish a case written into ``staging`` (its YAML named like ``out``, data files ``<stem>.npz``, ...) so that
+    a reader only ever sees the old case complete or the new one complete.
+
+    A first import keeps the plain names. Over an existing case the data files get names of their own generation
+    (``<stem>.<sha256[:12] of their contents>.npz``, the fit named in ``aerodynamics.rfa.fit``), are moved in beside
+    the old ones, and the YAML that names them replaces the old YAML in one rename: the commit. Only then are the
+    data files an import of this name wrote before (plain or generation names) and the new YAML does not name
+    removed; a kill before that leaves them, and the next import removes them."""
+    import hashlib
+    import re
+
+    import yaml
+
+    stem, parent = out.stem, out.parent
+    staged_yaml = staging / out.name
+    data = sorted(p for p in staging.iterdir() if p.name != out.name and p.name != "owner.pid")
+    if out.exists():
+        h = hashlib.sha256()
+        for p in data:
+            h.update(p.name.encode() + p.read_bytes())
+        generation = h.hexdigest()[:12]
+        doc = yaml.safe_load(staged_yaml.read_text())
+        renamed = {p.name: _data_name(p.name, stem, generation) for p in data if p.name.startswith(stem)}
+        for path, name in _case_data(doc):
+            node = doc
+            for k in path[:-1]:
+                node = node[k]
+            node[path[-1]] = renamed.get(name, name)
+        fit = f"{stem}.rfa.npz"
+        if fit in renamed:
+            doc.setdefault("aerodynamics", {}).setdefault("rfa", {})["fit"] = renamed[fit]
+        write_atomic_text(staged_yaml, yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
+        for p in data:
+            os.replace(p, parent / renamed.get(p.name, p.name))
+    else:
+        for p in data:
+            os.replace(p, parent / p.name)
+    os.replace(staged_yaml, out)  # the commit: the YAML names the data it was written with
+    new = yaml.safe_load(out.read_text())
+    keep = {name for _, name in _case_data(new)} | {((new.get("aerodynamics") or {}).get("rfa") or {}).get("fit")}
+    ours = re.compile(re.escape(stem) + r"(\.[0-9a-f]{12})?(" + "|".join(re.escape(x) for x in _DATA_SUFFIXES) + ")$")
+    default_fit = f"{stem}.rfa.npz"
+    for p in parent.iterdir():
+        if (
+            ours.fullmatch(p.name)
+            and p.name not in keep
+            and not (p.name == default_fit and "fit" not in new["aerodynamics"].get("rfa", {}))
+        ):
+            try:
+                p.unlink()
+            except OSError:
+                pass
+    return out

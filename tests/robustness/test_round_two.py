@@ -342,3 +342,60 @@ def test_study_scripts_write_only_through_the_atomic_writer():
         if plain.search(line)
     ]
     assert offenders == []
+
+
+BAH = SECTION.parents[0] / "bah" / "nastran"
+
+
+def _bah_import(out, mach):
+    files = ["--op4", str(BAH / "bah_plane_qhh.op4"), "--f06", str(BAH / "bah_plane_qhh.f06")]
+    return ["import-nastran", str(BAH / "bah_plane_qhh.bdf"), *files, "--mach", mach, "-o", str(out)]
+
+
+def _consistent_case(path):
+    """The case a reader sees: loads, and its stored fit is the one made from its own tables (read_fit checks)."""
+    from omase.case import load_case
+    from omase.rfa import read_fit, stored_fit_path
+
+    case = load_case(path)
+    read_fit(case, stored_fit_path(case))
+    return case.name
+
+
+def test_a_kill_while_an_import_publishes_leaves_the_old_or_the_new_case(tmp_path, run, monkeypatch):
+    """A kill between the publishing renames left the old YAML beside the new NPZ (a 'Mach 0.2' case of Mach 0
+    data). Killed at every rename into the case folder, the case a reader sees is the old one complete or the new
+    one complete; the next import leaves only the new case's files, and removes a dead import's scratch folder."""
+    import omase.outputs as outputs
+
+    out = tmp_path / "bah.yaml"
+    assert run(_bah_import(out, "0.2"))[0] == 0
+    old = _consistent_case(out)
+    real = os.replace
+    seen = []
+    for kill_at in (1, 2, 3):
+        calls = []
+
+        def replace(src, dst, kill_at=kill_at, calls=calls):
+            if os.path.dirname(os.fspath(dst)) == str(tmp_path):
+                calls.append(dst)
+                if len(calls) == kill_at:
+                    raise KeyboardInterrupt  # the process dies here
+            return real(src, dst)
+
+        monkeypatch.setattr(outputs.os, "replace", replace)
+        status, _, _ = run(_bah_import(out, "0.0"))
+        monkeypatch.setattr(outputs.os, "replace", real)
+        assert status == 130
+        seen.append(_consistent_case(out))
+        assert seen[-1] in (old, old.replace("Mach 0.2", "Mach 0"))
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    scratch = tmp_path / ".omase-import-killed"
+    scratch.mkdir()
+    (scratch / "owner.pid").write_text(dead.stdout.strip())
+    assert run(_bah_import(out, "0.0"))[0] == 0
+    new = _consistent_case(out)
+    assert new == old.replace("Mach 0.2", "Mach 0")
+    doc = yaml.safe_load(out.read_text())
+    named = {doc["structure"]["npz"], doc["aerodynamics"]["npz"], doc["aerodynamics"]["rfa"]["fit"]}
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(named | {"bah.yaml"})
