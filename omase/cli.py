@@ -261,12 +261,10 @@ def cmd_margins(args) -> int:
     v = checked(case, model, fr, res, not args.no_verify)
     dres, ditems = None, []
     if args.disk:
-        from .stability.disk import disk_analysis
+        from .stability.disk import check_skew, disk_analysis
         from .verification import check_disk
 
-        if not (math.isfinite(args.skew) and -1 < args.skew < 1):
-            raise CaseError("--skew", "", f"must be between -1 and 1 (0: balanced), got {args.skew:g}")
-        dres = disk_analysis(model, q_d, sigma=args.skew)
+        dres = disk_analysis(model, q_d, sigma=check_skew(args.skew, "--skew"))
         if v.checked:
             ditems, dprob = check_disk(model, dres, v.tolerance)
             v.problems += dprob
@@ -538,6 +536,8 @@ def cmd_import_nastran(args) -> int:
     from .rfa import fit_case, is_auto
 
     out = target(args.output, "-o", [args.deck, args.op4, args.f06])
+    if out.suffix.lower() not in (".yaml", ".yml"):
+        raise CaseError("-o", "", f"the case to write is a YAML file (its data go beside it); got {args.output}")
     if args.n_lags is not None and not 1 <= args.n_lags <= 30:
         raise CaseError("--n-lags", "", f"expected 1..30 lag roots, got {args.n_lags}")
     if args.k_max is not None:

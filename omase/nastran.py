@@ -36,6 +36,18 @@ def _pynastran():
     return BDF, OP4
 
 
+def _quiet_log():
+    """pyNastran's messages go nowhere: its logger prints INFO lines on stdout, which is the command's answer (a
+    garbage OP4 printed 'rc2 big=...'); what went wrong reaches the user as omase's one-line error."""
+    import logging
+
+    log = logging.getLogger("omase.pyNastran")
+    if not log.handlers:
+        log.addHandler(logging.NullHandler())
+        log.propagate = False
+    return log
+
+
 def read_op4_matrices(path: str | Path, name: str = "QHH") -> list[np.ndarray]:
     """All matrices called ``name`` in an OP4 file, in file order (both pyNastran APIs)."""
     _, OP4 = _pynastran()
@@ -43,7 +55,7 @@ def read_op4_matrices(path: str | Path, name: str = "QHH") -> list[np.ndarray]:
     if not path.is_file():
         raise CaseError(str(path), "", "file not found")
     try:
-        result = OP4().read_op4(str(path))
+        result = OP4(log=_quiet_log()).read_op4(str(path))
     except Exception as exc:
         raise CaseError(str(path), "", f"not a readable OP4 file ({exc})") from None
     if name not in result:
@@ -142,7 +154,7 @@ def import_nastran(
     deck = Path(deck)
     if not deck.is_file():
         raise CaseError(str(deck), "", "file not found")
-    model = BDF(debug=None)
+    model = BDF(log=_quiet_log())
     try:
         model.read_bdf(str(deck), xref=False)
     except Exception as exc:

@@ -39,3 +39,17 @@ def declare_eig_checks(comp: om.ExplicitComponent, model: ASEModel, steps: dict[
             )
     if "q_design" in names:
         comp.set_check_partial_options(wrt="q_design", method="fd", form="central", step=1e-7, step_calc="rel_element")
+
+
+def check_inputs(comp: om.ExplicitComponent, inputs, names) -> None:
+    """Refuse what cannot be analysed with an AnalysisError naming the input (a driver then backs off): NaN or
+    infinite entries, a design dynamic pressure that is not positive."""
+    for n in names:
+        v = np.asarray(inputs[n])
+        if v.size and not np.all(np.isfinite(v)):
+            what = "is not set (NaN): connect it or set it" if np.all(np.isnan(v)) else "has NaN or infinite entries"
+            raise om.AnalysisError(f"{comp.pathname}: input {n!r} {what}")
+    if "q_design" in names:
+        q = float(np.real(inputs["q_design"][0]))
+        if not q > 0:
+            raise om.AnalysisError(f"{comp.pathname}: input 'q_design' must be positive, got {q:g}")

@@ -6,8 +6,7 @@ import numpy as np
 import openmdao.api as om
 
 from ..static_aeroelastic import control_effectiveness, dependent_gain
-from .checks import declare_cs_checks
-from .flutter import check_inputs
+from .checks import check_inputs, declare_cs_checks
 
 
 class ControlEffectivenessComp(om.ExplicitComponent):

@@ -8,8 +8,8 @@ import openmdao.api as om
 
 from ..stability.damping import GM_REQ, N_Q, N_STEPS, PM_REQ, RHO, damping_ks, margin_damping_ks, reference_frequency
 from ..statespace import PENCIL_ARRAYS, ASEModel
-from .checks import declare_eig_checks
-from .flutter import check_inputs, nonempty_inputs, pencil_of
+from .checks import check_inputs, declare_eig_checks
+from .flutter import nonempty_inputs, pencil_of
 from .statespace import pencil_shapes
 
 # The KS functions amplify eigenvalue round-off (exp and log of the aggregation): larger directional steps on Cv

@@ -7,10 +7,10 @@ import openmdao.api as om
 
 from ..objective import smallest
 from ..stability.damping import reference_frequency
-from ..stability.disk import disk_analysis, disk_margin_derivatives, loop_actuators
+from ..stability.disk import check_skew, disk_analysis, disk_margin_derivatives, loop_actuators
 from ..statespace import PENCIL_ARRAYS, ASEModel
-from .checks import declare_eig_checks
-from .flutter import check_inputs, nonempty_inputs, pencil_of
+from .checks import check_inputs, declare_eig_checks
+from .flutter import nonempty_inputs, pencil_of
 from .statespace import pencil_shapes
 
 
@@ -38,7 +38,13 @@ class DiskMarginsComp(om.ExplicitComponent):
             allow_none=True,
             desc="indices of the actuators whose loops are broken (default: those with a nonzero gain in the model)",
         )
-        self.options.declare("skew", types=float, default=0.0, desc="skew sigma, -1..1 (default 0: balanced)")
+        self.options.declare(
+            "skew",
+            types=float,
+            default=0.0,
+            check_valid=lambda name, value: check_skew(value, f"DiskMarginsComp option {name}"),
+            desc="skew sigma, strictly between -1 and 1 (default 0: balanced)",
+        )
         # rho = 200: the KS bound lies at most ln(n)/200 (0.008 for five margins) below the smallest disk size.
         self.options.declare("ks_rho", types=float, default=200.0, desc="KS parameter of disk_alpha_min (default 200)")
         self.options.declare(

@@ -8,7 +8,7 @@ import openmdao.api as om
 from ..stability.damping import reference_frequency
 from ..stability.flutter import flutter, start_instability
 from ..statespace import PENCIL_ARRAYS, ASEModel, pencil_eigen_derivatives
-from .checks import declare_eig_checks
+from .checks import check_inputs, declare_eig_checks
 from .statespace import pencil_shapes
 
 
@@ -17,20 +17,6 @@ def nonempty_inputs(model: ASEModel) -> list[str]:
     partials with respect to an input of size 0)."""
     shapes = {**pencil_shapes(model), "G": np.shape(model.G)}
     return [n for n in [*PENCIL_ARRAYS, "G"] if int(np.prod(shapes[n])) > 0]
-
-
-def check_inputs(comp: om.ExplicitComponent, inputs, names) -> None:
-    """Refuse what cannot be analysed with an AnalysisError naming the input (a driver then backs off): NaN or
-    infinite entries, a design dynamic pressure that is not positive."""
-    for n in names:
-        v = np.asarray(inputs[n])
-        if v.size and not np.all(np.isfinite(v)):
-            what = "is not set (NaN): connect it or set it" if np.all(np.isnan(v)) else "has NaN or infinite entries"
-            raise om.AnalysisError(f"{comp.pathname}: input {n!r} {what}")
-    if "q_design" in names:
-        q = float(np.real(inputs["q_design"][0]))
-        if not q > 0:
-            raise om.AnalysisError(f"{comp.pathname}: input 'q_design' must be positive, got {q:g}")
 
 
 def pencil_of(model: ASEModel, inputs):

@@ -7,8 +7,8 @@ import openmdao.api as om
 
 from ..stability.margins import DB, GAIN_RANGE, margin_pencil_derivatives, margins
 from ..statespace import PENCIL_ARRAYS, ASEModel
-from .checks import declare_eig_checks
-from .flutter import check_inputs, pencil_of
+from .checks import check_inputs, declare_eig_checks
+from .flutter import pencil_of
 from .statespace import pencil_shapes
 
 # OpenMDAO has no decibel unit: gain margins carry units=None and say "dB" in their description.

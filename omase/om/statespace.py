@@ -5,7 +5,7 @@ from __future__ import annotations
 import openmdao.api as om
 
 from ..statespace import PENCIL_ARRAYS, ASEModel, model_inputs, model_with_inputs, pencil_partials
-from .checks import declare_cs_checks
+from .checks import check_inputs, declare_cs_checks
 
 
 def pencil_shapes(model: ASEModel) -> dict[str, tuple[int, int]]:
@@ -41,6 +41,8 @@ class StateSpaceComp(om.ExplicitComponent):
         return model_with_inputs(self.options["model"], {k: inputs[k] for k in model_inputs(self.options["model"])})
 
     def compute(self, inputs, outputs):
+        # The inputs a user sets are checked here, by their own names (downstream they would surface as 'F0').
+        check_inputs(self, inputs, list(model_inputs(self.options["model"])))
         P = self._model(inputs).pencil()
         for name in PENCIL_ARRAYS:
             outputs[name] = getattr(P, name)

@@ -65,6 +65,18 @@ class DiskMargin:
         }
 
 
+def check_skew(sigma: float, where: str = "skew") -> float:
+    """The skew of a disk margin: finite and strictly inside (-1, 1) (at +-1 the disk is a half-plane: no gain
+    range on one side). A CaseError naming ``where`` otherwise (the CLI's --skew, OpenMDAO's option)."""
+    import math
+
+    from ..errors import CaseError
+
+    if not (isinstance(sigma, (int, float)) and math.isfinite(sigma) and -1 < sigma < 1):
+        raise CaseError(where, "", f"must be between -1 and 1 exclusive (0: balanced), got {sigma!r}")
+    return float(sigma)
+
+
 def disk_geometry(alpha: float, sigma: float) -> tuple[float | None, float | None, float | None]:
     """``(gm_lo_db, gm_hi_db, pm_deg)`` of the disk of size ``alpha`` and skew ``sigma``."""
     g_lo = (2 - alpha * (1 - sigma)) / (2 + alpha * (1 + sigma))

@@ -399,3 +399,42 @@ def test_a_kill_while_an_import_publishes_leaves_the_old_or_the_new_case(tmp_pat
     doc = yaml.safe_load(out.read_text())
     named = {doc["structure"]["npz"], doc["aerodynamics"]["npz"], doc["aerodynamics"]["rfa"]["fit"]}
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(named | {"bah.yaml"})
+
+
+def test_import_to_a_non_yaml_output_names_the_option(tmp_path, run):
+    """`-o case.npz` named the vanished scratch file `.omase-import-.../case.npz`."""
+    status, out, err = run(_bah_import(tmp_path / "case.npz", "0.2"))
+    assert status == 2 and out == ""
+    one_error_line(err, "-o", "YAML")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_garbage_op4_prints_nothing_on_stdout(tmp_path, run):
+    """pyNastran printed INFO lines ('rc2 big=...') on stdout, the command's answer channel."""
+    garbage = tmp_path / "g.op4"
+    garbage.write_bytes(np.random.default_rng(0).bytes(3000))
+    args = _bah_import(tmp_path / "g.yaml", "0.2")
+    args[args.index("--op4") + 1] = str(garbage)
+    status, out, err = run(args)
+    assert status == 2 and out == ""
+    one_error_line(err, "g.op4")
+
+
+def test_openmdao_disk_margins_refuse_the_skew_the_cli_refuses(tmp_path):
+    from omase.errors import CaseError
+    from omase.om import problem_from_case
+
+    with pytest.raises(CaseError, match="skew: must be between -1 and 1"):
+        problem_from_case(copy_case(tmp_path), disk={"skew": 1.0})
+
+
+def test_a_nan_actuator_input_is_named_as_the_user_set_it(tmp_path):
+    """A NaN actuator_a surfaced as the internal pencil array 'F0'."""
+    import openmdao.api as om
+
+    from omase.om import problem_from_case
+
+    prob = problem_from_case(copy_case(tmp_path))
+    prob.set_val("actuator_a", np.nan)
+    with pytest.raises(om.AnalysisError, match="input 'actuator_a'"):
+        prob.run_model()
