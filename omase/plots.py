@@ -20,6 +20,9 @@ def _save(fig, path: str | os.PathLike) -> Path:
     return path
 
 
+NEAR_REAL = 0.02  # |Im| below this fraction of |lambda|: a (nearly) real root, whose g = 2 Re/|Im| is not a damping
+
+
 def _oscillatory_branches(lam: np.ndarray) -> np.ndarray:
     """Structural roots: in the upper half-plane for most of the sweep (one of each conjugate pair)
     and lightly damped where the sweep starts (aerodynamic lag and flight-mechanics roots are not)."""
@@ -91,9 +94,16 @@ def damping_frequency(
     matched = result.density is not None  # a matched-point sweep runs over V, not q
     x_flutter = result.V_f if matched else result.q_f
     gs = []
+    hidden = 0
     for r in branches:
         l = lam[:, r]
-        g = 2.0 * l.real / np.maximum(np.abs(l.imag), 1e-12 * np.abs(l))
+        # g = 2 Re/|Im| means nothing for a root near the real axis (a rigid-body root at 1e-4 rad/s gave g = 2e12 and
+        # an axis on which no elastic crossing could be seen): those stretches are left out of the damping panel.
+        oscillatory = np.abs(l.imag) >= NEAR_REAL * np.abs(l)
+        if not oscillatory.any():
+            hidden += 1
+            continue
+        g = np.where(oscillatory, 2.0 * l.real / np.maximum(np.abs(l.imag), 1e-300), np.nan)
         gs.append(g)
         a1.plot(sw.t, g, lw=1.2, label=f"{abs(l[0].imag):.4g} rad/s at start")
         a2.plot(sw.t, np.abs(l.imag), lw=1.2)
@@ -105,6 +115,17 @@ def damping_frequency(
     if gs:
         hi = np.nanpercentile(np.array(gs), 99)
         a1.set_ylim(max(np.nanmin(np.array(gs)), -1.0), max(hi, 0.05) * 1.1 + 0.02)
+    if hidden or any(np.isnan(g).any() for g in gs):
+        a1.text(
+            0.99,
+            0.97,
+            f"not shown: roots within {NEAR_REAL:g} |lambda| of the real axis (rigid-body, divergence)",
+            transform=a1.transAxes,
+            fontsize=7,
+            color="0.4",
+            ha="right",
+            va="top",
+        )
     a2.set_ylabel("frequency [rad/s]")
     a2.set_xlabel(f"V [{v_unit}] at density {result.density:g} {rho_unit}" if matched else f"q [{q_unit}]")
     a1.legend(fontsize=7, ncol=3)
@@ -144,6 +165,7 @@ def rfa_fit(
             for kc in critical_k or []:
                 ax.axvline(kc, color="crimson", ls=":", lw=0.8)
             ax.set_xscale("symlog", linthresh=k1, linscale=0.5)
+            ax.set_xlim(0.0, kk[-1] * 1.05)  # k >= 0: autoscaling gave a quarter of each panel to negative k
             ax.set_title(f"Q[{names[i] if i < len(names) else i}, {names[j]}]  err {rfa.error[i, j]:.2%}", fontsize=8)
             ax.tick_params(labelsize=7)
             ax.grid(alpha=0.3)

@@ -447,8 +447,9 @@ def read_table(path: Path) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
-def clearance_plot(rows: list[dict], path: Path, fm_req: float = 0.44) -> None:
-    """q_f against q_design per case and gain set: filled markers cleared, open ones not."""
+def clearance_plot(rows: list[dict], path: Path, fm_req: float = 0.44, q_unit: str = "") -> None:
+    """q_f against q_design per case and gain set: filled markers cleared, open ones not. Gain sets by colour,
+    cases by marker and line style, so curves that coincide (two cases with the same q_f) stay visible."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -461,26 +462,45 @@ def clearance_plot(rows: list[dict], path: Path, fm_req: float = 0.44) -> None:
     for r in rows:
         if not r["error"] and r["q_f"] is not None:
             groups.setdefault((Path(r["case"]).stem, r["gains"]), []).append(r)
+    cases = sorted({c for c, _ in groups})
+    gain_sets = sorted({g for _, g in groups})
+    styles = [("s", "-", 11), ("o", "--", 7), ("^", ":", 5), ("D", "-.", 3)]  # later cases smaller, drawn on top
     qd_all = [r["q_design"] for r in rows if r["q_design"]]
-    for k, ((case, gains), rs) in enumerate(sorted(groups.items())):
+    for (case, gains), rs in sorted(groups.items()):
         rs = sorted(rs, key=lambda r: r["q_design"])
         x = [r["q_design"] for r in rs]
         y = [r["q_f"] for r in rs]
-        c = f"C{k % 10}"
-        ax.plot(x, y, "-", color=c, label=f"{case} / {gains}")
+        c = f"C{gain_sets.index(gains) % 10}"
+        marker, ls, ms = styles[cases.index(case) % len(styles)]
+        ax.plot(x, y, ls, color=c, lw=1.2, label=f"{case} / {gains}")
         for r in rs:
-            ax.plot(r["q_design"], r["q_f"], "o", color=c, mfc=c if r["cleared"] else "white", ms=7)
+            ax.plot(r["q_design"], r["q_f"], marker, color=c, mfc=c if r["cleared"] else "white", ms=ms, alpha=0.85)
     if qd_all:
         q = np.linspace(min(qd_all), max(qd_all), 2)
         ax.plot(q, (1 + fm_req) * q, "k--", lw=1, label=f"q_f = (1 + {fm_req}) q_d (required)")
-    ax.set_xlabel("design dynamic pressure q_d")
-    ax.set_ylabel("flutter dynamic pressure q_f")
+    unit = f" [{q_unit}]" if q_unit else ""
+    ax.set_xlabel(f"design dynamic pressure q_d{unit}")
+    ax.set_ylabel(f"flutter dynamic pressure q_f{unit}")
     ax.set_title("Flutter clearance (filled: FM, GM and PM requirements met, verified)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     save_png(fig, path, dpi=120)
     plt.close(fig)
+
+
+def _q_unit(spec: SweepSpec) -> str:
+    """The dynamic-pressure unit of the spec's cases (empty when they mix unit systems)."""
+    from .analysis import Q_UNITS
+    from .case import load_case
+
+    units = set()
+    for c in {t.case for t in spec.tasks}:
+        try:
+            units.add(load_case(c).units)
+        except CaseError:
+            continue
+    return Q_UNITS.get(units.pop(), "") if len(units) == 1 else ""
 
 
 def _partial_path(output: Path) -> Path:
@@ -579,5 +599,5 @@ def run_sweep(spec: SweepSpec, progress: Callable[[int, int], None] | None = Non
         if part is not None and part.exists():
             part.unlink()
     if spec.plot is not None:
-        clearance_plot(final, spec.plot, spec.requirements["FM"])
+        clearance_plot(final, spec.plot, spec.requirements["FM"], _q_unit(spec))
     return final
