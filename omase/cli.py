@@ -712,6 +712,7 @@ def cmd_design(args) -> int:
     argv = ["--jobs", str(args.jobs)] + (["--quick"] if args.quick else []) + (["--out", args.out] if args.out else [])
     argv += ["--force"] if args.force else []
     argv += ["--no-verify"] if args.no_verify else []
+    argv += ["--quiet"] if args.quiet else []
     return int(mod.main(argv) or 0)
 
 
@@ -1029,6 +1030,9 @@ def build_parser() -> argparse.ArgumentParser:
     ds.add_argument("--out", help="report directory (default: the study's own, reports/<case>)")
     ds.add_argument("--force", action="store_true", help="write into a non-empty folder omase did not write")
     ds.add_argument("--no-verify", action="store_true", help="skip the exact check of the final designs")
+    ds.add_argument(
+        "--quiet", action="store_true", help="no line per optimiser evaluation and verification round (default: shown)"
+    )
     ds.set_defaults(func=cmd_design)
     return p
 

@@ -51,10 +51,15 @@ REPORTS = [
 ]
 
 
-def _run(name: str, argv: list[str], out: Path) -> tuple[str, float, int]:
-    """One study in a worker process, its output to ``out/histories/<name>.log``."""
+def _run(name: str, argv: list[str], out: Path, quiet: bool = False) -> tuple[str, float, int]:
+    """One study in a worker process, its output to ``out/histories/<name>.log``; unless ``quiet``, one line per
+    optimiser evaluation and verification round on the terminal (``omase.om.progress``)."""
     from threadpoolctl import threadpool_limits
 
+    from omase.om.progress import set_sink
+
+    terminal = sys.__stderr__
+    set_sink(None if quiet else lambda line: print(f"    {name}: {line}", file=terminal, flush=True))
     t0 = time.perf_counter()
     log = io.StringIO()
     with threadpool_limits(1), contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
@@ -181,6 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
     ap.add_argument("--force", action="store_true", help="write into a non-empty folder omase did not write")
     ap.add_argument("--no-verify", action="store_true", help="skip the exact check of the designs (the reports say so)")
+    ap.add_argument("--quiet", action="store_true", help="no line per optimiser evaluation (default: one on stderr)")
     args = ap.parse_args(argv)
     out = args.out.resolve()
     if args.no_verify:
@@ -205,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     failed = []
     print(f"omase design: {len(STUDIES)} studies of the AFW-like wing on {args.jobs} processes -> {out}", flush=True)
     with ProcessPoolExecutor(max_workers=max(1, args.jobs), mp_context=multiprocessing.get_context("fork")) as pool:
-        futs = [pool.submit(_run, n, q if args.quick else a, out) for n, a, q in STUDIES]
+        futs = [pool.submit(_run, n, q if args.quick else a, out, args.quiet) for n, a, q in STUDIES]
         for k, f in enumerate(as_completed(futs), 1):
             name, dt, rc = f.result()
             if rc:

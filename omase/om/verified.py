@@ -210,6 +210,7 @@ def optimise_verified(
     check_accepted: bool = True,
     log: Callable[[str], None] | None = None,
     verify: bool = True,
+    progress: Callable[[str], None] | None = None,
     **problem_kwargs,
 ) -> VerifiedOptimisation:
     """Optimise ``case`` with drivers from ``make_driver`` until the final design is verified (see the module).
@@ -218,13 +219,26 @@ def optimise_verified(
     go to :func:`problem_from_case` (spec fields, ``objective``, ``constraints``). ``recorder`` names the
     SqliteRecorder of the first round; round r > 0 records to ``<stem>.round<r><suffix>``. ``log`` receives
     one line per event (refits, checks). With ``verify=False`` the driver runs once on the case's fit, nothing is
-    checked, and the result says so (``--no-verify`` of ``omase design``).
+    checked, and the result says so (``--no-verify`` of ``omase design``). ``progress`` (default: the sink of
+    :mod:`omase.om.progress`, if set) receives one line per driver iteration and per verification round.
     """
     from ..rfa import load_or_fit
     from .driver import SteepestDescentDriver
     from .group import problem_from_case
+    from .progress import ProgressRecorder, sink
 
-    say = log or (lambda _msg: None)
+    tell = progress or sink()
+
+    def say(msg: str) -> None:
+        if log is not None:
+            log(msg)
+        if tell is not None:
+            tell(msg)
+
+    def watch(prob, label: str) -> None:
+        if tell is not None:
+            prob.driver.add_recorder(ProgressRecorder(tell, prob.model, label))
+
     rfa = load_or_fit(case)
     if not verify:
         from ..verification import unverified
@@ -235,6 +249,7 @@ def optimise_verified(
         )
         for k, v in (start or {}).items():
             prob.set_val(k, v)
+        watch(prob, "")
         begin = design_values(prob)
         prob.run_driver()
         msg = getattr(drv, "message", "") or _driver_message(drv)
@@ -268,6 +283,7 @@ def optimise_verified(
         prob = problem_from_case(case, driver=drv, recorder=rec, rfa=rfa, **problem_kwargs)
         for k, v in values.items():
             prob.set_val(k, v)
+        watch(prob, f"round {r}, ")
         begin = design_values(prob)
         prob.run_driver()
         drivers.append(drv)

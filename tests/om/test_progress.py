@@ -1,0 +1,45 @@
+"""Long runs show progress: one line per driver evaluation and per verification round, quiet when not asked."""
+
+from __future__ import annotations
+
+import re
+
+import openmdao.api as om
+
+from omase.case import load_case
+from omase.om import optimise_verified
+from omase.om import progress as progress_mod
+from omase_test_support import CASES
+
+SPEC = dict(
+    gains=[("flap_in", "pitch_rate"), ("flap_out", "pitch_rate")],
+    dependent="flap_in",
+    roll={"r": [-1.0, 0.0]},
+    roll_constraint=True,
+    loops=[(0, 0), (1, 0)],
+    constraints={"gm_pos_db": {"lower": 6.0}},
+)
+
+
+def _slsqp():
+    return om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=3, disp=False)
+
+
+def test_every_evaluation_and_round_is_said(monkeypatch):
+    lines: list[str] = []
+    res = optimise_verified(load_case(CASES / "ase2.yaml"), _slsqp, progress=lines.append, max_refits=0, **SPEC)
+    evals = [ln for ln in lines if re.match(r"round 0, evaluation \d+: J = [-0-9.e+]+; active: .+; \d+ s$", ln)]
+    assert len(evals) == res.driver.result.model_evals  # one line per evaluation the driver made
+    assert any(ln.startswith("round 0: ") for ln in lines)  # and the verification round's verdict
+
+
+def test_the_process_sink_serves_when_no_callable_is_given_and_silence_is_the_default(monkeypatch):
+    lines: list[str] = []
+    monkeypatch.setattr(progress_mod, "_SINK", None)
+    optimise_verified(load_case(CASES / "ase2.yaml"), _slsqp, max_refits=0, verify=False, **SPEC)
+    progress_mod.set_sink(lines.append)
+    try:
+        optimise_verified(load_case(CASES / "ase2.yaml"), _slsqp, max_refits=0, verify=False, **SPEC)
+    finally:
+        progress_mod.set_sink(None)
+    assert lines and all("evaluation" in ln for ln in lines)
