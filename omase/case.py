@@ -17,7 +17,7 @@ import numpy as np
 import yaml
 
 from .errors import CaseError, short
-from .outputs import save_npz_atomic, write_atomic, write_atomic_text  # noqa: F401 (re-exported)
+from .outputs import NAME_MAX, save_npz_atomic, write_atomic, write_atomic_text  # noqa: F401 (re-exported)
 
 FORMAT = "omase-case/1"
 MAGNITUDE = 1e30  # every number of a case lies in [-1e30, 1e30]; positive quantities at least 1e-30 (README)
@@ -256,9 +256,6 @@ def _structural(file: str, Ms: np.ndarray, Ks: np.ndarray) -> None:
     w = np.linalg.eigvalsh(0.5 * (Ks + Ks.T))
     if w.size and w.min() < -1e-8 * max(abs(w).max(), 1e-300):
         raise CaseError(file, "Ks", f"not positive semidefinite (eigenvalue {w.min():.3g}): a stiffness is negative")
-
-
-NAME_MAX = 255  # bytes in one path component (Linux, macOS, Windows)
 
 
 def path_text(file: str, where: str, value: Any) -> str:

@@ -113,7 +113,7 @@ def _warn_verification(v, case, model=None, **question) -> None:
         return
     for p in v.problems:
         _eprint(f"omase: warning: {p}")
-    if v.beyond_tables and len(v.problems) == 1:  # no refit can help: the tables stop below those roots
+    if v.only_beyond_tables:  # no refit can help: the tables stop below those roots
         _eprint("omase: warning: the answer above is not verified: the exact solution does not reach those roots")
         return
     _eprint(f"omase: warning: the answer above disagrees with the exact solution; {advice(case, model, **question)}")
@@ -130,7 +130,7 @@ def _verified_line(v, what: str) -> str:
             if what == "flutter"
             else f"ok: within {tol['gm_db']:g} dB and {tol['pm_deg']:g} deg of the exact broken-loop margins"
         )
-    if v.beyond_tables and len(v.problems) == 1:
+    if v.only_beyond_tables:
         return "NOT verified: roots beyond the tabulated reduced frequencies (see the warnings)"
     return f"FAILED ({len(v.problems)} disagreement(s) with the exact solution, see the warnings)"
 

@@ -18,7 +18,7 @@ from pathlib import Path
 from .errors import CaseError
 
 TMP_SUFFIX = ".omase.tmp"
-NAME_MAX = 255  # bytes in one path component
+NAME_MAX = 255  # bytes in one path component (Linux, macOS, Windows)
 STALE_SECONDS = 3600.0  # a temporary of omase's own naming older than this was left by a killed write
 
 

@@ -523,14 +523,16 @@ def stored_fit_path(case):
         return case.directory / name
     stem = case.path.stem if case.path is not None else case.name
     name = f"{stem}.rfa.npz"
-    if len(name.encode("utf-8", "surrogateescape")) > 255:  # the file system's limit on one name
+    from .outputs import NAME_MAX
+
+    if len(name.encode("utf-8", "surrogateescape")) > NAME_MAX:  # the file system's limit on one name
         from .errors import CaseError
 
         raise CaseError(
             str(case.path),
             "aerodynamics.rfa.fit",
             f"the fit's default name {stem[:20]}....rfa.npz is longer than "
-            "255 bytes; name the fit (aerodynamics.rfa.fit) or shorten the case file name",
+            f"{NAME_MAX} bytes; name the fit (aerodynamics.rfa.fit) or shorten the case file name",
         )
     return case.directory / name
 

@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis import REQUIREMENTS
+from .analysis import Q_UNITS, REQUIREMENTS
 from .errors import CaseError
 
 FORMAT = "omase-sweep/1"
@@ -97,9 +97,9 @@ class Task:
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=float).encode()).hexdigest()[:32]
 
 
-def case_digest(case_path: str) -> dict[str, str]:
+def case_digest(case_path: str) -> tuple[dict[str, str], str | None]:
     """sha256 of every file the case reads and of its stored fit (only the YAML's when the case does not load:
-    that condition's row reports the error)."""
+    that condition's row reports the error), and the case's unit system (None when it does not load)."""
     import hashlib
 
     from .case import load_case
@@ -108,10 +108,10 @@ def case_digest(case_path: str) -> dict[str, str]:
 
     try:
         case = load_case(case_path)
-        files = case_files(case) + [stored_fit_path(case)]
+        files, units = case_files(case) + [stored_fit_path(case)], case.units
     except CaseError:
-        files = [Path(case_path)]
-    return {f.name: hashlib.sha256(f.read_bytes()).hexdigest() for f in files if f.is_file()}
+        files, units = [Path(case_path)], None
+    return {f.name: hashlib.sha256(f.read_bytes()).hexdigest() for f in files if f.is_file()}, units
 
 
 @dataclass
@@ -125,6 +125,7 @@ class SweepSpec:
     plot: Path | None = None
     requirements: dict = field(default_factory=lambda: dict(REQUIREMENTS))
     verify: bool = True
+    q_unit: str = ""  # the cases' dynamic-pressure unit (empty when they mix unit systems)
 
     def without_verification(self) -> None:
         """Skip the exact check of every condition (``--no-verify``)."""
@@ -138,9 +139,7 @@ def _number(file: str, where: str, v, positive: bool = True) -> float:
     or a q_design of 1e308 is refused, not computed)."""
     from .case import number
 
-    if positive and isinstance(v, (int, float)) and not isinstance(v, bool) and v == 0:
-        raise CaseError(file, where, f"must be a positive finite number, got {v!r}")
-    return number(file, where, v, positive=positive)
+    return number(file, where, v, positive=positive)  # positive: zero refused too
 
 
 def load_spec(path: str | os.PathLike) -> SweepSpec:
@@ -237,11 +236,13 @@ def load_spec(path: str | os.PathLike) -> SweepSpec:
     inputs = [file, *case_paths]
     out_p = None if out is None else target((base / out).resolve(), f"{file}: output", inputs)
     plot_p = None if plot is None else target((base / plot).resolve(), f"{file}: plot", inputs)
-    digests = {c: case_digest(c) for c in case_paths}  # read once, when the spec is: the key of every row
+    facts = {c: case_digest(c) for c in case_paths}  # read once, when the spec is: the key of every row
     tasks = [
-        Task(c, q, str(g), rule, req, verify, digests[c]) for c in case_paths for q in qd for g, rule in gains.items()
+        Task(c, q, str(g), rule, req, verify, facts[c][0]) for c in case_paths for q in qd for g, rule in gains.items()
     ]
-    return SweepSpec(file, tasks, kind, workers, scheduler, out_p, plot_p, req, verify)
+    units = {u for _, u in facts.values() if u is not None}
+    q_unit = Q_UNITS.get(units.pop(), "") if len(units) == 1 else ""  # the plot's unit (none when they mix)
+    return SweepSpec(file, tasks, kind, workers, scheduler, out_p, plot_p, req, verify, q_unit)
 
 
 @lru_cache(maxsize=8)
@@ -489,20 +490,6 @@ def clearance_plot(rows: list[dict], path: Path, fm_req: float = 0.44, q_unit: s
     plt.close(fig)
 
 
-def _q_unit(spec: SweepSpec) -> str:
-    """The dynamic-pressure unit of the spec's cases (empty when they mix unit systems)."""
-    from .analysis import Q_UNITS
-    from .case import load_case
-
-    units = set()
-    for c in {t.case for t in spec.tasks}:
-        try:
-            units.add(load_case(c).units)
-        except CaseError:
-            continue
-    return Q_UNITS.get(units.pop(), "") if len(units) == 1 else ""
-
-
 def _partial_path(output: Path) -> Path:
     return output.with_name(output.name + ".partial.jsonl")
 
@@ -599,5 +586,5 @@ def run_sweep(spec: SweepSpec, progress: Callable[[int, int], None] | None = Non
         if part is not None and part.exists():
             part.unlink()
     if spec.plot is not None:
-        clearance_plot(final, spec.plot, spec.requirements["FM"], _q_unit(spec))
+        clearance_plot(final, spec.plot, spec.requirements["FM"], spec.q_unit)
     return final

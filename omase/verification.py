@@ -70,6 +70,11 @@ class Verification:
     checked: bool = True
     n_start: int = 0  # roots unstable at the smallest q analysed (state space; the start check confirms them)
 
+    @property
+    def only_beyond_tables(self) -> bool:
+        """The one problem is roots beyond the tables: no refit can help (the tables must reach them)."""
+        return bool(self.beyond_tables) and len(self.problems) == 1
+
     def to_json(self) -> dict:
         out = {
             "method": METHOD,
@@ -239,16 +244,11 @@ def _beyond_tables(v: Verification, result, sysx: FDSystem, unit: str) -> None:
     rigid = set(result.rigid_branches)
     where = float(t[i])  # q, or V at a matched point
     V = where if result.density is not None else sysx.V
-    for i, root in enumerate(lam):
-        if i in rigid or root.imag <= 0 or root.imag * sysx.b / V <= sysx.Q.k_max * (1 + 1e-9):
+    for branch, root in enumerate(lam):
+        k = float(root.imag * sysx.b / V)
+        if branch in rigid or root.imag <= 0 or k <= sysx.Q.k_max * (1 + 1e-9):
             continue
-        v.beyond_tables.append(
-            {
-                "q" if result.density is None else "V": where,
-                "omega": float(root.imag),
-                "k": float(root.imag * sysx.b / V),
-            }
-        )
+        v.beyond_tables.append({"q" if result.density is None else "V": where, "omega": float(root.imag), "k": k})
     if v.beyond_tables:
         ks = [r["k"] for r in v.beyond_tables]
         at = f"q = {_qfmt(where, unit)}" if result.density is None else f"V = {where:.6g}"
