@@ -21,6 +21,7 @@ import multiprocessing
 import os
 import re
 import sys
+import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -30,16 +31,19 @@ from omase.outputs import write_atomic_text
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 
-# (study, arguments, arguments with --quick); the longest first so two workers finish together.
+# (study, arguments, arguments with --quick). The flutter-only path first: three studies start from it and read
+# it from the run's memo (PATH_STUDIES) once it is written; the KS study, which does not, fills the other worker
+# meanwhile; then the longest first so the workers finish together.
 STUDIES = [
+    ("study_flutter_path", [], []),
+    ("study_ks", [], ["--maxiter", "3", "--scan", "5"]),
     ("study_structure", [], ["--maxiter", "3", "--weights", "1"]),
     ("study_min_j", [], ["--maxiter", "3", "--slsqp-maxiter", "3"]),
     ("study_filter", [], ["--maxiter", "3"]),
-    ("study_ks", [], ["--maxiter", "3", "--scan", "5"]),
-    ("study_flutter_path", [], []),
     ("study_start", [], []),
     ("analyse", [], []),
 ]
+PATH_STUDIES = {"study_flutter_path", "study_structure", "study_min_j", "study_filter"}
 REPORTS = [
     ("The case", "afw_like.md"),
     ("1. Start point: Table 2 and the root loci (Fig. 2)", "start.md"),
@@ -108,9 +112,8 @@ def designs_json(out: Path) -> tuple[Path, list[dict]]:
     """``out/designs.json``: every study's final designs (state-space and exact values side by side)."""
     import json
 
-    order = [name.removeprefix("study_") for name, _, _ in STUDIES[::-1]]
     records = []
-    for name in order:
+    for name in ("analyse", "start", "flutter_path", "ks", "filter", "min_j", "structure"):  # case, start, then the studies
         f = out / "designs" / f"{name}.json"
         if f.is_file():
             records += json.loads(f.read_text())
@@ -210,8 +213,16 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     failed = []
     print(f"omase design: {len(STUDIES)} studies of the AFW-like wing on {args.jobs} processes -> {out}", flush=True)
-    with ProcessPoolExecutor(max_workers=max(1, args.jobs), mp_context=multiprocessing.get_context("fork")) as pool:
-        futs = [pool.submit(_run, n, q if args.quick else a, out, args.quiet) for n, a, q in STUDIES]
+    scratch = tempfile.TemporaryDirectory(prefix="omase-design-")  # private (0700), removed at the end
+    memo = ["--path-memo", str(Path(scratch.name) / "flutter_path.pickle")]
+    with (
+        scratch,
+        ProcessPoolExecutor(max_workers=max(1, args.jobs), mp_context=multiprocessing.get_context("fork")) as pool,
+    ):
+        futs = [
+            pool.submit(_run, n, [*(q if args.quick else a), *(memo if n in PATH_STUDIES else [])], out, args.quiet)
+            for n, a, q in STUDIES
+        ]
         for k, f in enumerate(as_completed(futs), 1):
             name, dt, rc = f.result()
             if rc:

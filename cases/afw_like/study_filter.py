@@ -264,11 +264,13 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
     ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
     ap.add_argument("--maxiter", type=int, default=30, help="SLSQP iteration limit per round (default 30)")
+    flutter_path = _load("study_flutter_path")
+    flutter_path.path_memo_option(ap)
     args = ap.parse_args(argv)
     if args.no_verify:
         os.environ["OMASE_VERIFY"] = "0"
     case = load_case(HERE / "afw_like.yaml")
-    path = _load("study_flutter_path").flutter_path(case)["path"]
+    path = flutter_path.shared_path(case, args.path_memo)["path"]
     G0 = path[_load("study_min_j").start_step(path)]["G"]
     results = {
         "static gains": run(case, G0, False, "static gains", args.maxiter),

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import os
+import pickle
 from pathlib import Path
 
 import matplotlib
@@ -131,15 +132,39 @@ def flutter_path(case, dq_step: float = 0.1, max_steps: int = 20, bound: float =
     }
 
 
+def shared_path(case, memo: Path | None) -> dict:
+    """:func:`flutter_path` computed once per ``omase design`` run: the first study that needs it writes it to
+    ``memo`` (a file in the run's private scratch folder, written whole or not at all), the others read it.
+    The path is deterministic, so a study that finds no memo yet computes the same path itself."""
+    if memo is not None and memo.is_file():
+        with open(memo, "rb") as f:
+            return pickle.load(f)
+    res = flutter_path(case)
+    if memo is not None:
+        tmp = memo.with_name(f"{memo.name}.{os.getpid()}.tmp")
+        with open(tmp, "wb") as f:
+            pickle.dump(res, f, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, memo)
+    return res
+
+
+def path_memo_option(ap: argparse.ArgumentParser) -> None:
+    """The ``--path-memo`` option of the studies that start from the flutter-only path."""
+    ap.add_argument(
+        "--path-memo", type=Path, default=None, help="file sharing the flutter-only path within one `omase design` run"
+    )
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
     ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
+    path_memo_option(ap)
     args = ap.parse_args(argv)
     if args.no_verify:
         os.environ["OMASE_VERIFY"] = "0"
     case = load_case(HERE / "afw_like.yaml")
-    res = flutter_path(case)
+    res = shared_path(case, args.path_memo)
     path, exp, change, best = res["path"], res["expected"], res["change"], res["best"]
     out = args.out
     out.mkdir(parents=True, exist_ok=True)

@@ -196,11 +196,13 @@ def main(argv=None) -> int:
     ap.add_argument("--slsqp-maxiter", type=int, default=30, help="SLSQP iteration limit (default 30)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
     ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
+    flutter_path = _load("study_flutter_path")
+    flutter_path.path_memo_option(ap)
     args = ap.parse_args(argv)
     if args.no_verify:
         os.environ["OMASE_VERIFY"] = "0"
     case = load_case(HERE / "afw_like.yaml")
-    fp = _load("study_flutter_path").flutter_path(case)  # the whole flutter-only path: start and best point
+    fp = flutter_path.shared_path(case, args.path_memo)  # the whole flutter-only path: start and best point
     path = fp["path"]
     start = start_step(path)
     G0 = path[start]["G"]

@@ -57,9 +57,10 @@ def _load(name: str):
     return mod
 
 
-def start_gains(case) -> np.ndarray:
-    """The start: the flutter-only path's first point stable at q_d (as study_min_j.py starts)."""
-    fp = _load("study_flutter_path").flutter_path(case)
+def start_gains(case, memo: Path | None = None) -> np.ndarray:
+    """The start: the flutter-only path's first point stable at q_d (as study_min_j.py starts); ``memo``: the
+    path shared within one ``omase design`` run."""
+    fp = _load("study_flutter_path").shared_path(case, memo)
     return next(p["G"] for p in fp["path"] if p["stable_at_qd"] and p["q_f"] is not None)
 
 
@@ -171,6 +172,7 @@ def main(argv=None) -> int:
     ap.add_argument("--maxiter", type=int, default=30, help="SLSQP iteration limit per round (default 30)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
     ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
+    _load("study_flutter_path").path_memo_option(ap)
     args = ap.parse_args(argv)
     if args.no_verify:
         os.environ["OMASE_VERIFY"] = "0"
@@ -178,7 +180,7 @@ def main(argv=None) -> int:
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     (out / "histories").mkdir(parents=True, exist_ok=True)
-    G0 = start_gains(case)
+    G0 = start_gains(case, args.path_memo)
     runs = [design(case, None, args.maxiter, out / "histories" / "structure_control_only.sql", G0)]
     for w in args.weights:
         runs.append(design(case, w, args.maxiter, out / "histories" / f"structure_w{w:g}.sql", G0))

@@ -150,10 +150,20 @@ def _hermite_max(g0: float, g1: float, s0: float, s1: float, h: float) -> float:
     # p(u) = a u^3 + b u^2 + m0 u + g0 on u in [0, 1]
     a = 2 * g0 - 2 * g1 + m0 + m1
     b = -3 * g0 + 3 * g1 - 2 * m0 - m1
-    cand = [0.0, 1.0]
-    roots = np.roots([3 * a, 2 * b, m0]) if abs(a) + abs(b) > 0 else []
-    cand += [r.real for r in np.atleast_1d(roots) if abs(r.imag) < 1e-12 and 0 < r.real < 1]
+    cand = [0.0, 1.0] + [u for u in _stationary(3 * a, 2 * b, m0) if 0 < u < 1]
     return max(a * u**3 + b * u**2 + m0 * u + g0 for u in cand)
+
+
+def _stationary(A: float, B: float, C: float) -> list[float]:
+    """Real roots of ``A u^2 + B u + C`` in closed form (np.roots costs 0.1 ms a call, and a sweep makes
+    thousands); a double root within 1e-12 of real counts once, a pair further off the real axis not."""
+    if A == 0.0:
+        return [-C / B] if B != 0.0 else []
+    disc = B * B - 4.0 * A * C
+    if disc < 0.0:
+        return [-B / (2.0 * A)] if np.sqrt(-disc) < 2e-12 * abs(A) else []
+    q = -0.5 * (B + np.copysign(np.sqrt(disc), B))  # no cancellation between B and the root
+    return [q / A, C / q] if q != 0.0 else [0.0]
 
 
 def blas_threads():

@@ -60,8 +60,10 @@ class GAF:
         self.k_table = k
         self.k_max = float(k[-1])
         self.tabulated = True
-        re, im = CubicSpline(k, Q.real, axis=0), CubicSpline(k, Q.imag, axis=0)
-        self._splines = [(re.derivative(d) if d else re, im.derivative(d) if d else im) for d in (0, 1, 2)]
+        # One complex spline: the same interpolant as splines of the real and imaginary parts (the spline is
+        # linear in the data), at half the cost per evaluation.
+        spline = CubicSpline(k, np.asarray(Q, complex), axis=0)
+        self._splines = [spline.derivative(d) if d else spline for d in (0, 1, 2)]
 
     def _eval(self, k: float, order: int) -> np.ndarray:
         if not self.tabulated:
@@ -72,8 +74,7 @@ class GAF:
             if order == 1:
                 return (np.asarray(self._fun(k + h)) - np.asarray(self._fun(lo))) / (k + h - lo)
             return (np.asarray(self._fun(k + h)) - 2 * np.asarray(self._fun(k)) + np.asarray(self._fun(k - h))) / h**2
-        re, im = self._splines[order]
-        return re(k) + 1j * im(k)
+        return self._splines[order](k)
 
     def __call__(self, k: float) -> np.ndarray:
         return self._eval(k, 0)
