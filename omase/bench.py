@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import re
 import resource
 import subprocess
 import sys
@@ -408,19 +409,31 @@ def model_size_subprocess(n_states: int, root: Path, dense_check: bool) -> dict:
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
-def design_seconds(root: Path, quick: bool) -> float:
-    """Wall time of ``omase design cases/afw_like`` (``--quick`` for the quick bench), written to a
-    scratch directory so the committed reports stay as they are."""
+def design_seconds(root: Path, quick: bool) -> tuple[float, dict[str, float]]:
+    """Wall time of ``omase design cases/afw_like`` (``--quick`` for the quick bench) and each study's own time
+    (from its progress lines), written to a scratch directory so the committed reports stay as they are."""
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "omase.cli", "design", str(root / "cases/afw_like"), "--out", tmp]
+        cmd = [sys.executable, "-m", "omase.cli", "design", str(root / "cases/afw_like"), "--out", tmp, "--quiet"]
         t0 = time.perf_counter()
         r = subprocess.run(cmd + (["--quick"] if quick else []), capture_output=True, text=True, cwd=root)
         dt = time.perf_counter() - t0
-    if r.returncode:
+    if r.returncode not in (0, 3):  # 3: a final design is not verified (the report says which); the time stands
         raise RuntimeError(f"omase design failed: {r.stderr.strip()[-300:]}")
-    return dt
+    studies = {m.group(1): float(m.group(2)) for m in re.finditer(r"\] (\S+)\s+done in\s+([0-9.]+) s", r.stdout)}
+    return dt, studies
+
+
+def _design_rows(res: dict) -> list[str]:
+    """One row per design study: its seconds and its ratio to the cost of one evaluation (the time an
+    optimisation alone would take at one evaluation per iteration; the rest is verification, refits, plots)."""
+    one = res["size_detail"].get("28", {}).get("reduced", {}).get("total_s")
+    rows = []
+    for name, sec in sorted(res.get("design_studies", {}).items(), key=lambda kv: -kv[1]):
+        ratio = f"{sec / one:.0f}" if one else "-"
+        rows.append(f"| {name} | {sec:.1f} | {ratio} |")
+    return rows or ["| (no study times) | - | - |"]
 
 
 QUICK = {"Ns": [10, 100, 1000], "sizes": [28, 100, 300]}
@@ -456,7 +469,7 @@ def run(root: Path, quick: bool = False, progress: Callable[[str], None] | None 
     out["flutter_grad_seconds"] = {k: v["reduced"]["total_s"] for k, v in sizes.items()}
     out["size_detail"] = sizes
     say("the AFW-like design study (omase design" + (" --quick)" if quick else ")"))
-    out["design_seconds"] = design_seconds(root, quick)
+    out["design_seconds"], out["design_studies"] = design_seconds(root, quick)
     return out
 
 
@@ -606,7 +619,12 @@ def report(res: dict) -> str:
         "## The AFW-like design study",
         "",
         f"`omase design cases/afw_like{' --quick' if res['quick'] else ''}`: {res['design_seconds']:.0f} s "
-        "(target < 180 s).",
+        "wall on the machine above (target < 180 s). Each study's own time, and as a multiple of one flutter +"
+        " margins + gradients evaluation of the same wing (the 28-state row above):",
+        "",
+        "| study | s | evaluations' worth |",
+        "|---|---|---|",
+        *_design_rows(res),
         "",
         "## Targets",
         "",

@@ -57,6 +57,7 @@ def test_report_renders_every_section():
             }
         },
         "design_seconds": 20.0,
+        "design_studies": {"study_min_j": 8.0, "analyse": 1.0},
         "grad_vs_fd_ratio": {"10": 1e4},
         "pk_like": {
             "q_f_state_space": 2.395,
@@ -89,5 +90,7 @@ def test_report_renders_every_section():
     # The targets are judged from the numbers given: median 3 eigen-solutions <= 8, 20 s < 180 s; no N = 100 row.
     assert "eigen-solutions per flutter point <= 8: met" in text and "design study under 3 minutes: met" in text
     assert "gradient / FD ratio >= 100 at N = 100: NOT met" in text
+    # Each study's time and its ratio to one evaluation of the 28-state wing (0.5 s): 8 s is 16 evaluations.
+    assert "| study_min_j | 8.0 | 16 |" in text and "| analyse | 1.0 | 2 |" in text
     # The p-k comparison's difference is the inputs' own: 2.395 / 2.449 - 1.
     assert f"{100 * (2.395 / 2.449 - 1):.2f} %" in text

@@ -112,8 +112,8 @@ def designs_json(out: Path) -> tuple[Path, list[dict]]:
     """``out/designs.json``: every study's final designs (state-space and exact values side by side)."""
     import json
 
-    records = []
-    for name in ("analyse", "start", "flutter_path", "ks", "filter", "min_j", "structure"):  # case, start, then the studies
+    records = []  # the case, its start, then the studies
+    for name in ("analyse", "start", "flutter_path", "ks", "filter", "min_j", "structure"):
         f = out / "designs" / f"{name}.json"
         if f.is_file():
             records += json.loads(f.read_text())

@@ -187,22 +187,26 @@ def main(argv=None) -> int:
     best = min((r for r in runs[1:] if r["cleared"]), key=lambda r: r["J"][0], default=runs[-1])
     chk = fresh_check(case, best)
 
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
-    for r in runs:
+    # One colour per design in every panel (the legend of the first names them); o cleared, x not cleared.
+    fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(14, 4.2))
+    for n, r in enumerate(runs):
         dm = 100 * (r["mass"] - r["mass0"]) / r["mass0"]
         lab = "control only" if r["weight"] is None else f"structure + control, w = {r['weight']:g}"
-        mk = "o" if r["cleared"] else "x"
-        a1.plot(dm, r["J"][0], mk, ms=9, label=lab + ("" if r["cleared"] else " (not cleared)"))
-        a2.plot(dm, min(r["gm_pos_db"]), mk, ms=9, color="C0")
-        a2.plot(dm, min(abs(r["pm_neg_deg"][1]), r["pm_pos_deg"][0]) / 10, mk, ms=9, color="C1")
-    a1.set_xlabel("added structural mass [% of the wing]")
+        style = dict(marker="o" if r["cleared"] else "x", ms=9, ls="none", color=f"C{n}")
+        a1.plot(dm, r["J"][0], label=lab + ("" if r["cleared"] else " (not cleared)"), **style)
+        a2.plot(dm, min(r["gm_pos_db"]), **style)
+        a3.plot(dm, min(abs(r["pm_neg_deg"][1]), r["pm_pos_deg"][0]), **style)
     a1.set_ylabel("J (Eq. 42)")
     a1.legend(fontsize=8)
-    a2.set_xlabel("added structural mass [% of the wing]")
-    a2.set_ylabel("GM_m [dB] (blue), smallest |PM| / 10 [deg] (orange)")
-    a2.axhline(6.0, color="0.5", ls="--")
-    for a in (a1, a2):
+    a2.set_ylabel("smallest gain margin GM+ [dB]")
+    a2.axhline(6.0, color="0.5", ls="--", label="requirement 6 dB")
+    a3.set_ylabel("smallest |phase margin| [deg]")
+    a3.axhline(60.0, color="0.5", ls="--", label="requirement 60 deg")
+    for a in (a1, a2, a3):
+        a.set_xlabel("added structural mass [% of the wing]")
         a.grid(alpha=0.3)
+    for a in (a2, a3):
+        a.legend(fontsize=8)
     fig.suptitle("AFW-like wing: structure/control trade (SLSQP, FM >= 0.44, GM >= 6 dB, |PM| >= 60 deg)", wrap=True)
     fig.tight_layout()
     save_png(fig, out / "structure-trade.png")  # atomic: never half a picture

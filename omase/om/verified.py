@@ -10,7 +10,9 @@ to wherever that error pays most (measured: a 4-lag fit reported 5.4 psi for a d
 2. when a design fails the check (its critical root moved to a reduced frequency the fit does not
    hold), refits the approximation with that design among the fit's conditions (its critical reduced
    frequencies get weighted points: :func:`omase.autofit.auto_fit`) and continues from that design;
-3. stops when the final design is verified, or after ``max_refits`` refits (and says so).
+3. stops when the final design is verified, after ``max_refits`` refits, or when no fit with up to the
+   maximum number of lags holds at the design reached (the steepest descent then keeps its last verified
+   design); it says which.
 
 Every round is recorded in ``rounds``; the numerics are the core's (:mod:`omase.verification`,
 :mod:`omase.autofit`): this module only reads the problem's values and calls them.
@@ -324,6 +326,15 @@ def optimise_verified(
             rd.refit += "; kept the last verified design"
             opt = Optimality(False, None, 0.0, "NOT converged: " + msg)
             return VerifiedOptimisation(back, drv, rounds, vb, rfa, bool(vb.ok), msg, drivers, opt)
+        if not report.met:
+            # No fit within max_lags holds at the design reached (and no verified design to go back to): a round
+            # on the new fit would start from a design it cannot verify either, so the run ends here, unverified,
+            # and says why (each such round cost a full optimisation: 30 SLSQP iterations in the AFW-like study).
+            msg = (
+                "stopped: no fit with up to the maximum number of lags holds at the final design "
+                f"({v.problems[0]}); it is not verified"
+            )
+            return VerifiedOptimisation(prob, drv, rounds, v, rfa, False, msg, drivers, driver_optimality(prob, msg))
         rfa = stamp(case, new, fit_settings(case, True))
         values = design_values(prob)
         step = getattr(drv, "last_step", None)

@@ -13,6 +13,11 @@ from omase.stability.flutter import flutter
 from omase_test_support import ROOT, load_script
 
 CASE = ROOT / "cases" / "afw_like" / "afw_like.yaml"
+# Two BLAS kernels (OpenBLAS Haswell and Sandybridge: with and without FMA) gave `omase design --quick` numbers
+# that differ by at most QUICK_SEEN relative; the check allows QUICK_RTOL, and QUICK_ATOL where a number is zero.
+QUICK_SEEN = None
+QUICK_RTOL = None
+QUICK_ATOL = None
 gen = load_script(ROOT / "cases" / "afw_like" / "generate.py", "afw_like_generate")
 
 
@@ -277,3 +282,10 @@ def test_design_quick_runs_every_study_and_writes_the_readme(tmp_path):
     assert (ex.q_f is None) == (held["q_f_exact"] is None)
     if ex.q_f is not None:
         assert held["q_f_exact"] == pytest.approx(ex.q_f, rel=1e-6)
+    # The same answer on every machine: the committed quick run (`omase design --quick --out
+    # reports/afw_like-quick`) and this one agree on every design, verdict and kind, and on every number within
+    # QUICK_RTOL (compare_designs.py, which also reads the numbers inside the reasons).
+    cmp = load_script(ROOT / "cases" / "afw_like" / "compare_designs.py", "afw_like_compare_designs")
+    ref = json.loads((ROOT / "reports" / "afw_like-quick" / "designs.json").read_text())
+    diffs = cmp.compare(designs, ref, QUICK_RTOL, QUICK_ATOL)
+    assert not diffs, "\n".join(diffs[:20])
