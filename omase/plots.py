@@ -32,6 +32,27 @@ def _oscillatory_branches(lam: np.ndarray) -> np.ndarray:
     return np.flatnonzero(upper & (zeta0 < 0.3))
 
 
+def _pair_traces(lam: np.ndarray, r: int) -> list[np.ndarray]:
+    """The locus of branch ``r`` and its conjugate partner as curves that do not depend on which of two roots the
+    tracking called which: the upper root while the pair is complex, then, where it has split into two real
+    roots, the right one on the same curve and the left one on a second (NaN elsewhere). At a split the two
+    branches are interchangeable, and round-off (another CPU or BLAS) decides which one tracking follows."""
+    scale = max(np.max(np.abs(lam)), 1e-300)
+    d = np.abs(lam[0] - np.conj(lam[0, r]))
+    d[r] = np.inf
+    p = int(np.argmin(d))
+    if d[p] > 1e-6 * scale:  # no conjugate partner (a complex family): the branch as tracked
+        return [lam[:, r]]
+    a, b = lam[:, r], lam[:, p]
+    real = (np.abs(a.imag) <= 1e-9 * scale) & (np.abs(b.imag) <= 1e-9 * scale)
+    upper = np.where(a.imag >= b.imag, a, b)
+    right = np.where(a.real >= b.real, a, b).real
+    left = np.where(a.real >= b.real, b, a).real
+    main = np.where(real, right + 0j, upper)
+    second = np.where(real, left + 0j, np.nan + 0j)
+    return [main, second] if real.any() else [main]
+
+
 def root_locus(
     result, path: str | os.PathLike, title: str = "", q_unit: str = "Pa", max_omega: float | None = None
 ) -> Path:
@@ -43,8 +64,10 @@ def root_locus(
     norm = plt.Normalize(sw.t[0], sw.t[-1])
     cmap = plt.get_cmap("viridis")
     for r in branches:
-        ax.plot(lam[:, r].real, lam[:, r].imag, color="0.75", lw=0.8, zorder=1)
-        sc = ax.scatter(lam[:, r].real, lam[:, r].imag, c=sw.t, cmap=cmap, norm=norm, s=8, zorder=2)
+        for z in _pair_traces(lam, r):
+            ok = ~np.isnan(z.real)
+            ax.plot(z.real[ok], z.imag[ok], color="0.75", lw=0.8, zorder=1)
+            sc = ax.scatter(z.real[ok], z.imag[ok], c=sw.t[ok], cmap=cmap, norm=norm, s=8, zorder=2)
         ax.annotate(f"{r}", (lam[0, r].real, lam[0, r].imag), fontsize=7, color="0.4")
     if branches.size:
         fig.colorbar(sc, ax=ax, label=f"q [{q_unit}]")

@@ -72,3 +72,28 @@ def test_the_sweep_plot_keeps_coinciding_curves_apart_and_has_units(tmp_path, mo
     curves = [line for line in ax.get_lines() if not line.get_label().startswith(("_", "q_f ="))]
     assert len(curves) == 4 and len({(c.get_color(), c.get_linestyle()) for c in curves}) == 4
     assert "[Pa]" in ax.get_ylabel() and "[Pa]" in ax.get_xlabel()
+
+
+def test_root_locus_curves_do_not_depend_on_which_root_tracking_followed_after_a_split():
+    """A conjugate pair that meets on the real axis and splits: which real root each tracked branch follows is
+    decided by round-off (another CPU picks the other). The plotted curves are the same either way."""
+    from omase.plots import _pair_traces
+
+    t = np.linspace(0.0, 2.0, 21)
+    im = np.maximum(1.0 - t, 0.0) * 5.0  # complex until t = 1, then real
+    re = -1.0 + np.where(t > 1.0, t - 1.0, 0.0)  # split: one root goes right, the other left
+    up = -1.0 + np.where(t > 1.0, t - 1.0, 0.0) + 1j * im
+    lo = -1.0 - np.where(t > 1.0, t - 1.0, 0.0) - 1j * im
+    other = np.full_like(t, -30.0 + 0j)
+    lam = np.stack([up, lo, other], axis=1)
+    swapped = lam.copy()
+    after = t > 1.0
+    swapped[after, 0], swapped[after, 1] = lam[after, 1], lam[after, 0]  # the other machine's tracking
+    a, b = _pair_traces(lam, 0), _pair_traces(swapped, 0)
+    assert len(a) == len(b) == 2
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+    # The first curve is the upper root, then the right real root; the second is the left root where real.
+    np.testing.assert_array_equal(a[0], np.where(after, re + 0j, up))
+    real = im == 0.0  # from t = 1 (the double root) on
+    assert np.all(np.isnan(a[1][~real].real)) and np.allclose(a[1][real].real, -1.0 - (t[real] - 1.0))

@@ -67,9 +67,44 @@ def eig_lr(F: np.ndarray, E: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     A = np.linalg.solve(E, F)
     if not np.all(np.isfinite(A)):
         raise ConvergenceError("eigen-solution: the mass matrix of the closed loop is singular (E^-1 F not finite)")
-    lam, W, X = sla.eig(A, left=True, right=True, check_finite=False)
+    lam, W, X = _geev(A)
     Y = np.linalg.solve(E.conj().T, W)
     return lam, X, Y
+
+
+_GEEV: dict[tuple[str, int], tuple] = {}
+
+
+def _geev(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``scipy.linalg.eig(A, left=True, right=True)``, the same LAPACK call and the same result bit for bit,
+    without its per-call checks and workspace query (a fifth of its cost at the sizes of a sweep, which makes
+    thousands of these calls)."""
+    key = (A.dtype.char, A.shape[0])
+    if key not in _GEEV:
+        geev, geev_lwork = sla.lapack.get_lapack_funcs(("geev", "geev_lwork"), (A,))
+        work = geev_lwork(A.shape[0], compute_vl=1, compute_vr=1)  # (optimal workspace, info)
+        _GEEV[key] = geev, int(np.real(work[0]))  # as scipy's eig rounds it in double precision
+    geev, lwork = _GEEV[key]
+    if np.iscomplexobj(A):
+        lam, vl, vr, info = geev(A, lwork=lwork, compute_vl=1, compute_vr=1)
+    else:
+        wr, wi, vl, vr, info = geev(A, lwork=lwork, compute_vl=1, compute_vr=1)
+        lam = wr + 1j * wi
+        pair = wi > 0  # first column of each conjugate pair (LAPACK stores Re, Im in two real columns)
+        pair[:-1] |= wi[1:] < 0
+        vl, vr = _complex_vectors(vl, pair), _complex_vectors(vr, pair)
+    if info != 0:
+        raise ConvergenceError(f"eigen-solution: LAPACK geev did not converge (info {info})")
+    return lam, vl, vr
+
+
+def _complex_vectors(v: np.ndarray, pair: np.ndarray) -> np.ndarray:
+    """Complex eigenvectors from geev's real storage: columns i, i+1 of a pair hold Re and Im of the first."""
+    idx = np.flatnonzero(pair)
+    out = v.astype(complex)
+    out.imag[:, idx] = v[:, idx + 1]
+    out[:, idx + 1] = np.conj(out[:, idx])
+    return out
 
 
 def eigen_point(family: Family, t: float) -> EigenPoint:
