@@ -13,11 +13,12 @@ from omase.stability.flutter import flutter
 from omase_test_support import ROOT, load_script
 
 CASE = ROOT / "cases" / "afw_like" / "afw_like.yaml"
-# Two BLAS kernels (OpenBLAS Haswell and Sandybridge: with and without FMA) gave `omase design --quick` numbers
-# that differ by at most QUICK_SEEN relative; the check allows QUICK_RTOL, and QUICK_ATOL where a number is zero.
-QUICK_SEEN = None
-QUICK_RTOL = None
-QUICK_ATOL = None
+# Two BLAS kernels on this machine (OpenBLAS Haswell and, with OPENBLAS_CORETYPE=Sandybridge, one without FMA)
+# gave `omase design --quick` numbers that differ by at most 1.8e-6 relative (a margin of the control-only
+# structure design after its three SLSQP iterations; most agree to 1e-9). The check allows ten times that, and an
+# absolute 1e-9 where a number is round-off around zero (a feasibility 4e-14 against 0).
+QUICK_RTOL = 2e-5
+QUICK_ATOL = 1e-9
 gen = load_script(ROOT / "cases" / "afw_like" / "generate.py", "afw_like_generate")
 
 
