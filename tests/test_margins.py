@@ -75,3 +75,55 @@ def test_zero_gains_have_no_loop(ase_model_two_sensors):
     m = ase_model_two_sensors.with_(G=np.array([[0.03, 0.0]]))
     res = margins(m, 40000.0)
     assert [(lp.i, lp.j) for lp in res.loops] == [(0, 0)]
+
+
+def _first_gain_crossing(pencil, q, G, i, j, t_end):
+    """Brute force, independent of omase's crossing search: the largest real part of the closed-loop roots (neutral
+    ones at the origin left out) on a fine grid of ln(kappa), then bisection on its first sign change."""
+    from scipy.linalg import eigvals
+
+    def worst(t):
+        Gt = G.copy()
+        Gt[i, j] *= np.exp(t)
+        F, E = pencil.closed(q, Gt)
+        lam = eigvals(F, E)
+        lam = lam[np.abs(lam) >= 1e-8 * np.max(np.abs(lam))]
+        return float(np.max(lam.real))
+
+    grid = np.linspace(0.0, t_end, 801)
+    vals = [worst(t) for t in grid]
+    for a, b, fa, fb in zip(grid[:-1], grid[1:], vals[:-1], vals[1:]):
+        if fa < 0 <= fb:
+            for _ in range(60):
+                m = 0.5 * (a + b)
+                a, b = (m, b) if worst(m) < 0 else (a, m)
+            return 0.5 * (a + b)
+    return None
+
+
+def test_afw_gain_margins_from_the_return_ratio_match_a_brute_force_scan():
+    """All four AFW-like loops closed with mixed signs: the GM+ of LE_in, LE_out and the GM- of TE_out are reached
+    by a real root through the origin (omega = 0), the others by oscillatory roots; every one must equal the first
+    sign change of max Re(lambda) on a fine kappa grid."""
+    from omase.analysis import model_of
+    from omase.case import load_case
+
+    case = load_case("cases/afw_like/afw_like.yaml")
+    model = model_of(case)
+    G = np.array([[-0.06493941724153614], [-0.010699689562164189], [-0.0033517922974665576], [-0.05444177365806743]])
+    res = margins(model, case.q_design, G)
+    assert res.stable
+    zero_frequency = 0
+    for lp in res.loops:
+        for key, t_end in (("gm_pos", np.log(100.0)), ("gm_neg", -np.log(100.0))):
+            t = _first_gain_crossing(res.pencil, case.q_design, G, lp.i, lp.j, t_end)
+            m = getattr(lp, key)
+            if t is None:
+                assert m.value is None, (lp.actuator, key)
+                continue
+            # The zero-frequency crossings are a near-double root at the origin (omega ~5e-5 rad/s), whose computed
+            # real part is noisy to ~1e-6 there: the brute-force bisection ended 2.1e-6 dB from omase's refined
+            # crossing (where Re lambda = -9e-12); 1e-5 dB is a few times that.
+            assert m.value == pytest.approx(20 * t / np.log(10), abs=1e-5), (lp.actuator, key)
+            zero_frequency += m.omega < 1e-6
+    assert zero_frequency == 3

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg as sla
 
 from ..statespace import ASEModel, Pencil, eigen_derivatives, pencil_eigen_derivatives
 from .eigen import Crossing, find_crossings, sweep
@@ -114,7 +115,141 @@ class MarginsResult:
 CHUNKS = 4  # the range is swept in pieces, stopping at the first destabilising crossing
 
 
+# Half-width of the bracket around a candidate, relative to the range: wide enough that Re(lambda) changes sign
+# well above round-off (1e-4 |dlambda/dt| against 1e-9 |lambda|), narrow enough to hold one crossing.
+BRACKET = 1e-4
+
+
+def axis_parameters(fam: GainFamily, t_end: float) -> np.ndarray | None:
+    """Every ``t`` between 0 and ``t_end`` at which a root of the family is on the imaginary axis, nearest 0 first
+    (``None`` when the loop's return ratio cannot be formed: a singular ``E``).
+
+    Breaking the loop at ``G_ij``: ``det(sE(t) - F(t)) = det(sE - F) (1 - (kappa - 1) g(s))`` with the return
+    ratio ``g(s) = G_ij,n (C (sI - A)^-1 b + d)`` of the closed loop at ``kappa = 1`` (``A = E^-1 F``,
+    ``b = E^-1 B_i``, ``C = Cv_j + Ca_j A``, ``d = Ca_j b``). A root is at ``s = i omega`` when
+    ``kappa = 1 + 1/g(i omega)``: real for a gain margin (``Im g = 0``), of modulus one for a phase margin
+    (``Re g = -1/2``). Those frequencies are the imaginary-axis zeros of ``g(s) - g(-s)`` and of
+    ``g(s) + g(-s) + 1``: eigenvalues of one pencil of size 2N + 1 instead of a sweep of N x N eigen-solutions
+    (the same crossings, each then refined on the family itself by :func:`_first_unstable`).
+    """
+    F, E = fam.pencil.closed(fam.q, fam.G0)
+    try:
+        A = np.linalg.solve(E, F)
+        b = np.linalg.solve(E, fam.Bi)
+    except np.linalg.LinAlgError:
+        return None
+    C = fam.Cvj + fam.Caj @ A
+    d = float(fam.Caj @ b)
+    N = A.shape[0]
+    gn = float(np.real(fam.Gn))
+    sign = 1.0 if fam.kind == "gain" else -1.0
+    M = np.zeros((2 * N + 1, 2 * N + 1))
+    M[:N, :N], M[N : 2 * N, N : 2 * N] = A, -A
+    M[:N, -1] = M[N : 2 * N, -1] = b
+    M[-1, :N], M[-1, N : 2 * N] = gn * C, sign * gn * C
+    M[-1, -1] = 0.0 if fam.kind == "gain" else 2.0 * gn * d + 1.0
+    Id = np.eye(2 * N + 1)
+    Id[-1, -1] = 0.0
+    if not np.all(np.isfinite(M)):
+        return None
+    z = sla.eigvals(M, Id, check_finite=False)
+    z = z[np.isfinite(z)]
+    if not z.size:
+        return np.zeros(0)
+    top = float(np.max(np.abs(z)))
+    # Near the axis: the zeros of a badly scaled pencil (filter states beside structural ones) are resolved to a
+    # part in 1e4 only, so a wide net, each zero then refined on the scalar equation itself; a candidate that is
+    # not a crossing is dropped by the check on the family.
+    near = z[np.abs(z.real) <= 1e-2 * np.abs(z)]
+    omega = np.unique(np.abs(near.imag))
+    out = []
+    eye = np.eye(N)
+    # A real root through the origin (gain only): Im g(0) = 0 always, so s = 0 is a zero of g(s) - g(-s) whatever
+    # kappa, and its kappa is 1 + 1/g(0). g(0) is read just off the origin: a neutral root there (a rigid-body
+    # angle no sensor reads) makes sI - A singular at s = 0 and cancels from g only for s != 0.
+    eps = 1e-6 * max(1.0, float(np.median(np.abs(z))))
+    with np.errstate(all="ignore"):
+        origin = [(eps, complex(gn * (C @ np.linalg.solve(1j * eps * eye - A, b) + d)).real + 0j)]
+    for w, g in origin * (fam.kind == "gain") + [
+        _refined_axis_root(A, b, C, d, gn, fam.kind, float(w), eye) for w in omega
+    ]:
+        if g == 0 or not np.isfinite(g):
+            continue
+        kappa = 1.0 + 1.0 / g
+        if fam.kind == "gain":
+            if kappa.real <= 0 or w < 0:
+                continue
+            t = float(np.log(kappa.real))
+        else:
+            if w <= 1e-10 * top:  # a phase crossing is read in the upper half-plane
+                continue
+            t = float(np.angle(kappa))
+        if 0.0 < t * np.sign(t_end) <= abs(t_end) * (1 + 1e-12):
+            out.append(t)
+    out.sort(key=abs)
+    # One candidate per crossing: the zeros of a multiple root (a conjugate pair of the real family, a root at the
+    # origin) give the same t to round-off.
+    keep = [t for i, t in enumerate(out) if i == 0 or abs(t - out[i - 1]) > BRACKET * max(abs(t_end), 1.0)]
+    return np.array(keep)
+
+
+def _refined_axis_root(A, b, C, d, gn, kind, w, eye) -> tuple[float, complex]:
+    """Newton on ``Im g(i omega) = 0`` (gain) or ``Re g(i omega) = -1/2`` (phase) from a zero of the pencil; the
+    frequency reached and ``g`` there (the zero as it was when Newton does not settle near it)."""
+    w0 = w
+    with np.errstate(all="ignore"):  # a zero on a pole of g (a cancelled root) gives inf: the caller drops it
+        for _ in range(12):
+            s = 1j * w
+            LU = sla.lu_factor(s * eye - A, check_finite=False)
+            v = sla.lu_solve(LU, b, check_finite=False)
+            g = gn * (C @ v + d)
+            gs = -gn * (C @ sla.lu_solve(LU, v, check_finite=False))  # dg/ds
+            f, df = (g.imag, gs.real) if kind == "gain" else (g.real + 0.5, -gs.imag)
+            step = f / df if df != 0 else np.inf
+            if not np.isfinite(step):
+                break
+            w_new = abs(w - step)
+            if abs(w_new - w0) > 0.1 * w0:  # wandered off to another zero (or none): keep the pencil's
+                w = w0
+                break
+            if abs(w_new - w) <= 1e-14 * max(w, 1.0):
+                w = w_new
+                break
+            w = w_new
+        g = gn * (C @ np.linalg.solve(1j * w * eye - A, b) + d)
+    return w, complex(g)
+
+
 def _first_unstable(fam: GainFamily, t_end: float, n: int) -> Crossing | None:
+    """First destabilising crossing in ``t`` from 0 to ``t_end``.
+
+    The candidates come from the return ratio (:func:`axis_parameters`); each is bracketed by two eigen-solutions
+    of the family a little before and after it and refined there (its direction, its eigenvectors for the
+    derivatives), nearest 0 first. Without candidates (a singular mass matrix) the range is swept with ``n``
+    grid points chunk by chunk instead.
+    """
+    cands = axis_parameters(fam, t_end)
+    if cands is not None:
+        return _first_unstable_at(fam, cands, t_end)
+    return _first_unstable_swept(fam, t_end, n)
+
+
+def _first_unstable_at(fam: GainFamily, cands: np.ndarray, t_end: float) -> Crossing | None:
+    """The first candidate that is a destabilising crossing of the family (bracketed and refined)."""
+    sgn = np.sign(t_end)
+    for t in cands:
+        h = BRACKET * max(abs(t_end), 1.0)
+        ta, tb = t - sgn * h, t + sgn * h
+        if sgn * ta < 0:  # not before the nominal point
+            ta = 0.0
+        sw = sweep(fam, np.array([ta, tb]))
+        for c in find_crossings(fam, sw, first_unstable_only=True):
+            if c.direction == "unstable" and (fam.real or c.lam.imag > 0):
+                return c
+    return None
+
+
+def _first_unstable_swept(fam: GainFamily, t_end: float, n: int) -> Crossing | None:
     """First destabilising crossing in ``t`` from 0 to ``t_end`` (``n`` grid points in all).
 
     Swept chunk by chunk (each chunk starts at the previous one's last point, so no sign change
