@@ -14,8 +14,8 @@ from omase_test_support import ROOT, load_script
 
 CASE = ROOT / "cases" / "afw_like" / "afw_like.yaml"
 # Two BLAS kernels on this machine (OpenBLAS Haswell and, with OPENBLAS_CORETYPE=Sandybridge, one without FMA)
-# gave `omase design --quick` numbers that differ by at most 1.8e-6 relative (a margin of the control-only
-# structure design after its three SLSQP iterations; most agree to 1e-9). The check allows ten times that, and an
+# gave `omase design --quick` numbers that differ by at most 2.7e-6 relative (a gauge of the structure + control
+# design w = 1 after its iterations; most agree to 1e-9). The check allows about seven times that, and an
 # absolute 1e-9 where a number is round-off around zero (a feasibility 4e-14 against 0).
 QUICK_RTOL = 2e-5
 QUICK_ATOL = 1e-9
