@@ -30,6 +30,7 @@ from .stability.frequency_domain import (
     exact_flutter,
     exact_margins,
     exact_matched,
+    k_floor,
     refine_exact,
 )
 
@@ -192,10 +193,15 @@ def check_flutter(
         v.omega_max = sysx.omega_max
     ss = []
     outside = []
+    floor = k_floor(sysx, sysx.Q.k_max, matched)
     for c in result.crossings:
         w = c.omega
         k = w * sysx.b / (float(np.sqrt(2 * c.t / result.density)) if matched else sysx.V)
+        # Below the tables' lowest nonzero k a pair on the axis is non-oscillatory to their resolution (a real pair
+        # at the origin that has merged, omega ~ 1e-3 rad/s): the exact solution sees it as a zero-frequency root.
+        w = 0.0 if k < floor else w
         (ss if k <= sysx.Q.k_max * (1 + 1e-9) else outside).append((float(c.t), w, c.direction))
+    seen = _as_resolved(result, ss)
     _beyond_tables(v, result, sysx, q_unit)
     for q, w, _ in outside:
         if result.q_f is not None and q == result.q_f:
@@ -214,19 +220,50 @@ def check_flutter(
     v.q_f_exact, v.omega_f_exact, v.divergence_q_exact = ex.q_f, ex.omega_f, ex.divergence_q
     if matched:
         v.V_f_exact = ex.V_f
-    v.q_f_error, v.omega_f_error = _rel(result.q_f, ex.q_f), _rel(result.omega_f, ex.omega_f)
+    v.q_f_error, v.omega_f_error = _rel(seen.q_f, ex.q_f), _rel(seen.omega_f, ex.omega_f)
     match, used = _match(ss, ex.crossings)
-    limit = result.q_f if result.q_f is not None else result.q_max
+    limit = seen.q_f if seen.q_f is not None else result.q_max
     for j, e in enumerate(ex.crossings):
         if j not in used and e.direction == "unstable" and e.q < limit:
             v.missed.append({"q": e.q, "omega": e.omega})
     for (q, w, d), m in zip(ss, match):
         if m is None:
             v.spurious.append({"q": q, "omega": w, "direction": d})
-    _flutter_problems(v, result, q_unit, tol)
+    if seen.q_f != result.q_f:
+        v.notes.append(
+            f"the state-space q_f = {_qfmt(result.q_f, q_unit)} at {result.omega_f:.3g} rad/s lies below the "
+            f"tables' lowest reduced frequency (k < {floor:g}): checked as the zero-frequency instability it is "
+            "to their resolution"
+        )
+    _flutter_problems(v, seen, q_unit, tol)
     _start_check(v, result, sysx, q_unit)
     v.ok = not v.problems
     return v
+
+
+@dataclass
+class _Resolved:
+    """The state-space answer as the exact check resolves it (a crossing below the tables' lowest reduced
+    frequency counted with the zero-frequency ones)."""
+
+    q_f: float | None
+    omega_f: float | None
+    divergence_q: float | None
+    V_f: float | None
+    q_max: float
+    density: float | None
+
+
+def _as_resolved(result, ss: list[tuple[float, float, str]]) -> _Resolved:
+    same = _Resolved(result.q_f, result.omega_f, result.divergence_q, result.V_f, result.q_max, result.density)
+    if result.q_f is None or not any(q == result.q_f and w == 0.0 for q, w, _ in ss):
+        return same
+    unstable = [(q, w) for q, w, d in ss if d == "unstable"]
+    flut = [(q, w) for q, w in unstable if w > 0.0]
+    zero = [q for q, w in unstable if w == 0.0] + ([] if result.divergence_q is None else [result.divergence_q])
+    q_f, w_f = min(flut) if flut else (None, None)
+    V_f = None if q_f is None or result.density is None else float(np.sqrt(2 * q_f / result.density))
+    return _Resolved(q_f, w_f, min(zero), V_f, result.q_max, result.density)
 
 
 def _beyond_tables(v: Verification, result, sysx: FDSystem, unit: str) -> None:

@@ -211,3 +211,46 @@ def test_stability_at_q_d_counts_roots_unstable_from_the_start():
     assert not any("stable in the exact solution" in p for p in v.problems), v.problems
     assert unstable_count(m.pencil(), case.q_design, G) == 1  # the state space at q_d: one per conjugate pair
     assert not cl.cleared
+
+
+# A free-gain AFW-like design whose roll-subsidence root and a second real root merge into a pair that crosses the
+# axis a hair off the real axis (SLSQP's minimum-J design of an earlier run).
+MERGED_PAIR_G = [[0.09633989930465299], [-0.023379223418381688], [-0.028421926413385347], [-0.013830922681931423]]
+
+
+def test_a_merged_pair_through_the_origin_is_one_zero_frequency_instability(afw):
+    """Both branches of the pair reach the axis at the same q: one crossing, the one the exact solution has (its
+    origin crossing, computed on the tabulated Q), and the check agrees."""
+    m = model_of(afw).with_(G=np.array(MERGED_PAIR_G))
+    fr = flutter(m, afw.q_max)
+    v = check_flutter(m, fr, TOLERANCE, "psi")
+    ex = [c for c in v.exact.crossings if c.direction == "unstable"]
+    ss = [c for c in fr.crossings if c.direction == "unstable"]
+    assert len(ex) == 1 and ex[0].omega == 0.0
+    assert len(ss) == 1 and ss[0].omega == 0.0
+    # Seen: 3.4177528510 (state space) vs 3.4177528512 (exact), 7e-11 relative; the fit's own error is far larger.
+    assert ss[0].t == pytest.approx(ex[0].q, rel=1e-6)
+    assert v.ok, v.problems
+
+
+def test_a_pair_below_the_tables_lowest_frequency_is_checked_as_zero_frequency(afw):
+    """The same instability as another fit may give it, a pair at 0.0036 rad/s (k = 3e-6, below a tenth of the
+    tables' first nonzero k = 0.02): the exact solution cannot resolve an oscillation there and sees its origin
+    crossing; the check counts it as that zero-frequency instability and says so, instead of 'q_f none vs 3.42'."""
+    from dataclasses import replace
+
+    m = model_of(afw).with_(G=np.array(MERGED_PAIR_G))
+    fr = flutter(m, afw.q_max)
+    c = next(c for c in fr.crossings if c.direction == "unstable")
+    slow = replace(c, lam=complex(c.lam.real, 0.0036))
+    fr.crossings = [slow if x is c else x for x in fr.crossings]
+    fr.q_f, fr.omega_f, fr.critical, fr.divergence_q, fr.divergence = c.t, 0.0036, slow, None, None
+    v = check_flutter(m, fr, TOLERANCE, "psi")
+    assert v.ok, v.problems
+    assert any("below the tables' lowest reduced frequency" in n for n in v.notes)
+    # Above the floor (k = 0.005 > 0.002) the same pair is an oscillation the exact solution would resolve: not it.
+    w = 0.005 * m.V / m.b
+    fast = replace(c, lam=complex(c.lam.real, w))
+    fr.crossings = [fast if x is slow else x for x in fr.crossings]
+    fr.omega_f, fr.critical = w, fast
+    assert not check_flutter(m, fr, TOLERANCE, "psi").ok

@@ -361,6 +361,10 @@ def _find_crossings(family: Family, sw: Sweep, first_unstable_only: bool = False
             real_ends = abs(a.imag) <= tol_im and abs(b.imag) <= tol_im
             if family.real and (abs(c.lam.imag) <= tol_im or real_ends):
                 c.lam = complex(c.lam.real, 0.0)
+                # A conjugate pair this close to the real axis crosses as one: its two branches give the same
+                # t to round-off (one instability, not two).
+                if any(o.lam.imag == 0.0 and abs(o.t - c.t) <= 1e-9 * max(abs(c.t), 1e-300) for o in found_here):
+                    continue
             found_here.append(c)
         found_here.sort(key=lambda c: abs(c.t - sw.t[0]))
         out.extend(found_here)

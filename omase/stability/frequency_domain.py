@@ -399,6 +399,17 @@ def origin_crossings(sys: FDSystem, G: np.ndarray, q_min: float, q_max: float) -
     return out
 
 
+def k_floor(sys: FDSystem, k_hi: float, matched: bool = False) -> float:
+    """The reduced frequency below which the exact solution looks for crossings at the origin only (zero
+    frequency): a tenth of the lowest nonzero tabulated k (below it the tables hold the steady values alone), or
+    for an analytic Q a fixed fraction of the top of the range ``k_hi``. A state-space crossing below it is
+    non-oscillatory to the resolution of the tables and is checked as one (:func:`omase.verification.check_flutter`).
+    """
+    if sys.Q.tabulated:
+        return 0.1 * float(sys.Q.k_table[1])
+    return (1e-3 if matched else 1e-4) * k_hi
+
+
 def exact_flutter(
     sys: FDSystem,
     q_max: float,
@@ -420,8 +431,7 @@ def exact_flutter(
     w_hi = sys.omega_max if omega_max is None else min(omega_max, sys.omega_max)
     if not np.isfinite(w_hi):
         raise ValueError("omega_max is needed for an analytic Q without a tabulated range")
-    k_lo = sys.Q.k_table[1] if sys.Q.tabulated else 1e-3 * w_hi * sys.b / sys.V
-    w_lo = 0.1 * k_lo * sys.V / sys.b if omega_min is None else omega_min
+    w_lo = k_floor(sys, w_hi * sys.b / sys.V) * sys.V / sys.b if omega_min is None else omega_min
     fam = _FixedVFamily(sys, G, q_max)
     out = origin_crossings(sys, G, q_min, q_max)
     for w, q in _real_roots(fam, omega_grid(w_lo, w_hi), q_max, q_min, q_max):
@@ -580,7 +590,7 @@ def exact_matched(
     V_max = float(np.sqrt(2.0 * q_max / density))
     V_min = 0.02 * V_max if V_min is None else V_min
     k_hi = sys.Q.k_max
-    k_lo = (0.1 * sys.Q.k_table[1] if sys.Q.tabulated else 1e-3 * k_hi) if k_min is None else k_min
+    k_lo = k_floor(sys, k_hi, matched=True) if k_min is None else k_min
     fam = _MatchedFamily(sys, density, G, V_max)
     out = []
     for k, V in _real_roots(fam, omega_grid(k_lo, k_hi), V_max, V_min, V_max):
