@@ -26,7 +26,7 @@ import numpy as np  # noqa: E402
 
 from omase.analysis import sensitivities  # noqa: E402
 from omase.case import load_case, write_atomic_text  # noqa: E402
-from omase.outputs import save_png  # noqa: E402
+from omase.outputs import save_png, write_atomic  # noqa: E402
 from omase.rfa import load_or_fit  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -141,10 +141,7 @@ def shared_path(case, memo: Path | None) -> dict:
             return pickle.load(f)
     res = flutter_path(case)
     if memo is not None:
-        tmp = memo.with_name(f"{memo.name}.{os.getpid()}.tmp")
-        with open(tmp, "wb") as f:
-            pickle.dump(res, f, protocol=pickle.HIGHEST_PROTOCOL)
-        os.replace(tmp, memo)
+        write_atomic(memo, lambda fh: pickle.dump(res, fh, protocol=pickle.HIGHEST_PROTOCOL))
     return res
 
 
