@@ -269,9 +269,29 @@ def _first_unstable_swept(fam: GainFamily, t_end: float, n: int) -> Crossing | N
 
 def _restoring(fam: GainFamily, t_end: float, n: int) -> Crossing | None:
     """The first crossing from 0 towards ``t_end`` after which the closed loop is stable (the nominal is not): the
-    gain factor or phase rotation that restores stability."""
-    grid = np.linspace(0.0, t_end, n)
-    sw = sweep(fam, grid)
+    gain factor or phase rotation that restores stability. The crossings are the return ratio's axis zeros
+    (:func:`axis_parameters`), each bracketed and refined on the family; a sweep of ``n`` points when E is
+    singular."""
+    cands = axis_parameters(fam, t_end)
+    if cands is None:
+        return _restoring_swept(fam, t_end, n)
+    sgn = np.sign(t_end)
+    for t in cands:
+        h = BRACKET * max(abs(t_end), 1.0)
+        ta = 0.0 if sgn * (t - sgn * h) < 0 else t - sgn * h
+        c = _stabilising(fam, sweep(fam, np.array([ta, t + sgn * h])), t_end)
+        if c is not None:
+            return c
+    return None
+
+
+def _restoring_swept(fam: GainFamily, t_end: float, n: int) -> Crossing | None:
+    """:func:`_restoring` on a sweep of ``n`` points from 0 to ``t_end``."""
+    return _stabilising(fam, sweep(fam, np.linspace(0.0, t_end, n)), t_end)
+
+
+def _stabilising(fam: GainFamily, sw, t_end: float) -> Crossing | None:
+    """The first stabilising crossing of the sweep after which the closed loop is stable."""
     step = 1e-6 * abs(t_end)
     for c in find_crossings(fam, sw):
         if c.direction != "stable" or not (fam.real or c.lam.imag > 0):
