@@ -1006,7 +1006,7 @@ def build_parser() -> argparse.ArgumentParser:
     bn = sub.add_parser(
         "bench", help="benchmarks: eigen-solutions per flutter point, gradients vs FD, model size, verification cost"
     )
-    bn.add_argument("--quick", action="store_true", help="smaller N and model sizes, design --quick (2-3 min)")
+    bn.add_argument("--quick", action="store_true", help="smaller N and model sizes, design --quick (about 2 min)")
     bn.add_argument("--json", action="store_true", help="print the JSON result")
     bn.add_argument("--report", help="write the markdown report here (default: reports/benchmarks.md for a full run)")
     bn.add_argument("--root", default=".", help="the omase checkout (cases/ and reports/); default: the current folder")
