@@ -32,7 +32,7 @@ import numpy as np
 from .errors import CaseError
 from .rfa import RFA, default_lags, fit_minimum_state, fit_roger, normalised_weights, term_errors
 from .stability.frequency_domain import ExactSolveError, FDSystem, exact_flutter, exact_margins, exact_matched
-from .verification import tolerance_of, verify
+from .verification import exact_memo, tolerance_of, verify
 
 MAX_LAGS = 10  # default cap on the number of lags the automatic fit tries
 CRITICAL_WEIGHT = 100.0  # weight of the points at the critical reduced frequencies, relative to the table's
@@ -230,11 +230,17 @@ def auto_fit(
     kc = critical_reduced_frequencies(case, conditions)
     report = AutoFitReport(tol, [c.to_json() for c in conditions], kc)
     ranges = fit_ranges(case, conditions, kc)
-    best = None
     target = {k: TARGET * v for k, v in tol.items()}
     usable = [k_top for k_top in ranges if int(np.sum(case.k <= k_top * (1 + 1e-12))) >= 4]
     # Conditions whose every root sits at a tiny k (a reference velocity of 1e6 m/s) leave no range with four
     # tabulated points: fit the whole table, and let the check say how good that is.
+    with exact_memo():  # every candidate is checked against the same exact solutions: computed once
+        return _search(case, usable, max_lags, kc, method, conditions, target, report, progress)
+
+
+def _search(case, usable, max_lags, kc, method, conditions, target, report, progress):
+    """The candidates of :func:`auto_fit` in order, the first that passes the check, else the best."""
+    best = None
     for k_top in usable or [float(case.k[-1])]:
         for n_lags in range(2, max_lags + 1):
             rfa = _fit(case, n_lags, k_top, kc, method)

@@ -19,6 +19,11 @@ flutter point and margin crossovers, a few exact eigen-solutions instead of a sw
 
 from __future__ import annotations
 
+import copy
+import hashlib
+import pickle
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -109,6 +114,42 @@ def tolerance_of(case=None, override: dict | None = None) -> dict:
     if override:
         tol.update(override)
     return tol
+
+
+_MEMO: list[dict] = []  # the active exact-solution memos (innermost last)
+
+
+@contextmanager
+def exact_memo() -> Iterator[None]:
+    """Inside it, an exact solution asked for again (the same system, gains, structure and range) is computed once:
+    the exact answer does not depend on the rational approximation, so the automatic fit's candidate fits at one
+    design share it (each candidate used to redo the same omega sweeps)."""
+    _MEMO.append({})
+    try:
+        yield
+    finally:
+        _MEMO.pop()
+
+
+def _memo(fn, sysx: FDSystem, *args, **kwargs):
+    """``fn(sysx, *args, **kwargs)``, through the innermost :func:`exact_memo` when one is active (a copy of the
+    stored answer, so no caller can change another's)."""
+    if not _MEMO:
+        return fn(sysx, *args, **kwargs)
+    try:
+        key = hashlib.sha256(pickle.dumps((fn.__name__, sysx, args, sorted(kwargs.items())))).hexdigest()
+    except Exception:  # something in the system that does not pickle: no memo, the same answer
+        return fn(sysx, *args, **kwargs)
+    memo = _MEMO[-1]
+    if key not in memo:
+        try:
+            memo[key] = (True, fn(sysx, *args, **kwargs))
+        except ExactSolveError as e:
+            memo[key] = (False, e)
+    ok, value = memo[key]
+    if not ok:
+        raise value
+    return copy.deepcopy(value)
 
 
 def exact_system(model, G: np.ndarray | None = None) -> FDSystem | None:
@@ -213,9 +254,9 @@ def check_flutter(
         return _critical_only(v, result, sysx, q_unit)
     start = float(result.sweep.t[0])  # the exact solution covers the range the state-space sweep covered
     if matched:
-        ex = exact_matched(sysx, result.density, result.q_max, V_min=start)
+        ex = _memo(exact_matched, sysx, result.density, result.q_max, V_min=start)
     else:
-        ex = exact_flutter(sysx, result.q_max, q_min=start)
+        ex = _memo(exact_flutter, sysx, result.q_max, q_min=start)
     v.exact = ex
     v.q_f_exact, v.omega_f_exact, v.divergence_q_exact = ex.q_f, ex.omega_f, ex.divergence_q
     if matched:
@@ -371,7 +412,7 @@ def _start_check(v: Verification, result, sysx: FDSystem, unit: str) -> None:
     if len(elastic) <= n0:
         return
     q_lo = float(result.sweep.t[0])
-    ex = exact_flutter(sysx, q_lo, q_min=1e-6 * q_lo)
+    ex = _memo(exact_flutter, sysx, q_lo, q_min=1e-6 * q_lo)
     net = sum(1 if c.direction == "unstable" else -1 for c in ex.crossings)
     if n0 + net < len(elastic):
         v.problems.append(
@@ -439,7 +480,7 @@ def check_margins(model, mres, tol: dict, flutter_check: Verification | None = N
         # No flutter check to lean on: the exact sweep up to q_d says whether the exact loop is stable there as well
         # (a margin is a distance from a stable loop; a fit can make an unstable loop look stable, or the reverse).
         try:
-            ex = exact_flutter(sysx, q)
+            ex = _memo(exact_flutter, sysx, q)
             stable_exact = _stable_below(ex.crossings, q, unstable_count(mres.pencil, ex.q_min, mres.G))
         except (ExactSolveError, np.linalg.LinAlgError):
             stable_exact = None
@@ -469,7 +510,7 @@ def check_margins(model, mres, tol: dict, flutter_check: Verification | None = N
             loops.append(item)
             continue
         try:
-            ex = exact_margins(sysx, q, lp.i, lp.j)
+            ex = _memo(exact_margins, sysx, q, lp.i, lp.j)
         except ExactSolveError as e:
             problems.append(f"margins of {lp.actuator} <- {lp.sensor}: not checked: {e}")
             loops.append(item | {"ok": False})

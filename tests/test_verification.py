@@ -254,3 +254,33 @@ def test_a_pair_below_the_tables_lowest_frequency_is_checked_as_zero_frequency(a
     fr.crossings = [fast if x is slow else x for x in fr.crossings]
     fr.omega_f, fr.critical = w, fast
     assert not check_flutter(m, fr, TOLERANCE, "psi").ok
+
+
+def test_the_automatic_fit_computes_each_exact_solution_once(afw, monkeypatch):
+    """The exact answer does not depend on the fit: the candidates of one automatic fit share it (exact_memo), and
+    the fit chosen is the one chosen without the memo."""
+    import contextlib
+
+    import omase.autofit as autofit
+    import omase.verification as verification
+
+    design = [autofit.Condition("design", np.array(MERGED_PAIR_G), afw.q_max, None, afw.q_design)]
+    calls = []
+    real = verification.exact_flutter
+
+    def counted(*args, **kwargs):
+        calls.append(args[1:])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(verification, "exact_flutter", counted)
+    rfa, report = autofit.auto_fit(afw, extra=design, own=False)
+    assert len(report.tried) >= 2  # the 2-lag candidate fails here, the 3-lag one holds
+    assert len(calls) == 1  # one exact flutter sweep for every candidate
+    monkeypatch.setattr(autofit, "exact_memo", contextlib.nullcontext)
+    calls.clear()
+    plain, plain_report = autofit.auto_fit(afw, extra=design, own=False)
+    assert len(calls) == len(report.tried)
+    assert plain_report.chosen == report.chosen
+    np.testing.assert_allclose(plain.D, rfa.D, rtol=1e-12)
+    np.testing.assert_allclose(plain.E, rfa.E, rtol=1e-12)
+    np.testing.assert_allclose(plain.A0, rfa.A0, rtol=1e-12)
