@@ -24,7 +24,7 @@ import hashlib
 import pickle
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -282,29 +282,18 @@ def check_flutter(
     return v
 
 
-@dataclass
-class _Resolved:
-    """The state-space answer as the exact check resolves it (a crossing below the tables' lowest reduced
-    frequency counted with the zero-frequency ones)."""
-
-    q_f: float | None
-    omega_f: float | None
-    divergence_q: float | None
-    V_f: float | None
-    q_max: float
-    density: float | None
-
-
-def _as_resolved(result, ss: list[tuple[float, float, str]]) -> _Resolved:
-    same = _Resolved(result.q_f, result.omega_f, result.divergence_q, result.V_f, result.q_max, result.density)
+def _as_resolved(result, ss: list[tuple[float, float, str]]):
+    """The state-space answer as the exact check resolves it: ``result`` itself, or a copy whose q_f is the lowest
+    crossing above the tables' lowest reduced frequency when its own lies below it (then counted with the
+    zero-frequency ones)."""
     if result.q_f is None or not any(q == result.q_f and w == 0.0 for q, w, _ in ss):
-        return same
+        return result
     unstable = [(q, w) for q, w, d in ss if d == "unstable"]
     flut = [(q, w) for q, w in unstable if w > 0.0]
     zero = [q for q, w in unstable if w == 0.0] + ([] if result.divergence_q is None else [result.divergence_q])
     q_f, w_f = min(flut) if flut else (None, None)
     V_f = None if q_f is None or result.density is None else float(np.sqrt(2 * q_f / result.density))
-    return _Resolved(q_f, w_f, min(zero), V_f, result.q_max, result.density)
+    return replace(result, q_f=q_f, omega_f=w_f, divergence_q=min(zero), V_f=V_f)
 
 
 def _beyond_tables(v: Verification, result, sysx: FDSystem, unit: str) -> None:

@@ -167,12 +167,12 @@ def axis_parameters(fam: GainFamily, t_end: float) -> np.ndarray | None:
     # A real root through the origin (gain only): Im g(0) = 0 always, so s = 0 is a zero of g(s) - g(-s) whatever
     # kappa, and its kappa is 1 + 1/g(0). g(0) is read just off the origin: a neutral root there (a rigid-body
     # angle no sensor reads) makes sI - A singular at s = 0 and cancels from g only for s != 0.
-    eps = 1e-6 * max(1.0, float(np.median(np.abs(z))))
-    with np.errstate(all="ignore"):
-        origin = [(eps, complex(gn * (C @ np.linalg.solve(1j * eps * eye - A, b) + d)).real + 0j)]
-    for w, g in origin * (fam.kind == "gain") + [
-        _refined_axis_root(A, b, C, d, gn, fam.kind, float(w), eye) for w in omega
-    ]:
+    origin = []
+    if fam.kind == "gain":
+        eps = 1e-6 * max(1.0, float(np.median(np.abs(z))))
+        with np.errstate(all="ignore"):
+            origin = [(eps, complex(gn * (C @ np.linalg.solve(1j * eps * eye - A, b) + d)).real + 0j)]
+    for w, g in origin + [_refined_axis_root(A, b, C, d, gn, fam.kind, float(w), eye) for w in omega]:
         if g == 0 or not np.isfinite(g):
             continue
         kappa = 1.0 + 1.0 / g
@@ -234,16 +234,17 @@ def _first_unstable(fam: GainFamily, t_end: float, n: int) -> Crossing | None:
     return _first_unstable_swept(fam, t_end, n)
 
 
+def _bracket(fam: GainFamily, t: float, t_end: float):
+    """Two eigen-solutions of the family just before and after the candidate ``t`` (not before the nominal point)."""
+    sgn, h = np.sign(t_end), BRACKET * max(abs(t_end), 1.0)
+    ta = t - sgn * h
+    return sweep(fam, np.array([0.0 if sgn * ta < 0 else ta, t + sgn * h]))
+
+
 def _first_unstable_at(fam: GainFamily, cands: np.ndarray, t_end: float) -> Crossing | None:
     """The first candidate that is a destabilising crossing of the family (bracketed and refined)."""
-    sgn = np.sign(t_end)
     for t in cands:
-        h = BRACKET * max(abs(t_end), 1.0)
-        ta, tb = t - sgn * h, t + sgn * h
-        if sgn * ta < 0:  # not before the nominal point
-            ta = 0.0
-        sw = sweep(fam, np.array([ta, tb]))
-        for c in find_crossings(fam, sw, first_unstable_only=True):
+        for c in find_crossings(fam, _bracket(fam, t, t_end), first_unstable_only=True):
             if c.direction == "unstable" and (fam.real or c.lam.imag > 0):
                 return c
     return None
@@ -275,11 +276,8 @@ def _restoring(fam: GainFamily, t_end: float, n: int) -> Crossing | None:
     cands = axis_parameters(fam, t_end)
     if cands is None:
         return _restoring_swept(fam, t_end, n)
-    sgn = np.sign(t_end)
     for t in cands:
-        h = BRACKET * max(abs(t_end), 1.0)
-        ta = 0.0 if sgn * (t - sgn * h) < 0 else t - sgn * h
-        c = _stabilising(fam, sweep(fam, np.array([ta, t + sgn * h])), t_end)
+        c = _stabilising(fam, _bracket(fam, t, t_end), t_end)
         if c is not None:
             return c
     return None
