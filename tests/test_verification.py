@@ -281,6 +281,7 @@ def test_the_automatic_fit_computes_each_exact_solution_once(afw, monkeypatch):
     plain, plain_report = autofit.auto_fit(afw, extra=design, own=False)
     assert len(calls) == len(report.tried)
     assert plain_report.chosen == report.chosen
+    # The same computation in the same process (seen identical); 1e-12 leaves room for a copy's summation order only.
     np.testing.assert_allclose(plain.D, rfa.D, rtol=1e-12)
     np.testing.assert_allclose(plain.E, rfa.E, rtol=1e-12)
     np.testing.assert_allclose(plain.A0, rfa.A0, rtol=1e-12)
