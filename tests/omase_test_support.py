@@ -6,6 +6,14 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ROOT / "cases" / "typical_section"
+# ase2.yaml designed with both flaps on the pitch-rate sensor, the roll-like lift requirement held by SLSQP.
+ASE2_SPEC = dict(
+    gains=[("flap_in", "pitch_rate"), ("flap_out", "pitch_rate")],
+    dependent="flap_in",
+    roll={"r": [-1.0, 0.0]},
+    roll_constraint=True,
+    loops=[(0, 0), (1, 0)],
+)
 
 # docs/benchmarks.md section 1 (HP-1) and section 2 (Karpel's 3-DOF section), exact Theodorsen.
 HP1_SPEED_RATIO, HP1_FREQ_RATIO = 2.1839, 0.6490

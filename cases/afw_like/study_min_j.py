@@ -5,8 +5,10 @@
 Start: the first point of the flutter-only path that is stable at q_d (Eq. 42 needs it; the paper took the
 end of its second step). Steepest descent with the paper's rule (initial step 0.01, halved whenever J rises),
 G2 dependent on the roll requirement (Eq. 40-41): (a) G1 = G3 = 0, G4 designed; (b) G1, G3, G4 designed.
-The same two problems with SLSQP and the roll requirement as an equality constraint. FM is that of the lowest
-instability of any kind (Eq. 10), GM_m the KS lower bound of the gain margins (rho = 10/dB, so that J is
+The same two problems with SLSQP and the roll requirement as an equality constraint; with the leading-edge gains
+free, SLSQP also holds the clearance requirements (FM >= 0.44, |GM| >= 6 dB, |PM| >= 60 deg) as constraints, each
+moved inward by its exact shortfall where the state space meets it and the exact solution does not. FM is that
+of the lowest instability of any kind (Eq. 10), GM_m the KS lower bound of the gain margins (rho = 10/dB, so that J is
 differentiable at its minimum; the paper's min has a kink there).
 """
 
@@ -90,9 +92,11 @@ def run(
     constraint: bool = False,
     recorder: Path | None = None,
     label: str = "",
+    requirements: dict | None = None,
 ) -> dict:
     """One verified design run (optimise - check - refit, :func:`omase.om.optimise_verified`); with ``recorder``
-    every driver evaluation of every round is kept there (and returned as ``cases``)."""
+    every driver evaluation of every round is kept there (and returned as ``cases``); ``requirements``: the
+    clearance requirements as constraints (SLSQP)."""
     os.environ.setdefault("OPENMDAO_REPORTS", "0")
     t0 = time.perf_counter()
     log: list[str] = []
@@ -103,16 +107,21 @@ def run(
         verify=_load("exact_check").VERIFY,
         recorder=recorder,
         log=log.append,
+        constraints=requirements,
         **spec_for(case, free, constraint),
     )
     p = res.problem
+    drivers = _load("drivers")
+    jump = None if res.optimality is None or res.optimality.converged else drivers.jump_along_descent(p)
     out = {k: np.array(p.get_val(k)).ravel().copy() for k in KEYS}
     out["seconds"] = time.perf_counter() - t0
     out["L_req"] = p.model.ase.gains.options["L_req"]
     out["n_eval"] = sum(d.result.model_evals for d in res.drivers)
     out["n_grad"] = sum(d.result.deriv_evals for d in res.drivers)
     out["verified"], out["rounds"], out["verification"] = res.verified, res.history_lines(), res.verification
-    out["record"] = design_record(p, "min_j", label, res.verification, res.optimality)
+    extra = {} if jump is None else {"not_converged_because": jump}
+    out["record"] = design_record(p, "min_j", label, res.verification, res.optimality, **extra)
+    out["jump"] = jump
     out["optimality"] = res.optimality
     out["drivers"] = res.drivers
     out["message"] = res.message
@@ -225,8 +234,20 @@ def main(argv=None) -> int:
         r["iterations"] = len([e for e in hist if e[4]]) - 1
         histories[label] = (hist, cases)
         name = f"{label} (SLSQP)"
+        # With the leading-edge gains free, SLSQP minimises J subject to the clearance requirements: without them its
+        # minimum lies where a lightly damped low-frequency root meets the axis, which no fit follows (the previous
+        # run of this study: 3 rounds, 90 iterations, unverified). With G1 = G3 = 0 they cannot be met (the roll
+        # instability below 2.16 psi), and the run shows the plain minimum the paper's comparison needs.
+        req = _load("drivers").REQUIREMENTS if tag == "all" else None
         results[name] = r = run(
-            case, G0, free, slsqp, constraint=True, recorder=rec / f"min_j_{tag}_slsqp.sql", label=name
+            case,
+            G0,
+            free,
+            slsqp,
+            constraint=True,
+            recorder=rec / f"min_j_{tag}_slsqp.sql",
+            label=name,
+            requirements=req,
         )
         r["iterations"] = sum(int(d._scipy_optimize_result.nit) for d in r["drivers"])
 
@@ -287,7 +308,10 @@ def report(case, fp: dict, start: int, G0: np.ndarray, results: dict) -> list[st
         f"q_d = {case.q_design} psi. Every run is an optimise - verify - refit loop (`omase.om.optimise_verified`):",
         "the steepest descent checks every accepted design against the exact frequency-domain solution of the",
         "tabulated doublet-lattice Q(ik), SLSQP its final design; where a check fails the fit is refitted at that",
-        "design and the run continues from it. J = 0.1/FM + 1/GM_m (Eq. 42) with FM from the lowest instability",
+        "design and the run continues from it. SLSQP holds the roll requirement as an equality and, with the",
+        "leading-edge gains free, the clearance requirements (FM >= 0.44, |GM| >= 6 dB, |PM| >= 60 deg) as",
+        "constraints (moved inward by the exact shortfall where the state space meets one and the exact solution",
+        "does not). J = 0.1/FM + 1/GM_m (Eq. 42) with FM from the lowest instability",
         "of any kind (Eq. 10: flutter or a zero-frequency root) and GM_m the KS lower bound of GM_2 and GM_4",
         "(rho = 10/dB, at most 0.07 dB below the smaller: J is then differentiable at its minimum, where the",
         "paper's min has a kink). Cleared: the rule of `omase analyse` (every instability, every margin, exact",
@@ -413,6 +437,7 @@ def report(case, fp: dict, start: int, G0: np.ndarray, results: dict) -> list[st
             )
         )
         + ".",
+        *[f"- Why {k} is not a first-order optimum: {r['jump']}." for k, r in results.items() if r.get("jump")],
         f"- Verified final designs: {len(verified)} of {len(results)}"
         + ("" if len(verified) == len(results) else " (the others are listed with the disagreement that remained)")
         + ". The previous version of this study, on a 4-lag fit that nothing checked, reported 5.41 and",

@@ -40,13 +40,6 @@ from omase.verification import tolerance_of, verify  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
-REQUIREMENTS = {
-    "FM": {"lower": 0.44},
-    "gm_pos_db": {"lower": 6.0},
-    "gm_neg_db": {"upper": -6.0},
-    "pm_pos_deg": {"lower": 60.0},
-    "pm_neg_deg": {"upper": -60.0},
-}
 OUT_KEYS = ("G_closed", "q_f", "omega_f", "FM", "gm_pos_db", "gm_neg_db", "pm_pos_deg", "pm_neg_deg", "J")
 
 
@@ -84,7 +77,7 @@ def design(
         verify=_load("exact_check").VERIFY,
         recorder=recorder,
         objective="J" if weight is None else "J_mass",
-        constraints=REQUIREMENTS,
+        constraints=drivers.REQUIREMENTS,
         **spec,
     )
     p = res.problem

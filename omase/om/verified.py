@@ -10,9 +10,13 @@ to wherever that error pays most (measured: a 4-lag fit reported 5.4 psi for a d
 2. when a design fails the check (its critical root moved to a reduced frequency the fit does not
    hold), refits the approximation with that design among the fit's conditions (its critical reduced
    frequencies get weighted points: :func:`omase.autofit.auto_fit`) and continues from that design;
-3. stops when the final design is verified, after ``max_refits`` refits, or when no fit with up to the
-   maximum number of lags holds at the design reached (the steepest descent then keeps its last verified
-   design); it says which.
+3. when a verified design meets a constraint on the state space but misses the requirement on the exact
+   values (by less than the check's tolerance: GM 5.985 dB for 6.00), runs the driver again from that design
+   with the bound moved inward by the shortfall (and a little more, ``OFFSET_PAD``), at most ``max_offsets``
+   times: the requirements hold where the exact solution says, not where the approximation says;
+4. stops when the final design is verified (and meets the requirements exactly, or the offsets are used up),
+   after ``max_refits`` refits, or when no fit with up to the maximum number of lags holds at the design
+   reached (the steepest descent then keeps its last verified design); it says which.
 
 Every round is recorded in ``rounds``; the numerics are the core's (:mod:`omase.verification`,
 :mod:`omase.autofit`): this module only reads the problem's values and calls them.
@@ -163,6 +167,7 @@ class Round:
     verified: bool
     problems: list[str]
     refit: str | None = None  # why the next round refits
+    offset: str | None = None  # why the next round designs to bounds shifted by an exact shortfall
 
 
 @dataclass
@@ -188,8 +193,85 @@ class VerifiedOptimisation:
             line = f"round {r.index}: fit with {r.n_lags} lags{kmax}; driver: {r.message}; final design {state}"
             if r.refit:
                 line += f"; refit: {r.refit}"
+            if r.offset:
+                line += f"; {r.offset}"
             out.append(line)
         return out
+
+
+def exact_constraint_values(prob, v: Verification, names, group=None) -> dict[str, np.ndarray]:
+    """The exact counterpart of each constraint output that has one, in the output's shape (NaN where the exact
+    solution has none, e.g. a margin that does not exist): ``FM`` from the exact lowest instability of any kind,
+    the margins (``gm_pos_db`` ...) per loop of the group from the exact check of that loop."""
+    group = design_group(prob, group)
+    m = group.options["model"]
+    out = {}
+    for name in names:
+        if name == "FM":
+            q_d = float(_val(prob, group, "q_design")[0])
+            q = v.exact.q_inst if v.exact is not None else v.q_f_exact
+            out[name] = np.array([np.nan if q is None else (q - q_d) / q_d])
+        elif name in ("gm_pos_db", "gm_neg_db", "pm_pos_deg", "pm_neg_deg"):
+            by = {(x["actuator"], x["sensor"]): x for x in v.loops}
+            vals = []
+            for i, j in group.loops:
+                x = by.get((m.actuators[int(i)].surface, m.sensors[int(j)].name), {}).get(f"{name}_exact")
+                vals.append(np.nan if x is None else float(x))
+            out[name] = np.array(vals)
+    return out
+
+
+# A bound shifted by an exact shortfall gets this much more (relative to the bound, or absolute for a zero bound):
+# the state space - exact difference moves a little with the design, and a design meant to sit on the requirement
+# must not miss it by round-off.
+OFFSET_PAD = 1e-3
+
+
+def _miss(values: np.ndarray, kw: dict, offset=0.0) -> np.ndarray:
+    """By how much ``values`` miss the bounds of constraint keywords ``kw`` moved inward by ``offset`` (0: met)."""
+    lo = np.broadcast_to(np.asarray(kw.get("lower", -np.inf), float) + offset, values.shape)
+    hi = np.broadcast_to(np.asarray(kw.get("upper", np.inf), float) - offset, values.shape)
+    with np.errstate(invalid="ignore"):
+        return np.where(np.isnan(values), 0.0, np.maximum(lo - values, 0.0) + np.maximum(values - hi, 0.0))
+
+
+def exact_shortfalls(
+    prob, v: Verification, constraints: dict, offsets: dict | None = None, group=None
+) -> dict[str, np.ndarray]:
+    """Per constraint whose requirement the exact values miss at the current design although the state space meets
+    it (its bound moved inward by ``offsets``, to the feasibility tolerance of ``FEASIBLE``): by how much, per entry,
+    in the constraint's units (0 elsewhere). A requirement the state space misses too is the optimiser's
+    infeasibility, not the approximation's error: no offset can help it."""
+    group = design_group(prob, group)
+    exact = exact_constraint_values(prob, v, constraints, group)
+    out = {}
+    for name, e in exact.items():
+        kw, off = constraints[name], (offsets or {}).get(name, 0.0)
+        ss = _val(prob, group, name).ravel()
+        bound = np.abs(np.asarray(kw.get("lower", kw.get("upper", 0.0)), float))
+        met = _miss(ss, kw, off) <= FEASIBLE * np.where(bound > 0, bound, 1.0)
+        short = np.where(met, _miss(e, kw), 0.0)
+        if np.any(short > 0):
+            out[name] = short
+    return out
+
+
+FEASIBLE = 1e-6  # relative: a state-space value this close to its bound meets it (SLSQP's own feasibility)
+
+
+def offset_constraints(constraints: dict, offsets: dict[str, np.ndarray]) -> dict:
+    """``constraints`` with each bound moved inward by its offset (lower bounds up, upper bounds down)."""
+    out = {}
+    for name, kw in constraints.items():
+        kw = dict(kw)
+        d = offsets.get(name)
+        if d is not None:
+            if "lower" in kw:
+                kw["lower"] = np.asarray(kw["lower"], float) + d
+            if "upper" in kw:
+                kw["upper"] = np.asarray(kw["upper"], float) - d
+        out[name] = kw
+    return out
 
 
 def _fit_summary(rfa) -> tuple[int, float | None]:
@@ -207,6 +289,7 @@ def optimise_verified(
     make_driver: Callable[[], object],
     start: dict | None = None,
     max_refits: int = 3,
+    max_offsets: int = 2,
     recorder: str | os.PathLike | None = None,
     tolerance: dict | None = None,
     check_accepted: bool = True,
@@ -217,6 +300,8 @@ def optimise_verified(
 ) -> VerifiedOptimisation:
     """Optimise ``case`` with drivers from ``make_driver`` until the final design is verified (see the module).
 
+    ``constraints`` (of ``problem_kwargs``) are the requirements: a verified design that misses one on the exact
+    values starts a round with that bound moved inward (:func:`exact_shortfalls`), at most ``max_offsets`` times.
     ``start`` sets design inputs before the first round (``{"G": ..., "p_struct": ...}``); ``problem_kwargs``
     go to :func:`problem_from_case` (spec fields, ``objective``, ``constraints``). ``recorder`` names the
     SqliteRecorder of the first round; round r > 0 records to ``<stem>.round<r><suffix>``. ``log`` receives
@@ -263,7 +348,11 @@ def optimise_verified(
     rounds: list[Round] = []
     drivers = []
     step = None
-    for r in range(max_refits + 1):
+    requirements = dict(problem_kwargs.pop("constraints", None) or {})
+    offsets: dict[str, np.ndarray] = {}
+    refits = 0
+    for r in range(max_refits + max_offsets + 1):
+        problem_kwargs["constraints"] = offset_constraints(requirements, offsets)
         drv = make_driver()
         if step is not None and isinstance(drv, SteepestDescentDriver):
             drv.options["step"] = float(step)  # continue the descent with the step it had reached
@@ -296,11 +385,33 @@ def optimise_verified(
         rounds.append(rd)
         say(f"round {r}: {msg}; final design {'verified' if v.ok else 'NOT verified: ' + '; '.join(v.problems[:2])}")
         if v.ok:
+            short = exact_shortfalls(prob, v, requirements, offsets)
+            if short and len(rounds) - 1 - refits < max_offsets:
+                # Verified (within the check's tolerance), yet a requirement the optimiser met on the state space
+                # is missed on the exact values: design again from here to bounds moved inward by the shortfall.
+                for name, d in short.items():
+                    bound = np.abs(np.asarray(requirements[name].get("lower", requirements[name].get("upper")), float))
+                    pad = OFFSET_PAD * np.where(bound > 0, bound, 1.0)
+                    offsets[name] = offsets.get(name, 0.0) + np.where(d > 0, d + pad, 0.0)
+                rd.offset = (
+                    "requirements missed on the exact values: "
+                    + "; ".join(
+                        f"{n}[{k}] by {d[k]:.3g}" if d.size > 1 else f"{n} by {d[0]:.3g}"
+                        for n, d in short.items()
+                        for k in np.flatnonzero(d > 0)
+                    )
+                    + "; the next round designs to bounds moved inward by the shortfall"
+                )
+                say(f"round {r}: {rd.offset}")
+                values = design_values(prob)
+                prob.cleanup()
+                continue
             opt = driver_optimality(prob, msg)
             say(f"round {r}: {opt.message}")
             return VerifiedOptimisation(prob, drv, rounds, v, rfa, True, msg, drivers, opt)
-        if r == max_refits:
+        if refits == max_refits:
             break
+        refits += 1
         # The new fit serves the design reached (where the optimiser goes on from), not the case's start.
         designs = [design_condition(prob, f"design of round {r}")]
         new, report = auto_fit(case, tolerance=tolerance, extra=designs, own=False)

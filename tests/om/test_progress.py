@@ -9,16 +9,9 @@ import openmdao.api as om
 from omase.case import load_case
 from omase.om import optimise_verified
 from omase.om import progress as progress_mod
-from omase_test_support import CASES
+from omase_test_support import ASE2_SPEC, CASES
 
-SPEC = dict(
-    gains=[("flap_in", "pitch_rate"), ("flap_out", "pitch_rate")],
-    dependent="flap_in",
-    roll={"r": [-1.0, 0.0]},
-    roll_constraint=True,
-    loops=[(0, 0), (1, 0)],
-    constraints={"gm_pos_db": {"lower": 6.0}},
-)
+SPEC = dict(ASE2_SPEC, constraints={"gm_pos_db": {"lower": 6.0}})
 
 
 def _slsqp():
