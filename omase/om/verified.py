@@ -203,8 +203,11 @@ def exact_constraint_values(prob, v: Verification, names, group=None) -> dict[st
     """The exact counterpart of each constraint output that has one, in the output's shape (NaN where the exact
     solution has none, e.g. a margin that does not exist): ``FM`` from the exact lowest instability of any kind,
     the margins (``gm_pos_db`` ...) per loop of the group from the exact check of that loop."""
+    from ..analysis import exact_margin_values
+
     group = design_group(prob, group)
     m = group.options["model"]
+    by = exact_margin_values(v)  # per loop (actuator, sensor): the exact value of each margin
     out = {}
     for name in names:
         if name == "FM":
@@ -212,12 +215,8 @@ def exact_constraint_values(prob, v: Verification, names, group=None) -> dict[st
             q = v.exact.q_inst if v.exact is not None else v.q_f_exact
             out[name] = np.array([np.nan if q is None else (q - q_d) / q_d])
         elif name in ("gm_pos_db", "gm_neg_db", "pm_pos_deg", "pm_neg_deg"):
-            by = {(x["actuator"], x["sensor"]): x for x in v.loops}
-            vals = []
-            for i, j in group.loops:
-                x = by.get((m.actuators[int(i)].surface, m.sensors[int(j)].name), {}).get(f"{name}_exact")
-                vals.append(np.nan if x is None else float(x))
-            out[name] = np.array(vals)
+            vals = [by.get((m.actuators[int(i)].surface, m.sensors[int(j)].name), {}).get(name) for i, j in group.loops]
+            out[name] = np.array([np.nan if x is None else float(x) for x in vals])
     return out
 
 
@@ -225,6 +224,13 @@ def exact_constraint_values(prob, v: Verification, names, group=None) -> dict[st
 # the state space - exact difference moves a little with the design, and a design meant to sit on the requirement
 # must not miss it by round-off.
 OFFSET_PAD = 1e-3
+FEASIBLE = 1e-6  # relative: a state-space value this close to its bound meets it (SLSQP's own feasibility)
+
+
+def _scale(kw: dict) -> np.ndarray:
+    """The size a constraint's tolerances are relative to: its bound, or 1 for a zero bound."""
+    bound = np.abs(np.asarray(kw.get("lower", kw.get("upper", 0.0)), float))
+    return np.where(bound > 0, bound, 1.0)
 
 
 def _miss(values: np.ndarray, kw: dict, offset=0.0) -> np.ndarray:
@@ -248,15 +254,11 @@ def exact_shortfalls(
     for name, e in exact.items():
         kw, off = constraints[name], (offsets or {}).get(name, 0.0)
         ss = _val(prob, group, name).ravel()
-        bound = np.abs(np.asarray(kw.get("lower", kw.get("upper", 0.0)), float))
-        met = _miss(ss, kw, off) <= FEASIBLE * np.where(bound > 0, bound, 1.0)
+        met = _miss(ss, kw, off) <= FEASIBLE * _scale(kw)
         short = np.where(met, _miss(e, kw), 0.0)
         if np.any(short > 0):
             out[name] = short
     return out
-
-
-FEASIBLE = 1e-6  # relative: a state-space value this close to its bound meets it (SLSQP's own feasibility)
 
 
 def offset_constraints(constraints: dict, offsets: dict[str, np.ndarray]) -> dict:
@@ -386,12 +388,11 @@ def optimise_verified(
         say(f"round {r}: {msg}; final design {'verified' if v.ok else 'NOT verified: ' + '; '.join(v.problems[:2])}")
         if v.ok:
             short = exact_shortfalls(prob, v, requirements, offsets)
-            if short and len(rounds) - 1 - refits < max_offsets:
+            if short and sum(1 for x in rounds if x.offset) < max_offsets:
                 # Verified (within the check's tolerance), yet a requirement the optimiser met on the state space
                 # is missed on the exact values: design again from here to bounds moved inward by the shortfall.
                 for name, d in short.items():
-                    bound = np.abs(np.asarray(requirements[name].get("lower", requirements[name].get("upper")), float))
-                    pad = OFFSET_PAD * np.where(bound > 0, bound, 1.0)
+                    pad = OFFSET_PAD * _scale(requirements[name])
                     offsets[name] = offsets.get(name, 0.0) + np.where(d > 0, d + pad, 0.0)
                 rd.offset = (
                     "requirements missed on the exact values: "
