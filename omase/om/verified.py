@@ -11,9 +11,10 @@ to wherever that error pays most (measured: a 4-lag fit reported 5.4 psi for a d
    hold), refits the approximation with that design among the fit's conditions (its critical reduced
    frequencies get weighted points: :func:`omase.autofit.auto_fit`) and continues from that design;
 3. when a verified design meets a constraint on the state space but misses the requirement on the exact
-   values (by less than the check's tolerance: GM 5.985 dB for 6.00), runs the driver again from that design
-   with the bound moved inward by the shortfall (and a little more, ``OFFSET_PAD``), at most ``max_offsets``
-   times: the requirements hold where the exact solution says, not where the approximation says;
+   values (by less than the check's tolerance: PM+ 0.055 deg short of 60 in the AFW-like structure study),
+   runs the driver again from that design with the bound moved inward by the shortfall (and a little more,
+   ``OFFSET_PAD``), at most ``max_offsets`` times: the requirements hold where the exact solution says, not
+   where the approximation says;
 4. stops when the final design is verified (and meets the requirements exactly, or the offsets are used up),
    after ``max_refits`` refits, or when no fit with up to the maximum number of lags holds at the design
    reached (the steepest descent then keeps its last verified design); it says which.
