@@ -5,9 +5,11 @@
 Start: the first point of the flutter-only path that is stable at q_d (Eq. 42 needs it; the paper took the
 end of its second step). Steepest descent with the paper's rule (initial step 0.01, halved whenever J rises),
 G2 dependent on the roll requirement (Eq. 40-41): (a) G1 = G3 = 0, G4 designed; (b) G1, G3, G4 designed.
-The same two problems with SLSQP and the roll requirement as an equality constraint; with the leading-edge gains
-free, SLSQP also holds the clearance requirements (FM >= 0.44, |GM| >= 6 dB, |PM| >= 60 deg) as constraints, each
-moved inward by its exact shortfall where the state space meets it and the exact solution does not. FM is that
+The same two problems with SLSQP and the roll requirement as an equality constraint. With the leading-edge gains
+free, both drivers hold the clearance requirements (FM >= 0.44, |GM| >= 6 dB, |PM| >= 60 deg): SLSQP as
+constraints, the steepest descent by its constrained step (``omase.descent``: the paper's step projected onto the
+linearised requirements, accepted when the exact penalty merit falls); each is moved inward by its exact shortfall
+where the state space meets it and the exact solution does not. FM is that
 of the lowest instability of any kind (Eq. 10), GM_m the KS lower bound of the gain margins (rho = 10/dB, so that J is
 differentiable at its minimum; the paper's min has a kink there).
 """
@@ -96,7 +98,7 @@ def run(
 ) -> dict:
     """One verified design run (optimise - check - refit, :func:`omase.om.optimise_verified`); with ``recorder``
     every driver evaluation of every round is kept there (and returned as ``cases``); ``requirements``: the
-    clearance requirements as constraints (SLSQP)."""
+    clearance requirements as constraints (both drivers)."""
     os.environ.setdefault("OPENMDAO_REPORTS", "0")
     t0 = time.perf_counter()
     log: list[str] = []
@@ -228,17 +230,18 @@ def main(argv=None) -> int:
         def slsqp():
             return _load("drivers").slsqp(args.slsqp_maxiter)
 
+        # With the leading-edge gains free, both drivers minimise J subject to the clearance requirements: without
+        # them the steepest descent ends at PM-_4 = -24 deg (the paper's J has no phase-margin term) and SLSQP where a
+        # lightly damped low-frequency root meets the axis, which no fit follows (3 rounds, 90 iterations,
+        # unverified). With G1 = G3 = 0 they cannot be met (the roll instability below 2.16 psi), and the runs show
+        # the plain minimum the paper's comparison needs.
+        req = _load("drivers").REQUIREMENTS if tag == "all" else None
         name = f"{label} (steepest descent)"
-        results[name] = r = run(case, G0, free, sd, recorder=rec / f"min_j_{tag}_sd.sql", label=name)
+        results[name] = r = run(case, G0, free, sd, recorder=rec / f"min_j_{tag}_sd.sql", label=name, requirements=req)
         hist, cases = _joined_history(r["drivers"], r["cases_by_round"])
         r["iterations"] = len([e for e in hist if e[4]]) - 1
         histories[label] = (hist, cases)
         name = f"{label} (SLSQP)"
-        # With the leading-edge gains free, SLSQP minimises J subject to the clearance requirements: without them its
-        # minimum lies where a lightly damped low-frequency root meets the axis, which no fit follows (the previous
-        # run of this study: 3 rounds, 90 iterations, unverified). With G1 = G3 = 0 they cannot be met (the roll
-        # instability below 2.16 psi), and the run shows the plain minimum the paper's comparison needs.
-        req = _load("drivers").REQUIREMENTS if tag == "all" else None
         results[name] = r = run(
             case,
             G0,
@@ -308,12 +311,13 @@ def report(case, fp: dict, start: int, G0: np.ndarray, results: dict) -> list[st
         f"q_d = {case.q_design} psi. Every run is an optimise - verify - refit loop (`omase.om.optimise_verified`):",
         "the steepest descent checks every accepted design against the exact frequency-domain solution of the",
         "tabulated doublet-lattice Q(ik), SLSQP its final design; where a check fails the fit is refitted at that",
-        "design and the run continues from it. SLSQP holds the roll requirement as an equality and, with the",
-        "leading-edge gains free, the clearance requirements (FM >= 0.44, |GM| >= 6 dB, |PM| >= 60 deg) as",
-        "constraints (moved inward by the exact shortfall where the state space meets one and the exact solution",
-        "does not). J = 0.1/FM + 1/GM_m (Eq. 42) with FM from the lowest instability",
-        "of any kind (Eq. 10: flutter or a zero-frequency root) and GM_m the KS lower bound of GM_2 and GM_4",
-        "(rho = 10/dB, at most 0.07 dB below the smaller: J is then differentiable at its minimum, where the",
+        "design and the run continues from it. SLSQP holds the roll requirement as an equality. With the",
+        "leading-edge gains free, both drivers hold the clearance requirements (FM >= 0.44, |GM| >= 6 dB, |PM| >= 60",
+        "deg): SLSQP as constraints, the steepest descent by its constrained step (the paper's step projected onto",
+        "the linearised requirements, `omase.descent`), each moved inward by the exact shortfall where the state",
+        "space meets it and the exact solution does not. J = 0.1/FM + 1/GM_m (Eq. 42) with FM from the lowest",
+        "instability of any kind (Eq. 10: flutter or a zero-frequency root) and GM_m the KS lower bound of GM_2 and",
+        "GM_4 (rho = 10/dB, at most 0.07 dB below the smaller: J is then differentiable at its minimum, where the",
         "paper's min has a kink). Cleared: the rule of `omase analyse` (every instability, every margin, exact",
         "values); converged: the KKT residual of `omase.optimality`. State-space values with the exact ones [in",
         "brackets] (lowest instability and FM: exact first, state space in brackets):",

@@ -6,6 +6,8 @@ import numpy as np
 import openmdao.api as om
 from openmdao.core.driver import Driver
 
+from ..descent import descent_step, merit
+
 
 class SteepestDescentDriver(Driver):
     """Steepest descent on one objective within the design-variable bounds.
@@ -20,6 +22,13 @@ class SteepestDescentDriver(Driver):
     holds (iteration, x, objective, step, accepted, expected), ``expected`` being the first-order
     prediction of the objective from the gradient at the point stepped from (the paper's Fig. 9).
 
+    With constraints (``add_constraint``: the clearance requirements, say) the trial step is the constrained
+    steepest-descent step of :func:`omase.descent.descent_step`, the one closest to the paper's step that meets the
+    linearised constraints (Rosen's gradient projection, with a restoring part for a violated requirement that
+    halves with the step); it stops also when that step is shorter than ``step_tol``. A trial step is accepted
+    when it lowers the exact penalty merit of :func:`omase.descent.merit` (J itself when every constraint holds);
+    ``history`` then holds J, and ``expected`` its first-order prediction. Without constraints: the paper's rule.
+
     ``message`` says why it stopped; ``result.success`` is True only for a converged descent (a step or
     a projected gradient below its tolerance after the design moved), never for a start it could not
     leave, and never for a final design that fails ``final_check`` (problem_from_case: unstable at q_d). With
@@ -30,8 +39,8 @@ class SteepestDescentDriver(Driver):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.supports["optimization"] = True
-        self.supports["inequality_constraints"] = False
-        self.supports["equality_constraints"] = False
+        self.supports["inequality_constraints"] = True
+        self.supports["equality_constraints"] = True
         self.supports["two_sided_constraints"] = False
         self.supports["linear_constraints"] = False
         self.supports["multiple_objectives"] = False
@@ -109,12 +118,73 @@ class SteepestDescentDriver(Driver):
         return float(next(iter(self.get_objective_values(driver_scaling=True).values()))[0])
 
     def _gradient(self):
+        """The objective's gradient and the constraints' Jacobian (``c >= 0`` form, one row per scalar)."""
         prob = self._problem()
         obj = next(iter(prob.model.get_objectives(recurse=True)))
+        cons = self._constraints()
         dvs = list(self._dvs())
         self.result.deriv_evals += 1
-        tot = prob.compute_totals(of=[obj], wrt=dvs, return_format="flat_dict", driver_scaling=True)
-        return np.concatenate([np.atleast_1d(tot[obj, d]).ravel() for d in dvs])
+        tot = prob.compute_totals(of=[obj, *cons], wrt=dvs, return_format="flat_dict", driver_scaling=True)
+
+        def row(name):
+            return np.hstack([np.atleast_2d(tot[name, d]) for d in dvs])
+
+        g = row(obj).ravel()
+        rows = [sign * row(name)[k] for name, k, sign, _, _ in self._constraint_terms()]
+        return g, (np.array(rows) if rows else np.zeros((0, g.size)))
+
+    def _constraints(self) -> dict:
+        return self._problem().model.get_constraints(recurse=True)
+
+    def _constraint_terms(self) -> list[tuple[str, int, float, float, bool]]:
+        """One (name, element, sign, bound, equality) per scalar requirement, in the driver's scaling, so that
+        ``sign * (value - bound) >= 0`` (equalities: ``value - bound = 0``)."""
+        from .optimality import scaled_bounds
+
+        terms = []
+        for name, meta in self._constraints().items():
+            n = meta["size"]
+            eq = scaled_bounds(meta, "equals", n, np.nan)
+            lo, hi = scaled_bounds(meta, "lower", n, np.nan), scaled_bounds(meta, "upper", n, np.nan)
+            for k in range(n):
+                if np.isfinite(eq[k]):
+                    terms.append((name, k, 1.0, float(eq[k]), True))
+                    continue
+                if np.isfinite(lo[k]):
+                    terms.append((name, k, 1.0, float(lo[k]), False))
+                if np.isfinite(hi[k]):
+                    terms.append((name, k, -1.0, float(hi[k]), False))
+        return terms
+
+    def _constraint_values(self) -> tuple[np.ndarray, np.ndarray]:
+        """The requirements at the current design in ``c >= 0`` form (equalities ``h = 0``) and which are equalities."""
+        terms = self._constraint_terms()
+        if not terms:
+            return np.zeros(0), np.zeros(0, bool)
+        vals = self.get_constraint_values(driver_scaling=True)
+        c = [sign * (float(np.ravel(vals[name])[k]) - bound) for name, k, sign, bound, _ in terms]
+        return np.array(c), np.array([t[4] for t in terms])
+
+    def _trial(self, x, g, A, c, eq, lo, hi, step):
+        """The trial step and the merit weight: the paper's projected gradient step without constraints, the
+        constrained steepest-descent step of :func:`omase.descent.descent_step` with them (bounds included)."""
+        if c.size == 0:
+            gp = g.copy()
+            gp[(x <= lo) & (g > 0)] = 0.0  # components pushing out of an active bound do not count
+            gp[(x >= hi) & (g < 0)] = 0.0
+            gnorm = np.linalg.norm(gp)
+            return (-step * gp / gnorm if gnorm > 0 else gp), gnorm, 0.0
+        n = x.size
+        fin_lo, fin_hi = np.flatnonzero(np.isfinite(lo)), np.flatnonzero(np.isfinite(hi))
+        cb = np.concatenate([c, x[fin_lo] - lo[fin_lo], hi[fin_hi] - x[fin_hi]])
+        Ab = np.vstack([A, np.eye(n)[fin_lo], -np.eye(n)[fin_hi]])
+        eqb = np.concatenate([eq, np.zeros(fin_lo.size + fin_hi.size, bool)])
+        if not np.linalg.norm(g):
+            return np.zeros(n), 0.0, self._mu
+        st = descent_step(g, cb, Ab, step, eqb)
+        self._mu = max(self._mu, st.mu)  # never smaller during a run: the merit then falls monotonically
+        # The slope left after the requirements (|delta| / s |grad f|): the projected gradient's norm.
+        return st.delta, float(np.linalg.norm(st.delta) / step * np.linalg.norm(g)), self._mu
 
     def run(self):
         self.result.reset()
@@ -139,17 +209,15 @@ class SteepestDescentDriver(Driver):
             ok, why = check(self._problem())
             if not ok:
                 return self._stop(x, False, f"the start design fails the check: {why}", by_check=True)
-        g = self._gradient()
+        g, A = self._gradient()
+        c, eq = self._constraint_values()
+        self._mu = 0.0
         moved = False
         for it in range(1, self.options["maxiter"] + 1):
-            # Projected gradient: components pushing out of an active bound do not count.
-            gp = g.copy()
-            gp[(x <= lo) & (g > 0)] = 0.0
-            gp[(x >= hi) & (g < 0)] = 0.0
-            gnorm = np.linalg.norm(gp)
-            if not np.isfinite(gnorm):
-                return self._stop(x, False, "the gradient of the objective is not finite")
-            if gnorm <= self.options["grad_tol"]:
+            if not (np.all(np.isfinite(g)) and np.all(np.isfinite(A))):
+                return self._stop(x, False, "the gradient of the objective or of a constraint is not finite")
+            delta, slope, mu = self._trial(x, g, A, c, eq, lo, hi, step)
+            if slope <= self.options["grad_tol"]:
                 if moved:
                     return self._stop(x, True, "projected gradient below grad_tol (a stationary point)")
                 return self._stop(
@@ -158,10 +226,18 @@ class SteepestDescentDriver(Driver):
                     "the objective has no slope at the start design (zero projected gradient): nothing to descend; "
                     "an objective held at a floor (e.g. an unstable design) or every variable at a bound",
                 )
-            x_new = np.clip(x - step * gp / gnorm, lo, hi)
+            if np.linalg.norm(delta) < self.options["step_tol"]:  # the requirements leave (almost) no step
+                if moved:
+                    return self._stop(
+                        x, True, "the step the constraints leave is below step_tol (a constrained minimum)"
+                    )
+                return self._stop(x, False, "the constraints leave no step from the start design")
+            x_new = np.clip(x + delta, lo, hi)
             self._set(x_new)
             J_new = self._evaluate()
-            accepted = bool(np.isfinite(J_new) and J_new <= J)
+            c_new = self._constraint_values()[0] if np.isfinite(J_new) else c
+            phi, phi_new = merit(J, c, mu, eq), merit(J_new, c_new, mu, eq)
+            accepted = bool(np.isfinite(phi_new) and phi_new <= phi)
             self.history.append((it, x_new.copy(), J_new, step, accepted, float(J + g @ (x_new - x))))
             if self.options["disp"]:
                 print(
@@ -169,13 +245,13 @@ class SteepestDescentDriver(Driver):
                     f"{'accepted' if accepted else 'rejected, step halved'}"
                 )
             if accepted:
-                x, J = x_new, J_new
+                x, J, c = x_new, J_new, c_new
                 moved = True
                 if check is not None:
                     ok, why = check(self._problem())
                     if not ok:
                         return self._stop(x, False, f"accepted design fails the check: {why}", by_check=True)
-                g = self._gradient()
+                g, A = self._gradient()
             else:
                 step *= 0.5
                 self.last_step = step

@@ -191,11 +191,15 @@ def test_mass_penalised_objective_gradient_matches_central_differences(case):
         p.get_val("J")[0] + (basis.mass(p.get_val("p_struct")) - basis.mass0) / basis.mass0, rel=1e-12
     )
     # Entry by entry, with respect to the design variables (TE_out's gain, the five structural ones).
-    data = p.check_totals(of=["J_mass"], wrt=["G", "p_struct"], method="fd", form="central", step=1e-6, out_stream=None)
+    step = 1e-6
+    data = p.check_totals(of=["J_mass"], wrt=["G", "p_struct"], method="fd", form="central", step=step, out_stream=None)
+    # A central difference carries the round-off of J over the step: J comes from eigen-solutions and root brackets
+    # whose last digits move with the BLAS, about 15 ulp (3e-9 absolute seen at this step on the small p_struct[3]
+    # entry, 0.019; 1.6e-7 of it relative). Limit: 1e-7 relative plus 100 ulp of J over the step (1.9e-8).
+    floor = 100 * np.finfo(float).eps * p.get_val("J_mass")[0] / step
     for key, d in data.items():
         J, fd = np.ravel(d["J_rev"] if "J_rev" in d else d["J_fwd"]), np.ravel(d["J_fd"])
-        # Seen: at most 8e-9 relative per entry at this step; limit 1e-7 relative plus 1e-9 of J per unit variable.
-        assert np.all(np.abs(J - fd) <= 1e-7 * np.abs(fd) + 1e-9 * p.get_val("J_mass")[0]), (key, J, fd)
+        assert np.all(np.abs(J - fd) <= 1e-7 * np.abs(fd) + floor), (key, J, fd)
 
 
 def test_design_quick_runs_every_study_and_writes_the_readme(tmp_path):

@@ -148,3 +148,57 @@ def test_afw_like_start_law_unstable_at_q_d_is_left_for_a_stable_design(driver):
     assert drv.result.success, getattr(drv, "message", "")
     assert p.get_val("FM")[0] > 0 and np.all(p.get_val("gm_pos_db") > 0)
     assert _exact_q_f(p) > case.q_design
+
+
+@pytest.mark.parametrize(
+    "y_upper, equality, optimum",
+    [
+        (0.8, False, (1.5, 0.5)),  # x + y <= 2 active, multiplier 1
+        (0.3, False, (1.7, 0.3)),  # x + y <= 2 and the bound y <= 0.3 active
+        (0.8, True, (1.5, 0.5)),  # with x - y = 1 as an equality: the same point, both active
+    ],
+)
+def test_steepest_descent_holds_constraints_to_the_constrained_minimum(y_upper, equality, optimum):
+    """min (x - 2)^2 + (y - 1)^2 subject to x + y <= 2 from an infeasible start (4, 3): the closed-form minima."""
+    from omase.om.optimality import driver_optimality
+
+    p = om.Problem(reports=None)
+    p.model.add_subsystem("f", om.ExecComp(["f = (x - 2)**2 + (y - 1)**2", "g = x + y", "h = x - y"]), promotes=["*"])
+    p.model.add_design_var("x", lower=-5.0, upper=5.0)
+    p.model.add_design_var("y", lower=-5.0, upper=y_upper)
+    p.model.add_objective("f")
+    p.model.add_constraint("g", upper=2.0)
+    if equality:
+        p.model.add_constraint("h", equals=1.0)
+    p.driver = SteepestDescentDriver(maxiter=500, step=0.5, step_tol=1e-8, disp=False)
+    p.setup()
+    p.set_val("x", 4.0)
+    p.set_val("y", 3.0)
+    p.run_driver()
+    assert p.driver.result.success, p.driver.message
+    # the step tolerance 1e-8 leaves the point within ~1e-7 of the minimum (1.5e-8 seen)
+    assert p.get_val("x")[0] == pytest.approx(optimum[0], abs=1e-6)
+    assert p.get_val("y")[0] == pytest.approx(optimum[1], abs=1e-6)
+    assert driver_optimality(p).converged
+
+
+def test_steepest_descent_with_a_requirement_reaches_the_slsqp_minimum():
+    """ase2 with FM >= 0.575 (active: FM 0.568 at the plain minimum of J): the constrained steepest descent
+    (G2 free, G1 dependent on the roll requirement) ends where SLSQP does (both gains free, the roll requirement
+    an equality), a first-order optimum of the full solver's totals."""
+    from omase.om.optimality import driver_optimality
+    from omase_test_support import ASE2_SPEC
+
+    req = {"FM": {"lower": 0.575}}
+    slsqp = om.ScipyOptimizeDriver(optimizer="SLSQP", maxiter=100, tol=1e-10, disp=False)
+    ref = problem_from_case(CASES / "ase2.yaml", driver=slsqp, constraints=req, **ASE2_SPEC)
+    ref.run_driver()
+    drv = SteepestDescentDriver(maxiter=200, step_tol=1e-6, disp=False)
+    p = problem_from_case(CASES / "ase2.yaml", driver=drv, constraints=req, **dict(ASE2_SPEC, roll_constraint=False))
+    p.run_driver()
+    assert drv.result.success, drv.message
+    assert p.get_val("FM")[0] == pytest.approx(0.575, abs=1e-6)
+    # G2 within 1e-6 of SLSQP's (step_tol 1e-6 of the scaled gain, 0.16e-6 rad/(rad/s); 2e-8 seen)
+    assert p.get_val("G_closed").ravel()[1] == pytest.approx(ref.get_val("G_closed").ravel()[1], abs=1e-6)
+    assert p.get_val("J")[0] == pytest.approx(ref.get_val("J")[0], rel=1e-6)
+    assert driver_optimality(p).converged
