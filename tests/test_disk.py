@@ -109,6 +109,26 @@ def test_four_loops_at_a_time_and_at_once_equal_python_control():
     assert lower <= mu_upper(X)[0] * (1 + 1e-12) and lower == pytest.approx(1 / res.multi.alpha, rel=1e-9)
 
 
+def test_two_loop_mu_bound_is_the_perron_scaling_and_equals_slycot():
+    """Two loops: the D-scaled bound in closed form (the Perron scaling, no search) equals slycot's AB13MD on random
+    complex matrices, and the grid estimate of the peak search (perron_bound) is the same number."""
+    from slycot import ab13md
+
+    from omase.stability.disk import perron_bound
+
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        X = rng.normal(size=(2, 2)) + 1j * rng.normal(size=(2, 2))
+        X[0, 1] *= 10.0 ** rng.uniform(-3, 3)  # unbalanced: the scaling matters
+        mu, D, u, v = mu_upper(X)
+        ref = ab13md(X, np.array([1, 1]), np.array([2, 2]))[0]
+        # AB13MD iterates to its own tolerance: seen 3e-14 apart
+        assert mu == pytest.approx(ref, rel=1e-10)
+        assert perron_bound(X) == pytest.approx(mu, rel=1e-12)
+        Y = (D[:, None] * X) / D[None, :]
+        assert np.allclose(Y @ v, mu * u, rtol=0, atol=1e-12 * mu)  # u, v: the top singular pair of D X D^-1
+
+
 def test_the_exact_check_of_disk_margins():
     """State space against the tabulated Q(ik): within the margin tolerances on every committed loop case and
     the four-loop design (seen: alpha within 0.3 %)."""

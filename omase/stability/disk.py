@@ -35,6 +35,7 @@ from scipy.optimize import minimize, minimize_scalar
 from ..statespace import Pencil
 
 N_GRID = 600
+NM_OPTIONS = {"xatol": 1e-10, "fatol": 1e-14, "maxiter": 4000}  # the D-scaling search of three loops or more
 N_HUMPS = 12  # grid maxima refined by the peak search (distinct resonances, not one resonance's ripples)
 
 
@@ -206,7 +207,12 @@ def _peak(fun, lo: float, hi: float, fine=None, n_candidates: int = 3, seeds=())
 
 
 def _perron_scaling(X: np.ndarray) -> np.ndarray:
+    """``D = diag(sqrt(w_i / v_i))`` from the left and right Perron vectors ``w, v`` of ``|X|``; for two loops
+    ``(1, sqrt(|x_12| / |x_21|))``, the same scaling in closed form (``v_2 / v_1 = (rho - a) / b`` and
+    ``w_2 / w_1 = (rho - a) / c`` for ``|X| = [[a, b], [c, d]]``)."""
     A = np.abs(X) + 1e-300
+    if A.shape[0] == 2:
+        return np.array([1.0, np.sqrt(A[0, 1] / A[1, 0])])
     ev, V = np.linalg.eig(A)
     pv = np.abs(V[:, np.argmax(np.abs(ev))])
     evt, Vt = np.linalg.eig(A.T)
@@ -214,30 +220,45 @@ def _perron_scaling(X: np.ndarray) -> np.ndarray:
     return np.sqrt(np.maximum(pw, 1e-300) / np.maximum(pv, 1e-300))
 
 
+def _smax2(Y: np.ndarray) -> float:
+    """The largest singular value of a 2 x 2 matrix: ``sigma^2 = (f + sqrt(f^2 - 4 |det Y|^2)) / 2``, f = ||Y||_F^2."""
+    f = float(np.sum(Y.real**2 + Y.imag**2))
+    det = abs(Y[0, 0] * Y[1, 1] - Y[0, 1] * Y[1, 0])
+    return float(np.sqrt(0.5 * (f + np.sqrt(max(f * f - 4.0 * det * det, 0.0)))))
+
+
 def perron_bound(X: np.ndarray) -> float:
-    """``sigma_max(D X D^-1)`` with the Perron scaling of ``|X|``: an upper bound of the optimised bound."""
+    """``sigma_max(D X D^-1)`` with the Perron scaling of ``|X|``: an upper bound of the optimised bound (equal to it
+    for two loops, see :func:`mu_upper`)."""
     d = _perron_scaling(X)
-    return float(np.linalg.svd((d[:, None] * X) / d[None, :], compute_uv=False)[0])
+    Y = (d[:, None] * X) / d[None, :]
+    if X.shape[0] == 2:
+        return _smax2(Y)
+    return float(np.linalg.svd(Y, compute_uv=False)[0])
 
 
 def mu_upper(X: np.ndarray, D0: np.ndarray | None = None) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     """``min_D sigma_max(D X D^-1)`` over positive diagonal D (scalar complex blocks): the bound, D and the top
-    singular vectors ``u, v`` of ``D X D^-1``. Starts from the Perron scaling of ``|X|`` (or ``D0``)."""
+    singular vectors ``u, v`` of ``D X D^-1``. Starts from the Perron scaling of ``|X|`` (or ``D0``).
+
+    For two loops the minimum is the Perron scaling itself, no search: with ``D = diag(1, e^t)`` the determinant of
+    ``D X D^-1`` does not depend on t, and ``sigma_max^2 = (f + sqrt(f^2 - 4 |det|^2)) / 2`` grows with
+    ``f = ||D X D^-1||_F^2 = |x_11|^2 + |x_22|^2 + |x_12|^2 e^-2t + |x_21|^2 e^2t``, least where
+    ``e^2t = |x_12| / |x_21|``."""
     n = X.shape[0]
     if n == 1:
         return float(abs(X[0, 0])), np.ones(1), np.ones(1, complex), np.ones(1, complex) * np.sign(X[0, 0])
-
-    def smax(t):
-        d = np.exp(np.concatenate([[0.0], t]))
-        return np.linalg.svd((d[:, None] * X) / d[None, :], compute_uv=False)[0]
-
-    if D0 is None:
-        d0 = _perron_scaling(X)
-        t0 = np.log(d0[1:] / d0[0])
+    if n == 2:
+        d = _perron_scaling(X)
     else:
-        t0 = np.log(D0[1:] / D0[0])
-    r = minimize(smax, t0, method="Nelder-Mead", options={"xatol": 1e-10, "fatol": 1e-14, "maxiter": 4000})
-    d = np.exp(np.concatenate([[0.0], r.x]))
+
+        def smax(t):
+            d = np.exp(np.concatenate([[0.0], t]))
+            return np.linalg.svd((d[:, None] * X) / d[None, :], compute_uv=False)[0]
+
+        d0 = _perron_scaling(X) if D0 is None else np.asarray(D0, float)
+        r = minimize(smax, np.log(d0[1:] / d0[0]), method="Nelder-Mead", options=NM_OPTIONS)
+        d = np.exp(np.concatenate([[0.0], r.x]))
     U, sv, Vh = np.linalg.svd((d[:, None] * X) / d[None, :])
     return float(sv[0]), d, U[:, 0], Vh[0].conj()
 
