@@ -349,7 +349,10 @@ BAH = SECTION.parents[0] / "bah" / "nastran"
 
 def _bah_import(out, mach):
     files = ["--op4", str(BAH / "bah_plane_qhh.op4"), "--f06", str(BAH / "bah_plane_qhh.f06")]
-    return ["import-nastran", str(BAH / "bah_plane_qhh.bdf"), *files, "--mach", mach, "-o", str(out)]
+    # A manual 4-lag fit: these tests are about publishing, and the automatic fit (verified candidates) costs 8.6 s
+    # an import against 1.5 s.
+    fit = ["--n-lags", "4"]
+    return ["import-nastran", str(BAH / "bah_plane_qhh.bdf"), *files, *fit, "--mach", mach, "-o", str(out)]
 
 
 def _consistent_case(path):
