@@ -50,6 +50,7 @@ class SteepestDescentDriver(Driver):
         self.supports["active_set"] = False
         self.supports._read_only = True
         self.history: list[tuple[int, np.ndarray, float, float, bool, float]] = []
+        self._terms = None  # the constraints in c >= 0 form, read at the start of a run
 
     def _declare_options(self):
         self.options.declare(
@@ -138,23 +139,20 @@ class SteepestDescentDriver(Driver):
 
     def _constraint_terms(self) -> list[tuple[str, int, float, float, bool]]:
         """One (name, element, sign, bound, equality) per scalar requirement, in the driver's scaling, so that
-        ``sign * (value - bound) >= 0`` (equalities: ``value - bound = 0``)."""
-        from .optimality import scaled_bounds
+        ``sign * (value - bound) >= 0`` (equalities: ``value - bound = 0``); read once per run."""
+        from .optimality import scalar_constraints
 
-        terms = []
-        for name, meta in self._constraints().items():
-            n = meta["size"]
-            eq = scaled_bounds(meta, "equals", n, np.nan)
-            lo, hi = scaled_bounds(meta, "lower", n, np.nan), scaled_bounds(meta, "upper", n, np.nan)
-            for k in range(n):
-                if np.isfinite(eq[k]):
-                    terms.append((name, k, 1.0, float(eq[k]), True))
+        if self._terms is None:
+            self._terms = []
+            for name, k, eq, lo, hi in scalar_constraints(self._constraints()):
+                if eq is not None:
+                    self._terms.append((name, k, 1.0, eq, True))
                     continue
-                if np.isfinite(lo[k]):
-                    terms.append((name, k, 1.0, float(lo[k]), False))
-                if np.isfinite(hi[k]):
-                    terms.append((name, k, -1.0, float(hi[k]), False))
-        return terms
+                if lo is not None:
+                    self._terms.append((name, k, 1.0, lo, False))
+                if hi is not None:
+                    self._terms.append((name, k, -1.0, hi, False))
+        return self._terms
 
     def _constraint_values(self) -> tuple[np.ndarray, np.ndarray]:
         """The requirements at the current design in ``c >= 0`` form (equalities ``h = 0``) and which are equalities."""
@@ -175,12 +173,12 @@ class SteepestDescentDriver(Driver):
             gnorm = np.linalg.norm(gp)
             return (-step * gp / gnorm if gnorm > 0 else gp), gnorm, 0.0
         n = x.size
+        if not np.linalg.norm(g):
+            return np.zeros(n), 0.0, self._mu
         fin_lo, fin_hi = np.flatnonzero(np.isfinite(lo)), np.flatnonzero(np.isfinite(hi))
         cb = np.concatenate([c, x[fin_lo] - lo[fin_lo], hi[fin_hi] - x[fin_hi]])
         Ab = np.vstack([A, np.eye(n)[fin_lo], -np.eye(n)[fin_hi]])
         eqb = np.concatenate([eq, np.zeros(fin_lo.size + fin_hi.size, bool)])
-        if not np.linalg.norm(g):
-            return np.zeros(n), 0.0, self._mu
         st = descent_step(g, cb, Ab, step, eqb)
         self._mu = max(self._mu, st.mu)  # never smaller during a run: the merit then falls monotonically
         # The slope left after the requirements (|delta| / s |grad f|): the projected gradient's norm.
@@ -188,6 +186,7 @@ class SteepestDescentDriver(Driver):
 
     def run(self):
         self.result.reset()
+        self._terms = None
         self.iter_count = 0
         self.history = []
         self.message = ""

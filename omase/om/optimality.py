@@ -30,21 +30,37 @@ def driver_optimality(prob, driver_message: str = "") -> Optimality:
     x = np.concatenate([np.ravel(xv[w]) for w in wrt])
     lo = np.concatenate([scaled_bounds(dvs[w], "lower", dvs[w]["size"], -np.inf) for w in wrt])
     hi = np.concatenate([scaled_bounds(dvs[w], "upper", dvs[w]["size"], np.inf) for w in wrt])
-    constraints = []
-    for name, meta in cons.items():
-        vals, grads = np.ravel(cv[name]), row(name)
-        eq = scaled_bounds(meta, "equals", vals.size, np.nan)
-        lo_c, hi_c = scaled_bounds(meta, "lower", vals.size, np.nan), scaled_bounds(meta, "upper", vals.size, np.nan)
-        for k in range(vals.size):
-            label = name if vals.size == 1 else f"{name}[{k}]"
-            c = Constraint(label, float(vals[k]), grads[k])
-            if np.isfinite(eq[k]):
-                c.equals = float(eq[k])
-            else:
-                c.lower = float(lo_c[k]) if np.isfinite(lo_c[k]) else None
-                c.upper = float(hi_c[k]) if np.isfinite(hi_c[k]) else None
-            constraints.append(c)
+    rows = {name: row(name) for name in cons}
+    constraints = [
+        Constraint(
+            name if cons[name]["size"] == 1 else f"{name}[{k}]",
+            float(np.ravel(cv[name])[k]),
+            rows[name][k],
+            lower=lo_c,
+            upper=hi_c,
+            equals=eq,
+        )
+        for name, k, eq, lo_c, hi_c in scalar_constraints(cons)
+    ]
     return kkt_residual(row(obj)[0], x, lo, hi, constraints, driver_message)
+
+
+def scalar_constraints(cons: dict) -> list[tuple[str, int, float | None, float | None, float | None]]:
+    """One ``(name, element, equals, lower, upper)`` per scalar of the constraints ``cons`` (OpenMDAO's
+    ``get_constraints`` metadata), in the driver's scaling; None where a bound is absent."""
+
+    def num(a: np.ndarray, k: int) -> float | None:
+        return float(a[k]) if np.isfinite(a[k]) else None
+
+    out = []
+    for name, meta in cons.items():
+        n = meta["size"]
+        eq = scaled_bounds(meta, "equals", n, np.nan)
+        lo, hi = scaled_bounds(meta, "lower", n, np.nan), scaled_bounds(meta, "upper", n, np.nan)
+        for k in range(n):
+            e = num(eq, k)
+            out.append((name, k, e, None if e is not None else num(lo, k), None if e is not None else num(hi, k)))
+    return out
 
 
 def scaled_bounds(meta: dict, key: str, size: int, absent: float) -> np.ndarray:
