@@ -163,14 +163,20 @@ def test_a_broken_loop_that_cannot_be_evaluated_is_reported_not_skipped(monkeypa
     and beside it, the margins check says which loop, where and that it is not checked."""
     import omase.stability.frequency_domain as fd
 
-    real = fd._broken_loop
+    real, real_many = fd._broken_loop, fd._broken_loop_many
 
     def singular_near(sys, q, i, j, omega):
         if 100.0 < omega < 110.0:
             raise np.linalg.LinAlgError("singular")
         return real(sys, q, i, j, omega)
 
+    def singular_near_many(sys, q, i, j, omega):  # the stacked solve fails as a whole (then point by point)
+        if np.any((100.0 < omega) & (omega < 110.0)):
+            raise np.linalg.LinAlgError("singular")
+        return real_many(sys, q, i, j, omega)
+
     monkeypatch.setattr(fd, "_broken_loop", singular_near)
+    monkeypatch.setattr(fd, "_broken_loop_many", singular_near_many)
     m = model_of(afw)
     v = verify(m, None, margins(m, 0.5 * afw.q_design))
     assert not v.ok

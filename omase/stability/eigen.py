@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Protocol
 
 import numpy as np
@@ -53,6 +54,11 @@ class EigenPoint:
     X: np.ndarray
     Y: np.ndarray
     dlam: np.ndarray
+
+    @cached_property
+    def Xn(self) -> np.ndarray:
+        """The right vectors scaled to unit length (their correlation with another point's)."""
+        return self.X / np.linalg.norm(self.X, axis=0)
 
 
 def eig_lr(F: np.ndarray, E: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -118,32 +124,82 @@ def eigen_point(family: Family, t: float) -> EigenPoint:
     return EigenPoint(t, lam, X, Y, num / den)
 
 
+def eigen_points(family: Family, ts: list[float]) -> list[EigenPoint]:
+    """:func:`eigen_point` at every ``t`` of ``ts``: the same numbers, with the pencils, the solves and the
+    derivative contractions done on stacks of matrices (one call each instead of one per point: at the sizes of a
+    sweep the per-call overhead is most of the cost). A family may offer ``matrices_many(ts)`` and
+    ``dmatrices_many(ts)`` (stacks of shape (m, N, N)); otherwise its matrices are stacked point by point."""
+    if not len(ts):
+        return []
+    F, E = _stack(family, "matrices", ts)
+    N = F.shape[-1]
+    step = max(1, int(_STACK_BYTES // (16 * 6 * N * N)))  # bounded memory for large N
+    if len(ts) > step:
+        return [p for i in range(0, len(ts), step) for p in eigen_points(family, ts[i : i + step])]
+    EIG_COUNT.n += len(ts)
+    if not (np.all(np.isfinite(F)) and np.all(np.isfinite(E))):
+        raise ConvergenceError("eigen-solution of a matrix with NaN or infinite entries (an input is not finite)")
+    A = np.linalg.solve(E, F)
+    if not np.all(np.isfinite(A)):
+        raise ConvergenceError("eigen-solution: the mass matrix of the closed loop is singular (E^-1 F not finite)")
+    sols = [_geev(a) for a in A]
+    lam = np.array([s[0] for s in sols])
+    W = np.array([s[1] for s in sols])
+    X = np.array([s[2] for s in sols])
+    Y = np.linalg.solve(np.conj(np.swapaxes(E, 1, 2)), W)
+    dF, dE = _stack(family, "dmatrices", ts)
+    YH = np.conj(np.swapaxes(Y, 1, 2))
+    den = np.einsum("mij,mji->mi", YH, E @ X)
+    num = np.einsum("mij,mji->mi", YH, dF @ X) - lam * np.einsum("mij,mji->mi", YH, dE @ X)
+    dlam = num / den
+    return [EigenPoint(t, lam[i], X[i], Y[i], dlam[i]) for i, t in enumerate(ts)]
+
+
+_STACK_BYTES = 256e6  # the stacks of one batch of eigen_points (about six complex N x N arrays per point)
+
+
+def _stack(family: Family, name: str, ts: list[float]) -> tuple[np.ndarray, np.ndarray]:
+    many = getattr(family, f"{name}_many", None)
+    if many is not None:
+        return many(np.asarray(ts, float))
+    pairs = [getattr(family, name)(t) for t in ts]
+    return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+
+
 def _match(prev: EigenPoint, cur: EigenPoint) -> tuple[np.ndarray, float]:
     """Permutation of ``cur`` roots onto ``prev`` branches and the worst assignment cost."""
     dt = cur.t - prev.t
     pred = prev.lam + prev.dlam * dt
     N = pred.size
+    if not N:
+        return np.zeros(0, dtype=int), 0.0
     sep = np.abs(pred[:, None] - pred[None, :])
-    sep[np.arange(N), np.arange(N)] = np.inf
+    np.fill_diagonal(sep, np.inf)
     scale = max(np.max(np.abs(pred)), 1e-300)
-    s = np.maximum(np.min(sep, axis=1), 1e-9 * scale) if N > 1 else np.full(N, scale)
+    nearest = np.min(sep, axis=1) if N > 1 else np.full(N, np.inf)
+    s = np.maximum(nearest, 1e-9 * scale) if N > 1 else np.full(N, scale)
     dist = np.abs(pred[:, None] - cur.lam[None, :]) / s[:, None]
-    Xp = prev.X / np.linalg.norm(prev.X, axis=0)
-    Xc = cur.X / np.linalg.norm(cur.X, axis=0)
-    mac = np.abs(Xp.conj().T @ Xc)
+    mac = np.abs(prev.Xn.conj().T @ cur.Xn)
     # Within a cluster of repeated roots (identical actuators, uncoupled modes) the eigenvectors
     # are any basis of the shared eigenspace: their correlation means nothing, and the branches are
     # interchangeable, so only the distance counts there.
-    repeated = np.min(sep, axis=1) < 1e-7 * scale if N > 1 else np.zeros(N, bool)
+    repeated = nearest < 1e-7 * scale
     cost = dist + np.where(repeated[:, None], 0.0, 1.0 - mac)
-    rows, cols = linear_sum_assignment(cost)
-    perm = np.empty(N, dtype=int)
-    perm[rows] = cols
-    return perm, float(np.max(cost[rows, cols])) if N else 0.0
+    # Each branch's cheapest root, when those are all different, is the optimal assignment (every row at its
+    # minimum); otherwise (close or repeated roots) the assignment problem decides.
+    perm = np.argmin(cost, axis=1)
+    if np.unique(perm).size != N:
+        rows, cols = linear_sum_assignment(cost)
+        perm = np.empty(N, dtype=int)
+        perm[rows] = cols
+    return perm, float(np.max(cost[np.arange(N), perm]))
 
 
 def _permute(p: EigenPoint, perm: np.ndarray) -> EigenPoint:
-    return EigenPoint(p.t, p.lam[perm], p.X[:, perm], p.Y[:, perm], p.dlam[perm])
+    q = EigenPoint(p.t, p.lam[perm], p.X[:, perm], p.Y[:, perm], p.dlam[perm])
+    if "Xn" in p.__dict__:
+        q.__dict__["Xn"] = p.Xn[:, perm]
+    return q
 
 
 @dataclass
@@ -265,6 +321,9 @@ def _sweep(
         return cache[t]
 
     ts = list(t_grid)
+    cache.update(zip(ts, eigen_points(family, ts)))  # the initial grid in one batch
+    if progress is not None:
+        progress(len(cache), len(ts))
     for rnd in range(max_rounds + 1):
         # Tracking pass with step halving where ambiguous.
         pts = [at(ts[0])]
@@ -284,18 +343,16 @@ def _sweep(
         new = []
         g = lam.real
         sgn = np.sign(ts[-1] - ts[0])
-        for j in range(len(ts) - 1):
-            h = ts[j + 1] - ts[j]
-            if abs(h) <= 2 * min_step:
-                continue
-            for r in np.flatnonzero(~neutral):
+        slope = dlam.real * sgn
+        h = np.abs(np.diff(ts))
+        # Candidates (a stable root rising at one end and falling at the next), found on the whole grid at once;
+        # only those get the Hermite interpolant.
+        cand = (g[:-1] < 0) & (g[1:] < 0) & (slope[:-1] > 0) & (slope[1:] < 0) & ~neutral
+        cand &= (h > 2 * min_step)[:, None]
+        for j in np.flatnonzero(np.any(cand, axis=1)):
+            for r in np.flatnonzero(cand[j]):
                 g0, g1 = g[j, r], g[j + 1, r]
-                if g0 >= 0 or g1 >= 0:
-                    continue
-                s0, s1 = dlam[j, r].real * sgn, dlam[j + 1, r].real * sgn
-                if not (s0 > 0 > s1):
-                    continue
-                peak = _hermite_max(g0, g1, s0, s1, abs(h))
+                peak = _hermite_max(g0, g1, slope[j, r], slope[j + 1, r], h[j])
                 if peak > -0.25 * max(abs(g0), abs(g1)):
                     new.append(0.5 * (ts[j] + ts[j + 1]))
                     break

@@ -79,6 +79,12 @@ class GAF:
     def __call__(self, k: float) -> np.ndarray:
         return self._eval(k, 0)
 
+    def many(self, k: np.ndarray, order: int = 0) -> np.ndarray:
+        """``Q`` (or its ``order``-th k-derivative) at every k of an array: (m, n, n + nc)."""
+        if self.tabulated:
+            return self._splines[order](np.asarray(k, float))
+        return np.array([self._eval(float(x), order) for x in k])
+
     def dk(self, k: float) -> np.ndarray:
         return self._eval(k, 1)
 
@@ -241,6 +247,54 @@ class FDSystem:
         dC = self.Cr + 2 * s * self.Ca
         return T @ K @ C, dT @ K @ C + T @ dK @ C + T @ K @ dC
 
+    def loop_many(self, s: np.ndarray, G: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`loop` at every s of an array: ``L`` and ``dL/ds`` stacked (m, nc, n)."""
+        G = self.G if G is None else G
+        nc, m = self.Mc.shape[1], s.size
+        if not G.size or not np.any(G):
+            z = np.zeros((m, nc, self.n), complex)
+            return z, z
+        na = len(self.actuators)
+        T = np.zeros((m, nc, na), complex)
+        dT = np.zeros_like(T)
+        for i, a in enumerate(self.actuators):
+            den2 = s * s + 2 * a.zeta * a.omega * s + a.omega**2
+            t = a.a * a.omega**2 / ((s + a.a) * den2)
+            T[:, self.surface_of[i], i] = t
+            dT[:, self.surface_of[i], i] = -t * (1.0 / (s + a.a) + (2 * s + 2 * a.zeta * a.omega) / den2)
+        if self.law is None:
+            K, dK = np.broadcast_to(G, (m, *G.shape)), np.zeros((m, *G.shape))
+        else:
+            Ks = [self.K(x, G) for x in s]
+            K, dK = np.array([k[0] for k in Ks]), np.array([k[1] for k in Ks])
+        sc = s[:, None, None]
+        C = sc * self.Cr + sc * sc * self.Ca
+        dC = self.Cr + 2 * sc * self.Ca
+        return T @ K @ C, dT @ K @ C + T @ dK @ C + T @ K @ dC
+
+    def parts_many(self, omega: np.ndarray, G: np.ndarray | None = None, V: float | None = None, derivs: bool = False):
+        """:meth:`parts` at every omega of an array, stacked (m, n, n): one spline evaluation and one set of
+        products for the whole array (the exact sweep's grid)."""
+        G = self.G if G is None else G
+        V = self.V if V is None else V
+        omega = np.asarray(omega, float)
+        s = 1j * omega
+        n = self.n
+        kk = omega * self.b / V
+        Qk = self.Q.many(kk)
+        Qs, Qc = Qk[:, :, :n], Qk[:, :, n:]
+        L, dL = self.loop_many(s, G)
+        w = omega[:, None, None]
+        Z0 = -(w**2) * self.Ms + (1j * w) * self.Bs + self.Ks - w**2 * (self.Mc @ L)
+        Z1 = Qs + Qc @ L
+        if not derivs:
+            return Z0, Z1
+        dQ = self.Q.many(kk, 1) * (self.b / V)
+        dLw = 1j * dL
+        dZ0 = -2 * w * self.Ms + 1j * self.Bs - 2 * w * (self.Mc @ L) - w**2 * (self.Mc @ dLw)
+        dZ1 = dQ[:, :, :n] + dQ[:, :, n:] @ L + Qc @ dLw
+        return Z0, Z1, dZ0, dZ1
+
     # The boundary matrices ------------------------------------------------------------------------
     def parts(self, omega: float, G: np.ndarray | None = None, V: float | None = None, derivs: bool = False):
         """``(Z0, Z1)`` at ``s = i omega`` (and, with ``derivs``, ``dZ0/domega, dZ1/domega``)."""
@@ -333,6 +387,14 @@ class _FixedVFamily:
 
     def dmatrices(self, omega: float):
         _, _, dZ0, dZ1 = self.sys.parts(omega, self.G, derivs=True)
+        return 1j * dZ1, self.q_ref * dZ1 - dZ0
+
+    def matrices_many(self, omega: np.ndarray):
+        Z0, Z1 = self.sys.parts_many(omega, self.G)
+        return 1j * Z1, self.q_ref * Z1 - Z0
+
+    def dmatrices_many(self, omega: np.ndarray):
+        _, _, dZ0, dZ1 = self.sys.parts_many(omega, self.G, derivs=True)
         return 1j * dZ1, self.q_ref * dZ1 - dZ0
 
 
@@ -645,6 +707,24 @@ def _broken_loop(sys: FDSystem, q: float, i: int, j: int, omega: float) -> compl
     return complex(v @ np.linalg.solve(Z0 + q * Z1, u))
 
 
+def _broken_loop_many(sys: FDSystem, q: float, i: int, j: int, omega: np.ndarray) -> np.ndarray:
+    """:func:`_broken_loop` at every omega of an array (one stacked solve); LinAlgError when any is singular."""
+    G0 = np.array(sys.G, float, copy=True)
+    G0[i, j] = 0.0
+    omega = np.asarray(omega, float)
+    Z0, Z1 = sys.parts_many(omega, G0)
+    s = 1j * omega
+    n = sys.n
+    Qc = sys.Q.many(omega * sys.b / sys.V)[:, :, n:]
+    a = sys.actuators[i]
+    t = a.a * a.omega**2 / ((s + a.a) * (s * s + 2 * a.zeta * a.omega * s + a.omega**2))
+    u = (-(omega[:, None] ** 2) * sys.Mc[:, sys.surface_of[i]] + q * Qc[:, :, sys.surface_of[i]]) * t[:, None]
+    f = np.array([sys.filters(x)[0][i, j] for x in s]) if sys.law is not None else np.ones(omega.size)
+    v = (s[:, None] * sys.Cr[j] + (s * s)[:, None] * sys.Ca[j]) * f[:, None]
+    x = np.linalg.solve(Z0 + q * Z1, u[:, :, None])[:, :, 0]
+    return np.einsum("mi,mi->m", v, x)
+
+
 def _broken_loop_origin(sys: FDSystem, q: float, i: int, j: int) -> complex | None:
     """``h`` at p = 0 after the neutral-mode deflation (a rate loop through a rigid-body rate), or None."""
     if not np.any(sys.neutral):
@@ -664,10 +744,22 @@ def _broken_loop_origin(sys: FDSystem, q: float, i: int, j: int) -> complex | No
         return None
 
 
-def _adaptive_grid(fun: Callable[[float], complex], lo: float, hi: float, n0: int = 400, depth: int = 10):
-    """Sample ``r = fun(omega)`` finely enough that its phase and log-modulus change little between points."""
+def _adaptive_grid(
+    fun: Callable[[float], complex],
+    lo: float,
+    hi: float,
+    n0: int = 400,
+    depth: int = 10,
+    many: Callable[[np.ndarray], np.ndarray] | None = None,
+):
+    """Sample ``r = fun(omega)`` finely enough that its phase and log-modulus change little between points
+    (``many``: ``fun`` on an array at once, the same values)."""
+
+    def values(ws):
+        return list(many(np.array(ws))) if many is not None else [fun(x) for x in ws]
+
     w = list(omega_grid(lo, hi, n0 // 3, 2 * n0 // 3))
-    r = [fun(x) for x in w]
+    r = values(w)
     for _ in range(depth):
         new = []
         for a, b_, ra, rb in zip(w[:-1], w[1:], r[:-1], r[1:]):
@@ -679,7 +771,7 @@ def _adaptive_grid(fun: Callable[[float], complex], lo: float, hi: float, n0: in
                 new.append(0.5 * (a + b_))
         if not new:
             break
-        vals = {x: fun(x) for x in new}
+        vals = dict(zip(new, values(new)))
         merged = sorted(set(w) | set(new))
         old = dict(zip(w, r))
         old.update(vals)
@@ -721,7 +813,15 @@ def exact_margins(
             f"the broken loop through G[{i},{j}] at q = {q:g} is singular at omega = {w:.6g} rad/s and beside it"
         )
 
-    ws, rs = _adaptive_grid(r_of, w_lo, w_hi)
+    def r_many(ws):
+        try:
+            h = _broken_loop_many(sys, q, i, j, ws)
+        except np.linalg.LinAlgError:  # a root exactly on the axis at one of them: point by point, as r_of
+            return np.array([r_of(x) for x in ws])
+        with np.errstate(divide="ignore"):
+            return np.where(h != 0, -1.0 / (Gn * h), complex(np.inf))
+
+    ws, rs = _adaptive_grid(r_of, w_lo, w_hi, many=r_many)
     gm_pos = gm_neg = pm_pos = pm_neg = None
 
     def take_gain(kappa, w):

@@ -197,13 +197,17 @@ def _refined_axis_root(A, b, C, d, gn, kind, w, eye) -> tuple[float, complex]:
     """Newton on ``Im g(i omega) = 0`` (gain) or ``Re g(i omega) = -1/2`` (phase) from a zero of the pencil; the
     frequency reached and ``g`` there (the zero as it was when Newton does not settle near it)."""
     w0 = w
+    # LAPACK's LU directly: the same factorisation and solves as scipy's lu_factor / lu_solve, without their
+    # per-call checks (most of the cost at these sizes, and this runs ~10 times per candidate).
+    getrf, getrs = sla.lapack.get_lapack_funcs(("getrf", "getrs"), (eye.astype(complex),))
+    bc = np.asarray(b, complex)
     with np.errstate(all="ignore"):  # a zero on a pole of g (a cancelled root) gives inf: the caller drops it
         for _ in range(12):
             s = 1j * w
-            LU = sla.lu_factor(s * eye - A, check_finite=False)
-            v = sla.lu_solve(LU, b, check_finite=False)
+            lu, piv, _ = getrf(s * eye - A, overwrite_a=1)
+            v, _ = getrs(lu, piv, bc)
             g = gn * (C @ v + d)
-            gs = -gn * (C @ sla.lu_solve(LU, v, check_finite=False))  # dg/ds
+            gs = -gn * (C @ getrs(lu, piv, v)[0])  # dg/ds
             f, df = (g.imag, gs.real) if kind == "gain" else (g.real + 0.5, -gs.imag)
             step = f / df if df != 0 else np.inf
             if not np.isfinite(step):
