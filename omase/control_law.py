@@ -254,6 +254,18 @@ class Block:
         num, den, _ = _coefficients(self.kind, self.params)
         return complex(np.polyval(num, s) / np.polyval(den, s))
 
+    def response_many(self, s: np.ndarray) -> np.ndarray:
+        """:meth:`response` at every s of an array (the exact solution's frequency grid)."""
+        s = np.asarray(s, complex)
+        if self.kind == SS:
+            A, B, C, D = self.realise()
+            if not A.size:
+                return np.full(s.shape, complex(D[0, 0]))
+            M = s[:, None, None] * np.eye(A.shape[0]) - A
+            return D[0, 0] + (C @ np.linalg.solve(M, np.broadcast_to(B, (s.size, *B.shape))))[:, 0, 0]
+        num, den, _ = _coefficients(self.kind, self.params)
+        return np.polyval(num, s) / np.polyval(den, s)
+
     def poles(self) -> np.ndarray:
         if self.kind == SS:
             A = np.asarray(self.params["A"])
@@ -334,6 +346,21 @@ class Loop:
             return 0j
         M = s * np.eye(A.shape[0]) - A
         return complex(-(C @ np.linalg.solve(M, np.linalg.solve(M, B)))[0, 0])
+
+    def response_many(self, s: np.ndarray) -> np.ndarray:
+        """:meth:`response` at every s of an array."""
+        s = np.asarray(s, complex)
+        return np.prod([b.response_many(s) for b in self.blocks], axis=0) if self.blocks else np.ones(s.shape, complex)
+
+    def dresponse_many(self, s: np.ndarray) -> np.ndarray:
+        """:meth:`dresponse` at every s of an array (one realisation, stacked solves)."""
+        s = np.asarray(s, complex)
+        A, B, C, _ = self.realise()
+        if not A.size:
+            return np.zeros(s.shape, complex)
+        M = s[:, None, None] * np.eye(A.shape[0]) - A
+        Bm = np.broadcast_to(B, (s.size, *B.shape))
+        return -(C @ np.linalg.solve(M, np.linalg.solve(M, Bm)))[:, 0, 0]
 
     def block_names(self) -> list[str]:
         """``notch``, ``lowpass2``, ...; a kind repeated in the chain gets ``_2``, ``_3``."""
@@ -492,6 +519,22 @@ class ControlLaw:
         dF = np.zeros(shape, complex)
         for lp in self.loops:
             dF[lp.actuator, lp.sensor] = lp.dresponse(s)
+        return dF
+
+    def response_many(self, s: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+        """:meth:`response` at every s of an array: (m, n_actuators, n_sensors)."""
+        s = np.asarray(s, complex)
+        F = np.ones((s.size, *shape), complex)
+        for lp in self.loops:
+            F[:, lp.actuator, lp.sensor] = lp.response_many(s)
+        return F
+
+    def dresponse_many(self, s: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+        """:meth:`dresponse` at every s of an array: (m, n_actuators, n_sensors)."""
+        s = np.asarray(s, complex)
+        dF = np.zeros((s.size, *shape), complex)
+        for lp in self.loops:
+            dF[:, lp.actuator, lp.sensor] = lp.dresponse_many(s)
         return dF
 
     def steady(self, shape: tuple[int, int]) -> np.ndarray:

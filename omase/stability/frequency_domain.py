@@ -265,8 +265,7 @@ class FDSystem:
         if self.law is None:
             K, dK = np.broadcast_to(G, (m, *G.shape)), np.zeros((m, *G.shape))
         else:
-            Ks = [self.K(x, G) for x in s]
-            K, dK = np.array([k[0] for k in Ks]), np.array([k[1] for k in Ks])
+            K, dK = G * self.law.response_many(s, G.shape), G * self.law.dresponse_many(s, G.shape)
         sc = s[:, None, None]
         C = sc * self.Cr + sc * sc * self.Ca
         dC = self.Cr + 2 * sc * self.Ca
@@ -719,7 +718,7 @@ def _broken_loop_many(sys: FDSystem, q: float, i: int, j: int, omega: np.ndarray
     a = sys.actuators[i]
     t = a.a * a.omega**2 / ((s + a.a) * (s * s + 2 * a.zeta * a.omega * s + a.omega**2))
     u = (-(omega[:, None] ** 2) * sys.Mc[:, sys.surface_of[i]] + q * Qc[:, :, sys.surface_of[i]]) * t[:, None]
-    f = np.array([sys.filters(x)[0][i, j] for x in s]) if sys.law is not None else np.ones(omega.size)
+    f = sys.law.response_many(s, sys.G.shape)[:, i, j] if sys.law is not None else np.ones(omega.size)
     v = (s[:, None] * sys.Cr[j] + (s * s)[:, None] * sys.Ca[j]) * f[:, None]
     x = np.linalg.solve(Z0 + q * Z1, u[:, :, None])[:, :, 0]
     return np.einsum("mi,mi->m", v, x)
