@@ -409,6 +409,36 @@ def model_size_subprocess(n_states: int, root: Path, dense_check: bool) -> dict:
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
+def interface_cost(root: Path, sizes: list[int], repeat: int = 5) -> dict:
+    """What travels between the assembly and the stability components (omase.om.statespace.PencilInterface) at
+    each model size: the entries of E0, F0, B, Cv, Ca dense (N x N and the rest) and at their pattern, and the time
+    of one eigenvalue's derivatives with respect to them (every entry, or the pattern's only) - per critical
+    point and output, what the partials of FlutterComp, MarginsComp and the KS components cost and hold."""
+    from .analysis import model_of
+    from .case import load_case
+    from .statespace import PENCIL_ARRAYS, pencil_eigen_derivatives, pencil_pattern
+
+    base = model_of(load_case(root / "cases/afw_like/afw_like.yaml"))
+    G = np.array([[0.0], [-0.062], [0.0], [-0.0323]])
+    rng = np.random.default_rng(0)
+    out = {}
+    for n in sizes:
+        m = base if n <= 28 else augmented_model(base, n)
+        P, pat = m.pencil(), pencil_pattern(m)
+        N = P.N
+        x, y = rng.normal(size=N) + 1j * rng.normal(size=N), rng.normal(size=N) + 1j * rng.normal(size=N)
+        args = (P, 1.0, G, 1j, x, y)
+        dense = sum(getattr(P, k).size for k in PENCIL_ARRAYS)
+        out[str(n)] = {
+            "N": N,
+            "dense_entries": dense,
+            "pattern_entries": int(sum(v.size for v in pat.values())),
+            "dense_s": _median_time(lambda a=args: pencil_eigen_derivatives(*a), repeat),
+            "pattern_s": _median_time(lambda a=args, p=pat: pencil_eigen_derivatives(*a, at=p), repeat),
+        }
+    return out
+
+
 def design_seconds(root: Path, quick: bool) -> tuple[float, dict[str, float]]:
     """Wall time of ``omase design cases/afw_like`` (``--quick`` for the quick bench) and each study's own time
     (from its progress lines), written to a scratch directory so the committed reports stay as they are."""
@@ -436,6 +466,7 @@ def _design_rows(res: dict) -> list[str]:
     return rows or ["| (no study times) | - | - |"]
 
 
+DESIGN_TARGET_S = {False: 120.0, True: 30.0}  # omase design (full, --quick) on 2 cores of this class
 QUICK = {"Ns": [10, 100, 1000], "sizes": [28, 100, 300]}
 FULL = {"Ns": [10, 100, 1000, 10000], "sizes": [28, 100, 300, 1000, 2000]}
 
@@ -460,6 +491,8 @@ def run(root: Path, quick: bool = False, progress: Callable[[str], None] | None 
     out["verification"] = verification_cost(root)
     say("a dynamic law and the disk margins")
     out["law_disk"] = law_and_disk_cost(root)
+    say("the pencil interface between components (entries and derivative cost, dense against the pattern)")
+    out["interface"] = interface_cost(root, plan["sizes"])
     sizes = {}
     for n in plan["sizes"]:
         say(f"model size: {n} states (flutter + margins + all gradients), 3 runs")
@@ -614,12 +647,31 @@ def report(res: dict) -> str:
         )
     lines += [
         "",
-        "Target: n = 1000 under 5 s.",
+        "Targets: n = 1000 under 2 s, n = 2000 under 5 s.",
+        "",
+        "## What travels between the components",
+        "",
+        "The pencil arrays pass from `StateSpaceComp` to the stability components at their pattern",
+        "(`omase.om.statespace.PencilInterface`: the entries a model input can change; the rest is a constant",
+        "of the layout), so the partials of every eigenvalue-based output are as long as the pattern, not N x N.",
+        "Per critical point and output: the entries of E0, F0, B, Cv and Ca, and one eigenvalue's derivatives",
+        "with respect to them (median of 5):",
+        "",
+        "| states | entries dense | entries at the pattern | ratio | derivatives, dense [s] | at the pattern [s] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for v in res.get("interface", {}).values():
+        lines.append(
+            f"| {v['N']} | {v['dense_entries']} | {v['pattern_entries']} | "
+            f"{v['dense_entries'] / max(v['pattern_entries'], 1):.1f} | {v['dense_s']:.2e} | {v['pattern_s']:.2e} |"
+        )
+    lines += [
         "",
         "## The AFW-like design study",
         "",
         f"`omase design cases/afw_like{' --quick' if res['quick'] else ''}`: {res['design_seconds']:.0f} s "
-        "wall on the machine above (target < 180 s). Each study's own time, and as a multiple of one flutter +"
+        f"wall on the machine above (target < {DESIGN_TARGET_S[res['quick']]:.0f} s). Each study's own time, "
+        "and as a multiple of one flutter +"
         " margins + gradients evaluation of the same wing (the 28-state row above):",
         "",
         "| study | s | evaluations' worth |",
@@ -630,21 +682,27 @@ def report(res: dict) -> str:
         "",
     ]
     n1000 = res["size_detail"].get("1000", {}).get("reduced", {}).get("total_s")
+    n2000 = res["size_detail"].get("2000", {}).get("reduced", {}).get("total_s")
     ratio100 = res["grad_vs_fd_ratio"].get("100")
     checks = [
         ("eigen-solutions per flutter point <= 8", res["eig_per_flutter_point"] <= 8, ""),
         ("gradient / FD ratio >= 100 at N = 100", ratio100 is not None and ratio100 >= 100, ""),
         (
-            "n = 1000 flutter + margins + gradients under 5 s",
-            n1000 is not None and n1000 < 5.0,
+            "n = 1000 flutter + margins + gradients under 2 s",
+            n1000 is not None and n1000 < 2.0,
             "cause: the Newton refinement on the full model (per step one complex LU of size N - n after the "
             "kinematic rows are eliminated, and about ten N^2 products; two or three steps for each of the seven "
             "crossings) and the four Arnoldi samples; single runs on this shared machine vary by +-10 %",
         ),
-        ("design study under 3 minutes", res["design_seconds"] < 180, ""),
+        ("n = 2000 flutter + margins + gradients under 5 s", n2000 is not None and n2000 < 5.0, ""),
+        (
+            f"design study under {DESIGN_TARGET_S[res['quick']]:.0f} s",
+            res["design_seconds"] < DESIGN_TARGET_S[res["quick"]],
+            "",
+        ),
     ]
     for what, ok, cause in checks:
-        if n1000 is None and what.startswith("n = 1000"):
+        if (n1000 is None and what.startswith("n = 1000")) or (n2000 is None and what.startswith("n = 2000")):
             continue
         lines.append(f"- {what}: {'met' if ok else 'NOT met'}" + ("" if ok or not cause else f" ({cause})"))
     lines.append("")

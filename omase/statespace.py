@@ -487,33 +487,56 @@ def _law_partials(model: ASEModel, P: Pencil, out: dict) -> None:
         out[(arr, inp)] = (np.concatenate(r), np.concatenate(c), np.concatenate(v))
 
 
+def pencil_pattern(model: ASEModel) -> dict[str, np.ndarray]:
+    """The entries of each pencil array that a model input can change: sorted flat indices, the union of the rows
+    of :func:`pencil_partials` (``Ms`` in E0, ``Ks``, ``Bs``, ``Mc`` and the actuator rows in F0, the actuator gains
+    in B, the sensor rows in Cv and Ca, a dynamic law's blocks). The other entries are constants of the layout (the
+    identity blocks, the lag states, the actuator kinematics), so the values at the pattern are all a design passes
+    from the assembly to the stability analysis, and the derivatives with respect to them all it needs."""
+    rows: dict[str, list[np.ndarray]] = {k: [] for k in PENCIL_ARRAYS}
+    for (arr, _), (r, _, _) in pencil_partials(model).items():
+        rows[arr].append(np.asarray(r, int))
+    return {k: np.unique(np.concatenate(v)) if v else np.zeros(0, int) for k, v in rows.items()}
+
+
 def pencil_eigen_derivatives(
-    pencil: Pencil, q: float, G: np.ndarray, lam: complex, x: np.ndarray, y: np.ndarray
+    pencil: Pencil,
+    q: float,
+    G: np.ndarray,
+    lam: complex,
+    x: np.ndarray,
+    y: np.ndarray,
+    at: dict[str, np.ndarray] | None = None,
 ) -> dict[str, np.ndarray | complex]:
     """``dlambda`` with respect to every entry of the pencil arrays, of G and of q (Eq. 15-16).
 
     For ``Fc = F0 + q F1 + B G Cv`` and ``Ec = E0 + q E1 - B G Ca``: ``dlambda/dF0 = conj(y) x^T / den``,
     ``dlambda/dE0 = -lambda conj(y) x^T / den``, and so on. Chained with :func:`pencil_partials`
     this gives exactly :func:`eigen_derivatives` (the paper's Eq. 15 with Eq. 24-30).
+
+    ``at`` (e.g. :func:`pencil_pattern`): the pencil arrays' derivatives only at these flat indices, as 1-D arrays
+    (each entry a product of two vector components: the cost of the pattern, not of N x N).
     """
-    F, E = pencil.closed(q, G)
     Ga = pencil.gains(G)
     yc = np.conj(y)
-    den = yc @ E @ x
-    outer = np.outer(yc, x) / den
-    z = pencil.Cv @ x + lam * (pencil.Ca @ x)
     yB = yc @ pencil.B
     yBG = yB @ Ga if Ga.size else np.zeros(pencil.Cv.shape[0], complex)
+    # y^H E(q) x of the closed loop E = E0 + q E1 - B G Ca, from matrix-vector products (no N x N assembly).
+    den = yc @ (pencil.E0 @ x) + q * (yc @ (pencil.E1 @ x)) - yBG @ (pencil.Ca @ x)
+    z = pencil.Cv @ x + lam * (pencil.Ca @ x)
     dG = np.outer(yB, z) / den
-    return {
-        "E0": -lam * outer,
-        "F0": outer,
-        "B": np.outer(yc, Ga @ z if Ga.size else np.zeros(pencil.B.shape[1])) / den,
-        "Cv": np.outer(yBG, x) / den,
-        "Ca": lam * np.outer(yBG, x) / den,
-        "G": dG if pencil.place is None else pencil.place.grad(dG),
-        "q": (yc @ (pencil.F1 @ x) - lam * (yc @ (pencil.E1 @ x))) / den,
-    }
+    Gz = Ga @ z if Ga.size else np.zeros(pencil.B.shape[1])
+    factors = {"E0": (-lam * yc, x), "F0": (yc, x), "B": (yc, Gz), "Cv": (yBG, x), "Ca": (lam * yBG, x)}
+    out: dict[str, np.ndarray | complex] = {}
+    for k, (u, v) in factors.items():
+        if at is None:
+            out[k] = np.outer(u, v) / den
+        else:
+            r, c = np.divmod(at[k], v.size)
+            out[k] = u[r] * v[c] / den
+    out["G"] = dG if pencil.place is None else pencil.place.grad(dG)
+    out["q"] = (yc @ (pencil.F1 @ x) - lam * (yc @ (pencil.E1 @ x))) / den
+    return out
 
 
 def _law_derivatives(pencil: Pencil, law: ControlLaw, lam, x, yc, yBG, den) -> np.ndarray:

@@ -99,6 +99,8 @@ def fd_check(prob, of, wrt, rtol=1e-5, entries=None, steps=(1e-5, 1e-6, 1e-4, 1e
     try:
         for w in wrt:
             flat = base[w].ravel()
+            if not flat.size:  # an array no input reaches (no acceleration sensor: an empty Ca pattern)
+                continue
             xmax = max(float(np.abs(flat).max()), 1e-300)
             for e in (entries or {}).get(w, select_entries(flat)):
                 xs = abs(float(flat[e])) or xmax

@@ -87,8 +87,9 @@ def test_report_renders_every_section():
     for s in ("Eigen-solutions per flutter point", "finite differences", "Model size", "design study", "BLAS", "p-k"):
         assert s in text
     assert "A dynamic law and the disk margins" in text and "Finite differences / analytic: 100;" in text
-    # The targets are judged from the numbers given: median 3 eigen-solutions <= 8, 20 s < 180 s; no N = 100 row.
-    assert "eigen-solutions per flutter point <= 8: met" in text and "design study under 3 minutes: met" in text
+    # The targets are judged from the numbers given: median 3 eigen-solutions <= 8, 20 s < 30 s (the --quick
+    # design's target); no N = 100 row.
+    assert "eigen-solutions per flutter point <= 8: met" in text and "design study under 30 s: met" in text
     assert "gradient / FD ratio >= 100 at N = 100: NOT met" in text
     # Each study's time and its ratio to one evaluation of the 28-state wing (0.5 s): 8 s is 16 evaluations.
     assert "| study_min_j | 8.0 | 16 |" in text and "| analyse | 1.0 | 2 |" in text

@@ -162,6 +162,7 @@ def test_loop_unstable_without_airflow_is_reported_not_flutter(ase_model, ase_ex
     import openmdao.api as om
 
     from omase.om import FlutterComp
+    from omase.om.statespace import pencil_values
     from omase.stability.damping import reference_frequency
 
     G = np.array([[-0.1]])
@@ -177,9 +178,8 @@ def test_loop_unstable_without_airflow_is_reported_not_flutter(ase_model, ase_ex
     p = om.Problem(reports=None)
     p.model.add_subsystem("f", FlutterComp(model=ase_model, q_max=3e5), promotes=["*"])
     p.setup()
-    P = ase_model.pencil()
-    for k in ("E0", "F0", "B", "Cv", "Ca"):
-        p.set_val(k, getattr(P, k))
+    for k, v in pencil_values(ase_model).items():
+        p.set_val(k, v)
     p.set_val("G", G)
     p.set_val("q_design", 4e4)
     p.run_model()

@@ -15,17 +15,27 @@ def declare_cs_checks(comp: om.ExplicitComponent) -> None:
 
 
 # Directional central differences, one random direction per pencil array (OpenMDAO's directional check): two
-# evaluations of the eigen-solution per array instead of two per entry (7 s instead of 262 s for a plain
-# check_partials of the README problem), and a derivative the sensitive entries dominate, so the solver's round-off
-# (about 1e-14 of q_f) stays below the default tolerance. The absolute steps are a measured window on the README
-# problem (ase2, 14 states, SI): 1e-9 on E0/F0 fails on noise in B, 1e-8 on Ca fails on truncation; these pass at
-# OpenMDAO's default 1e-6 for every component and every seed tried (5 of 5).
-EIG_STEPS = {"E0": 3e-9, "F0": 3e-9, "B": 1e-6, "Cv": 3e-9, "Ca": 1e-10, "G": 3e-7}
+# evaluations of the eigen-solution per array instead of two per entry, and a derivative the sensitive entries
+# dominate, so the solver's round-off (about 1e-14 of q_f) stays below the default tolerance. The arrays travel at
+# their pattern (omase.om.statespace.PencilInterface), whose entries differ in size by many orders (stiffness 1e7,
+# mass 1e-1, actuator gains a omega^2 1e6-1e8), so the steps are a measured window on the README problem (ase2,
+# 14 states, SI; every component within OpenMDAO's default 1e-6, two seeds): E0 and F0 absolute 1e-5 (3e-9, right
+# for the dense arrays, now leaves omega_f 2e-2 off on round-off; 1e-6 leaves PM- 4e-6 off); B and Cv relative 1e-6
+# of their mean entry (absolute 1e-6 on B moved the KS damping by round-off only; absolute 3e-8 on Cv 1e-5 off).
+EIG_STEPS = {
+    "E0": 1e-5,
+    "F0": 1e-5,
+    "B": (1e-6, "rel_avg"),
+    "Cv": (1e-6, "rel_avg"),
+    "Ca": 1e-10,
+    "G": 3e-7,
+}
 
 
 def declare_eig_checks(comp: om.ExplicitComponent, model: ASEModel, steps: dict[str, float] | None = None) -> None:
     """check_partials defaults for eigen-based outputs: central FD (complex step is wrong through eig,
-    docs/libraries.md), directional with the absolute steps of ``EIG_STEPS`` (``steps`` overrides some) for the
+    docs/libraries.md), directional with the steps of ``EIG_STEPS`` (absolute, or ``(step, step_calc)``;
+    ``steps`` overrides some) for the
     pencil arrays and G, relative 1e-7 for ``q_design`` (never zero: it is refused; the same in Pa and psi)."""
     from .statespace import pencil_shapes  # statespace.py itself uses declare_cs_checks
 
@@ -33,9 +43,10 @@ def declare_eig_checks(comp: om.ExplicitComponent, model: ASEModel, steps: dict[
     sizes = {**{k: int(np.prod(s)) for k, s in pencil_shapes(model).items()}, "G": int(np.size(model.G))}
     names = comp._var_rel_names["input"]
     for wrt, h in steps.items():
+        h, calc = h if isinstance(h, tuple) else (h, "abs")
         if wrt in names and sizes.get(wrt, 1) > 0:
             comp.set_check_partial_options(
-                wrt=wrt, method="fd", form="central", step=h, step_calc="abs", directional=True
+                wrt=wrt, method="fd", form="central", step=h, step_calc=calc, directional=True
             )
     if "q_design" in names:
         comp.set_check_partial_options(wrt="q_design", method="fd", form="central", step=1e-7, step_calc="rel_element")

@@ -7,14 +7,14 @@ import numpy as np
 import openmdao.api as om
 
 from ..stability.damping import GM_REQ, N_Q, N_STEPS, PM_REQ, RHO, damping_ks, margin_damping_ks, reference_frequency
-from ..statespace import PENCIL_ARRAYS, ASEModel
+from ..statespace import ASEModel
 from .checks import check_inputs, declare_eig_checks
-from .flutter import nonempty_inputs, pencil_of
-from .statespace import pencil_shapes
+from .flutter import nonempty_inputs
+from .statespace import PencilInterface
 
-# The KS functions amplify eigenvalue round-off (exp and log of the aggregation): larger directional steps on Cv
-# and Ca than the eigen defaults, still well inside the linear range.
-KS_STEPS = {"Cv": 1e-7, "Ca": 1e-9}
+# The KS functions amplify eigenvalue round-off (exp and log of the aggregation): a larger directional step on Ca
+# than the eigen default, still well inside the linear range (Cv's relative default serves).
+KS_STEPS = {"Ca": 1e-9}
 
 
 class _KSComp(om.ExplicitComponent):
@@ -42,8 +42,9 @@ class _KSComp(om.ExplicitComponent):
 
     def setup(self):
         m = self.options["model"]
-        for name, shape in pencil_shapes(m).items():
-            self.add_input(name, shape=shape, desc=f"pencil array {name}")
+        self._iface = PencilInterface(m)
+        for name, shape in self._iface.shapes.items():
+            self.add_input(name, shape=shape, desc=f"pencil array {name} at its pattern (PencilInterface)")
         self.add_input("G", val=m.G, units=self.options["g_units"], desc="control gains (actuators x sensors)")
         self.add_input("q_design", val=np.nan, units=self.options["q_units"], desc="design dynamic pressure")
         self.add_output(self.OUT, val=0.0, desc=self.__doc__.split("\n")[0])
@@ -58,10 +59,10 @@ class _KSComp(om.ExplicitComponent):
         return None if self._cache is None else self._cache[1]
 
     def _solve(self, inputs):
-        key = tuple(np.asarray(inputs[k]).tobytes() for k in [*PENCIL_ARRAYS, "G", "q_design"])
+        key = tuple(np.asarray(inputs[k]).tobytes() for k in [*self._iface.names, "G", "q_design"])
         if self._cache is None or self._cache[0] != key:
-            check_inputs(self, inputs, [*PENCIL_ARRAYS, "G", "q_design"])
-            pencil = pencil_of(self.options["model"], inputs)
+            check_inputs(self, inputs, [*self._iface.names, "G", "q_design"])
+            pencil = self._iface.pencil(inputs)
             res = self._ks(pencil, float(inputs["q_design"][0].real), np.asarray(inputs["G"]).real)
             self._cache = (key, res)
         return self._cache[1]
@@ -70,9 +71,9 @@ class _KSComp(om.ExplicitComponent):
         outputs[self.OUT] = self._solve(inputs).value
 
     def compute_partials(self, inputs, partials):
-        d = self._solve(inputs).derivatives
+        d = self._iface.restrict(self._solve(inputs).derivatives)
         for n in self._wrt:
-            partials[self.OUT, n] = np.ravel(d[n])
+            partials[self.OUT, n] = d[n]
 
 
 class DampingKSComp(_KSComp):

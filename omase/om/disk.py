@@ -8,10 +8,10 @@ import openmdao.api as om
 from ..objective import smallest
 from ..stability.damping import reference_frequency
 from ..stability.disk import check_skew, disk_analysis, disk_margin_derivatives, loop_actuators
-from ..statespace import PENCIL_ARRAYS, ASEModel
+from ..statespace import ASEModel
 from .checks import check_inputs, declare_eig_checks
-from .flutter import nonempty_inputs, pencil_of
-from .statespace import pencil_shapes
+from .flutter import nonempty_inputs
+from .statespace import PencilInterface
 
 
 class DiskMarginsComp(om.ExplicitComponent):
@@ -61,8 +61,9 @@ class DiskMarginsComp(om.ExplicitComponent):
         acts = self.options["actuators"]
         self._acts = loop_actuators(m.G) if acts is None else [int(i) for i in acts]
         n = len(self._acts)
-        for name, shape in pencil_shapes(m).items():
-            self.add_input(name, shape=shape, desc=f"pencil array {name}")
+        self._iface = PencilInterface(m)
+        for name, shape in self._iface.shapes.items():
+            self.add_input(name, shape=shape, desc=f"pencil array {name} at its pattern (PencilInterface)")
         self.add_input("G", val=m.G, units=self.options["g_units"], desc="control gains (actuators x sensors)")
         self.add_input("q_design", val=np.nan, units=self.options["q_units"], desc="design dynamic pressure")
         self.add_output("disk_alpha", shape=n, desc="disk size of each loop (broken at its actuator command)")
@@ -82,9 +83,9 @@ class DiskMarginsComp(om.ExplicitComponent):
         return None if self._cache is None else self._cache[1]
 
     def _solve(self, inputs):
-        key = tuple(np.asarray(inputs[k]).tobytes() for k in [*PENCIL_ARRAYS, "G", "q_design"])
+        key = tuple(np.asarray(inputs[k]).tobytes() for k in [*self._iface.names, "G", "q_design"])
         if self._cache is None or self._cache[0] != key:
-            check_inputs(self, inputs, [*PENCIL_ARRAYS, "G", "q_design"])
+            check_inputs(self, inputs, [*self._iface.names, "G", "q_design"])
             m = self.options["model"]
             G = np.asarray(inputs["G"]).real.copy()
             w = self.options["omega_ref"]
@@ -93,7 +94,7 @@ class DiskMarginsComp(om.ExplicitComponent):
                 float(inputs["q_design"][0]),
                 G=G,
                 sigma=self.options["skew"],
-                pencil=pencil_of(m, inputs),
+                pencil=self._iface.pencil(inputs),
                 acts=self._acts,  # a loop whose gain is zero now keeps its place (its disk: 2/(1 + skew))
                 omega_ref=reference_frequency(m.Ms, m.Ks) if w is None else w,
             )
@@ -122,14 +123,12 @@ class DiskMarginsComp(om.ExplicitComponent):
     def compute_partials(self, inputs, partials):
         res = self._solve(inputs)
         vals = self._values(res)
-        m = self.options["model"]
-        shapes = {**pencil_shapes(m), "G": m.G.shape, "q_design": (1,)}
         n = len(self._acts)
         rows = []
         for v in vals:
             d = dict(v[1]) if isinstance(v, tuple) else disk_margin_derivatives(res.system, v)
             d["q_design"] = d.pop("q")
-            rows.append({k: np.ravel(d[k]) for k in shapes})
+            rows.append(self._iface.restrict({k: d[k] for k in self._wrt}))
         a = np.array([v[0] if isinstance(v, tuple) else v.alpha for v in vals])
         _, w = smallest(a, self.options["ks_rho"])
         for k in self._wrt:

@@ -7,21 +7,15 @@ import openmdao.api as om
 
 from ..stability.damping import reference_frequency
 from ..stability.flutter import flutter, start_instability
-from ..statespace import PENCIL_ARRAYS, ASEModel, pencil_eigen_derivatives
+from ..statespace import ASEModel, pencil_eigen_derivatives
 from .checks import check_inputs, declare_eig_checks
-from .statespace import pencil_shapes
+from .statespace import PencilInterface
 
 
 def nonempty_inputs(model: ASEModel) -> list[str]:
-    """The pencil arrays and ``G`` that have entries (an open-loop model has no B, Cv, Ca, G: OpenMDAO refuses
-    partials with respect to an input of size 0)."""
-    shapes = {**pencil_shapes(model), "G": np.shape(model.G)}
-    return [n for n in [*PENCIL_ARRAYS, "G"] if int(np.prod(shapes[n])) > 0]
-
-
-def pencil_of(model: ASEModel, inputs):
-    """The model's pencil with the component's input arrays."""
-    return model.pencil().with_arrays(**{k: inputs[k] for k in PENCIL_ARRAYS})
+    """The pencil arrays that travel (:class:`~omase.om.statespace.PencilInterface`) and ``G`` if it has entries
+    (an open-loop model has no B, Cv, Ca, G: OpenMDAO refuses partials with respect to an input of size 0)."""
+    return [*PencilInterface(model).names, *(["G"] if np.size(model.G) else [])]
 
 
 class FlutterComp(om.ExplicitComponent):
@@ -62,8 +56,9 @@ class FlutterComp(om.ExplicitComponent):
     def setup(self):
         m = self.options["model"]
         qu = self.options["q_units"]
-        for name, shape in pencil_shapes(m).items():
-            self.add_input(name, shape=shape, desc=f"pencil array {name}")
+        self._iface = PencilInterface(m)
+        for name, shape in self._iface.shapes.items():
+            self.add_input(name, shape=shape, desc=f"pencil array {name} at its pattern (PencilInterface)")
         self.add_input("G", val=m.G, units=self.options["g_units"], desc="control gains (actuators x sensors)")
         self.add_output("q_f", val=1.0, units=qu, desc="flutter dynamic pressure (omega > 0)")
         self.add_output("omega_f", val=1.0, units="rad/s", desc="flutter frequency")
@@ -83,11 +78,11 @@ class FlutterComp(om.ExplicitComponent):
         self._start = None
 
     def _solve(self, inputs):
-        names = [*PENCIL_ARRAYS, "G"] + (["q_design"] if self.options["with_fm"] else [])
+        names = [*self._iface.names, "G"] + (["q_design"] if self.options["with_fm"] else [])
         key = tuple(np.asarray(inputs[k]).tobytes() for k in names)
         if self._key != key:
             check_inputs(self, inputs, names)
-            pencil = pencil_of(self.options["model"], inputs)
+            pencil = self._iface.pencil(inputs)
             G = np.asarray(inputs["G"]).real.copy()
             o = self.options
             res = flutter(o["model"], o["q_max"], G=G, n_q=o["n_q"], pencil=pencil)
@@ -115,7 +110,7 @@ class FlutterComp(om.ExplicitComponent):
 
     def _crossing_partials(self, res, c, q: float) -> tuple[dict, dict]:
         """``dq/dA`` (Eq. 18) and ``domega/dA`` (Eq. 19) of the crossing ``c`` at ``q``, per input."""
-        dp = pencil_eigen_derivatives(res.pencil, q, res.G, c.lam, c.x, c.y)
+        dp = pencil_eigen_derivatives(res.pencil, q, res.G, c.lam, c.x, c.y, at=self._iface.pattern)
         dq = dp["q"]
         d_q = {n: (-np.real(dp[n]) / dq.real).ravel() for n in self._wrt}
         d_w = {n: (dq.imag * d_q[n] + np.imag(dp[n]).ravel()) for n in self._wrt}
@@ -141,9 +136,10 @@ class FlutterComp(om.ExplicitComponent):
         if not self.options["with_fm"]:
             return
         q_d = inputs["q_design"]
+        start_d = self._iface.restrict(start[1]) if start is not None else None
         for n in names:
             # Unstable from the start: FM = -1 - sigma of the most unstable root (its Eq. 15 derivative).
-            partials["FM", n] = -np.ravel(start[1][n]) if start is not None else np.ravel(d_i[n]) / q_d
+            partials["FM", n] = -start_d[n] if start is not None else np.ravel(d_i[n]) / q_d
         if start is not None:
             partials["FM", "q_design"] = 0.0
         else:

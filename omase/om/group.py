@@ -12,7 +12,7 @@ import openmdao.api as om
 from ..analysis import model_of
 from ..case import Case, load_case
 from ..errors import CaseError
-from ..statespace import PENCIL_ARRAYS, ASEModel, model_inputs
+from ..statespace import ASEModel, model_inputs
 from ..structure.modification import ModalBasis
 from .control import ControlEffectivenessComp, DependentGainComp, RollMomentComp
 from .damping import DampingKSComp, MarginDampingKSComp
@@ -21,7 +21,7 @@ from .driver import SteepestDescentDriver
 from .flutter import FlutterComp
 from .margins import MarginsComp
 from .objective import ObjectiveComp
-from .statespace import StateSpaceComp
+from .statespace import StateSpaceComp, pencil_names
 from .structure import GeneralizedStructureComp, StructuralModificationComp
 
 Q_UNITS = {"SI": "Pa", "in-lb-s": "psi"}
@@ -211,7 +211,8 @@ class ASEDesignGroup(om.Group):
             promotes=["*"],
         )
         closed = [("G", "G_closed")]
-        reads = [*PENCIL_ARRAYS, "q_design", *closed]  # what every stability component reads
+        pencil = pencil_names(m)  # the pencil arrays at their pattern (PencilInterface)
+        reads = [*pencil, "q_design", *closed]  # what every stability component reads
         loops = spec.loops if spec.loops is not None else [tuple(map(int, ij)) for ij in zip(*np.nonzero(m.G))]
         self.loops = loops
         # A flutter-only group of a case without a design dynamic pressure has no FM (nothing to make one of); any
@@ -223,7 +224,7 @@ class ASEDesignGroup(om.Group):
             FlutterComp(
                 model=m, q_max=self.options["q_max"], n_q=spec.n_q, q_units=qu, g_units=gu, with_fm=self.with_q_design
             ),
-            promotes_inputs=reads if self.with_q_design else [*PENCIL_ARRAYS, *closed],
+            promotes_inputs=reads if self.with_q_design else [*pencil, *closed],
             promotes_outputs=["*"],
         )
         if loops:

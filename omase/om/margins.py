@@ -6,10 +6,10 @@ import numpy as np
 import openmdao.api as om
 
 from ..stability.margins import DB, GAIN_RANGE, margin_pencil_derivatives, margins
-from ..statespace import PENCIL_ARRAYS, ASEModel
+from ..statespace import ASEModel
 from .checks import check_inputs, declare_eig_checks
-from .flutter import pencil_of
-from .statespace import pencil_shapes
+from .flutter import nonempty_inputs
+from .statespace import PencilInterface
 
 # OpenMDAO has no decibel unit: gain margins carry units=None and say "dB" in their description.
 KEYS = (
@@ -42,13 +42,15 @@ class MarginsComp(om.ExplicitComponent):
     def setup(self):
         m = self.options["model"]
         nl = len(self.options["loops"])
-        for name, shape in pencil_shapes(m).items():
-            self.add_input(name, shape=shape)
+        self._iface = PencilInterface(m)
+        for name, shape in self._iface.shapes.items():
+            self.add_input(name, shape=shape, desc=f"pencil array {name} at its pattern (PencilInterface)")
         self.add_input("G", val=m.G, units=self.options["g_units"], desc="control gains (actuators x sensors)")
         self.add_input("q_design", val=np.nan, units=self.options["q_units"], desc="design dynamic pressure")
+        self._wrt = [*nonempty_inputs(m), "q_design"]
         for _, out, unit in KEYS:
             self.add_output(out, shape=nl, units=unit, desc=f"{out.replace('_', ' ')} per loop [{unit or 'dB'}]")
-            self.declare_partials(out, list(PENCIL_ARRAYS) + ["G", "q_design"])
+            self.declare_partials(out, self._wrt)
         declare_eig_checks(self, m)
         self._cache = None
 
@@ -58,14 +60,14 @@ class MarginsComp(om.ExplicitComponent):
         return None if self._cache is None else self._cache[1]
 
     def _solve(self, inputs):
-        key = tuple(np.asarray(inputs[k]).tobytes() for k in list(PENCIL_ARRAYS) + ["G", "q_design"])
+        key = tuple(np.asarray(inputs[k]).tobytes() for k in [*self._iface.names, "G", "q_design"])
         if self._cache is None or self._cache[0] != key:
-            check_inputs(self, inputs, [*PENCIL_ARRAYS, "G", "q_design"])
+            check_inputs(self, inputs, [*self._iface.names, "G", "q_design"])
             m = self.options["model"]
             G = np.asarray(inputs["G"]).real.copy()
             loops = [tuple(ij) for ij in self.options["loops"]]
             q_d = float(inputs["q_design"][0])
-            res = margins(m, q_d, G=G, pencil=pencil_of(m, inputs), loops=loops, restoring=True)
+            res = margins(m, q_d, G=G, pencil=self._iface.pencil(inputs), loops=loops, restoring=True)
             by_loop = {(lp.i, lp.j): lp for lp in res.loops}
             self._cache = (key, res, by_loop)
         return self._cache[1], self._cache[2]
@@ -85,9 +87,9 @@ class MarginsComp(om.ExplicitComponent):
     def compute_partials(self, inputs, partials):
         res, by_loop = self._solve(inputs)
         m = self.options["model"]
-        shapes = {**pencil_shapes(m), "G": m.G.shape, "q_design": (1,)}
+        sizes = {**{k: s[0] for k, s in self._iface.shapes.items()}, "G": m.G.size, "q_design": 1}
         for key, out, _ in KEYS:
-            jac = {n: np.zeros((len(self.options["loops"]), int(np.prod(s)))) for n, s in shapes.items()}
+            jac = {n: np.zeros((len(self.options["loops"]), sizes[n])) for n in self._wrt}
             for r, ij in enumerate(self.options["loops"]):
                 lp = by_loop.get(tuple(ij))
                 if lp is None:
@@ -95,7 +97,8 @@ class MarginsComp(om.ExplicitComponent):
                 d = margin_pencil_derivatives(res, lp, key)
                 if d is None:
                     continue
-                for n in shapes:
-                    jac[n][r] = np.ravel(d[n])
+                d = self._iface.restrict({n: d[n] for n in self._wrt})
+                for n in self._wrt:
+                    jac[n][r] = d[n]
             for n, v in jac.items():
                 partials[out, n] = v

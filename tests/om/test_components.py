@@ -27,6 +27,7 @@ from omase.om import (
     StateSpaceComp,
     StructuralModificationComp,
 )
+from omase.om.statespace import PencilInterface, pencil_values
 from omase.statespace import model_inputs
 from omase.structure.modification import ModalBasis
 from omase_test_support import fd_check
@@ -49,12 +50,23 @@ def _prob(comp, values=None):
 
 
 def _pencil_values(model, G=None, q_design=40000.0):
-    P = model.pencil()
-    return {k: getattr(P, k) for k in PENCIL} | {"G": model.G if G is None else G, "q_design": q_design}
+    return pencil_values(model) | {"G": model.G if G is None else G, "q_design": q_design}
+
+
+def _present(p, names):
+    """The variables of ``names`` the problem has (a pencil array no input reaches does not travel)."""
+    out = []
+    for w in names:
+        try:
+            p.get_val(w)
+        except (KeyError, RuntimeError):
+            continue
+        out.append(w)
+    return out
 
 
 def _assert_fd(p, of, wrt=WRT, rtol=RTOL, **kw):
-    worst, report = fd_check(p, of, wrt, rtol=rtol, **kw)
+    worst, report = fd_check(p, of, _present(p, wrt), rtol=rtol, **kw)
     assert worst <= 1.0, report
 
 
@@ -85,8 +97,15 @@ def test_statespace_plain_check_partials_is_complex_step(ase_model_two_sensors):
     m = m.with_(sensors=[m.sensors[0], Sensor("plunge_acc", "acceleration", np.array([1.0, 0.3]))])
     p = _prob(StateSpaceComp(model=m), model_inputs(m))
     P = m.pencil()
+    for k, v in pencil_values(m, P).items():  # the pencil's own entries at the pattern
+        assert np.array_equal(p.get_val(k), v)
+    # Only the pattern travels, and outside it the assembly at other inputs equals the model's (constant) entries.
+    other = m.with_(Ms=2.0 * m.Ms, Ks=3.0 * m.Ks)
+    Po, iface = other.pencil(), PencilInterface(m)
+    back = iface.pencil(pencil_values(m, Po))
     for k in PENCIL:
-        assert np.array_equal(p.get_val(k), getattr(P, k))
+        assert np.array_equal(getattr(back, k), getattr(Po, k))
+        assert iface.pattern[k].size < getattr(P, k).size or getattr(P, k).size == 0
     # Forward FD (OpenMDAO's default) leaves ~1e-3 here (the stiffness entries are ~1e7); complex step 1e-13.
     assert_check_partials(p.check_partials(out_stream=None), atol=1e-9, rtol=1e-10)
 
