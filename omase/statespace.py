@@ -517,23 +517,37 @@ def pencil_eigen_derivatives(
     ``at`` (e.g. :func:`pencil_pattern`): the pencil arrays' derivatives only at these flat indices, as 1-D arrays
     (each entry a product of two vector components: the cost of the pattern, not of N x N).
     """
+    _, E = pencil.closed(q, G)
     Ga = pencil.gains(G)
     yc = np.conj(y)
+    den = yc @ E @ x
+    z = pencil.Cv @ x + lam * (pencil.Ca @ x)
     yB = yc @ pencil.B
     yBG = yB @ Ga if Ga.size else np.zeros(pencil.Cv.shape[0], complex)
-    # y^H E(q) x of the closed loop E = E0 + q E1 - B G Ca, from matrix-vector products (no N x N assembly).
-    den = yc @ (pencil.E0 @ x) + q * (yc @ (pencil.E1 @ x)) - yBG @ (pencil.Ca @ x)
-    z = pencil.Cv @ x + lam * (pencil.Ca @ x)
     dG = np.outer(yB, z) / den
     Gz = Ga @ z if Ga.size else np.zeros(pencil.B.shape[1])
-    factors = {"E0": (-lam * yc, x), "F0": (yc, x), "B": (yc, Gz), "Cv": (yBG, x), "Ca": (lam * yBG, x)}
-    out: dict[str, np.ndarray | complex] = {}
-    for k, (u, v) in factors.items():
+
+    def outer(k: str, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        # u v^T / den, whole or at the pattern: the same products in the same order either way (a round-off
+        # difference in these gradients moves the end of an optimiser that stops short, see docs/benchmarks.md)
         if at is None:
-            out[k] = np.outer(u, v) / den
-        else:
-            r, c = np.divmod(at[k], v.size)
-            out[k] = u[r] * v[c] / den
+            return np.outer(u, v) / den
+        r, c = np.divmod(at[k], v.size)
+        return u[r] * v[c] / den
+
+    def scaled(k: str, f: complex, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        if at is None:
+            return f * np.outer(u, v) / den
+        r, c = np.divmod(at[k], v.size)
+        return f * (u[r] * v[c]) / den
+
+    out: dict[str, np.ndarray | complex] = {
+        "E0": -lam * outer("E0", yc, x),
+        "F0": outer("F0", yc, x),
+        "B": outer("B", yc, Gz),
+        "Cv": outer("Cv", yBG, x),
+        "Ca": scaled("Ca", lam, yBG, x),
+    }
     out["G"] = dG if pencil.place is None else pencil.place.grad(dG)
     out["q"] = (yc @ (pencil.F1 @ x) - lam * (yc @ (pencil.E1 @ x))) / den
     return out
