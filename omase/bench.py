@@ -491,8 +491,6 @@ def run(root: Path, quick: bool = False, progress: Callable[[str], None] | None 
     out["verification"] = verification_cost(root)
     say("a dynamic law and the disk margins")
     out["law_disk"] = law_and_disk_cost(root)
-    say("the pencil interface between components (entries and derivative cost, dense against the pattern)")
-    out["interface"] = interface_cost(root, plan["sizes"])
     sizes = {}
     for n in plan["sizes"]:
         say(f"model size: {n} states (flutter + margins + all gradients), 3 runs")
@@ -501,6 +499,10 @@ def run(root: Path, quick: bool = False, progress: Callable[[str], None] | None 
         sizes[str(n)] = med | {"dense": runs[0].get("dense"), "totals_s": [r["reduced"]["total_s"] for r in runs]}
     out["flutter_grad_seconds"] = {k: v["reduced"]["total_s"] for k, v in sizes.items()}
     out["size_detail"] = sizes
+    # After the model sizes: a child process inherits this one's peak memory (Linux keeps ru_maxrss across exec),
+    # so the large arrays built here would show in their peak RSS column.
+    say("the pencil interface between components (entries and derivative cost, dense against the pattern)")
+    out["interface"] = interface_cost(root, plan["sizes"])
     say("the AFW-like design study (omase design" + (" --quick)" if quick else ")"))
     out["design_seconds"], out["design_studies"] = design_seconds(root, quick)
     return out
