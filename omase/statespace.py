@@ -337,15 +337,17 @@ def eigen_derivatives(
     30 (sensor rows), each written as a contraction with x and y.
     """
     m = pencil.model
-    F, E = pencil.closed(q, G)
     Ga = pencil.gains(G)
     yc = np.conj(y)
-    den = yc @ E @ x
+    yB = yc @ pencil.B  # (na,)
+    yBG = yB @ Ga if Ga.size else np.zeros(pencil.Cv.shape[0], complex)
+    # y^H E x of the closed loop E = E0 + q E1 - B G Ca from matrix-vector products: no N x N assembly (a quarter of
+    # this function's time at 2000 states).
+    den = yc @ (pencil.E0 @ x) + q * (yc @ (pencil.E1 @ x)) - yBG @ (pencil.Ca @ x)
     xd = pencil.xd
     x_xi, x_xd = x[pencil.xi], x[xd]
     y_xd = yc[xd]
     dq = (yc @ (pencil.F1 @ x) - lam * (yc @ (pencil.E1 @ x))) / den
-    yB = yc @ pencil.B  # (na,)
     z = pencil.Cv @ x + lam * (pencil.Ca @ x)  # sensor (and filter) outputs of the mode (ns [+ nz],)
     dG = np.outer(yB, z) / den
     if pencil.place is not None:
@@ -366,7 +368,6 @@ def eigen_derivatives(
         r2 = yc[rows.start + 2]
         derivs = actuator_coefficient_derivatives(act.a, act.omega, act.zeta)
         da[i], dw[i], dz[i] = (r2 * (derivs[p][0] @ x_ac + derivs[p][1] * Gz[i]) / den for p in ("a", "omega", "zeta"))
-    yBG = yB @ Ga if Ga.size else np.zeros(pencil.Cv.shape[0], complex)
     # A sensor row enters its own output and, through each filter on its loops, the filter's input B_l y_j and
     # feedthrough D_l y_j (Eq. 30 with the law).
     w = yBG[: m.n_sens].astype(complex)

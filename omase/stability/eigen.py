@@ -10,6 +10,7 @@ root crosses ``Re = 0`` by a safeguarded Newton iteration with ``dlambda/dt`` (E
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -264,6 +265,18 @@ def blas_threads():
     if _CONTROLLER is None:  # inspecting the loaded libraries costs ~1 ms: once per process
         _CONTROLLER = ThreadpoolController()
     return _CONTROLLER.limit(limits=blas_thread_count(), user_api="blas")
+
+
+def on_blas_threads(fn: Callable) -> Callable:
+    """``fn`` run under :func:`blas_threads` (the large-model path: its LU factorisations, Arnoldi iterations and
+    refinements are 2 x slower on two BLAS threads than on one on this project's 2-core machine, as the sweeps)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with blas_threads():
+            return fn(*args, **kwargs)
+
+    return wrapper
 
 
 def blas_thread_count() -> int:

@@ -57,6 +57,12 @@ class GainFamily:
         dE = -dg * np.outer(self.Bi, self.Caj)
         return dF, dE
 
+    def derivative_forms(self, t: float, yc: np.ndarray, x: np.ndarray) -> tuple[complex, complex]:
+        """``(y^H dF/dt x, y^H dE/dt x)`` of the rank-one :meth:`dmatrices` without forming them (large models)."""
+        dg = self.Gn * self.factor(t) * (1.0 if self.kind == "gain" else 1j)
+        yB = yc @ self.Bi
+        return dg * yB * (self.Cvj @ x), -dg * yB * (self.Caj @ x)
+
 
 @dataclass
 class Margin:

@@ -31,7 +31,7 @@ from scipy.sparse.linalg import LinearOperator, eigs
 
 from ..errors import ConvergenceError
 from ..statespace import ASEModel, Pencil
-from .eigen import EIG_COUNT, Crossing, find_crossings, sweep
+from .eigen import EIG_COUNT, Crossing, find_crossings, on_blas_threads, sweep
 from .flutter import DEFAULT_N_Q, FlutterResult, QFamily, _classify, _rigid_branches, q_grid
 from .margins import GainFamily, MarginsResult, margins
 
@@ -178,8 +178,8 @@ def refine_full(family, t: float, lam: complex, x: np.ndarray, step_tol: float =
         yc = y.conj()
         den = yc @ _mv(E, x)
         lam = complex((yc @ _mv(F, x)) / den)
-        dF, dE = family.dmatrices(t)
-        dl = complex((yc @ _mv(dF, x) - lam * (yc @ _mv(dE, x))) / den)
+        yFx, yEx = _derivative_forms(family, t, yc, x)
+        dl = complex((yFx - lam * yEx) / den)
         dt = -lam.real / dl.real
         t_new = t + dt
         lam = lam + dl * dt
@@ -187,6 +187,16 @@ def refine_full(family, t: float, lam: complex, x: np.ndarray, step_tol: float =
             return Crossing(t_new, lam, x, y, dl, "unstable", -1, EIG_COUNT.n - n0)
         t = t_new
     raise RuntimeError(f"full-model refinement did not converge near t = {t:.6g} (lambda = {lam:.6g})")
+
+
+def _derivative_forms(family, t: float, yc: np.ndarray, x: np.ndarray) -> tuple[complex, complex]:
+    """``(y^H dF/dt x, y^H dE/dt x)``: from the family's rank-one form when it has one (a gain or phase family:
+    ``dF = dg B_i Cv_j``, so two inner products instead of an N x N outer product), else from its matrices."""
+    forms = getattr(family, "derivative_forms", None)
+    if forms is not None:
+        return forms(t, yc, x)
+    dF, dE = family.dmatrices(t)
+    return yc @ _mv(dF, x), yc @ _mv(dE, x)
 
 
 def _refined(c: Crossing, family, x0: np.ndarray) -> Crossing:
@@ -215,6 +225,7 @@ def default_samples(model: ASEModel, q_max: float, G: np.ndarray, q_design: floa
     return out
 
 
+@on_blas_threads
 def flutter_reduced(
     model: ASEModel,
     q_max: float,
@@ -259,6 +270,7 @@ def flutter_reduced(
     return res
 
 
+@on_blas_threads
 def margins_reduced(
     model: ASEModel, q_design: float, G: np.ndarray, Phi: np.ndarray, loops: list[tuple[int, int]] | None = None
 ) -> MarginsResult:
