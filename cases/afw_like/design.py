@@ -33,13 +33,15 @@ ROOT = HERE.parents[1]
 
 # (study, arguments, arguments with --quick). The flutter-only path first: three studies start from it and read
 # it from the run's memo (PATH_STUDIES) once it is written; the KS study, which does not, fills the other worker
-# meanwhile; then the longest first so the workers finish together.
+# meanwhile. Then the filter study beside the KS one and the minimum-J study after it, the short ones last: the two
+# workers get {flutter path, filter, structure, start, case} and {KS, minimum J}, 127 and 169 s of the measured
+# study times (the order before, structure before minimum J, ended at 180 s: KS and filter on one worker).
 STUDIES = [
     ("study_flutter_path", [], []),
     ("study_ks", [], ["--maxiter", "3", "--scan", "5"]),
-    ("study_structure", [], ["--maxiter", "3", "--weights", "1"]),
-    ("study_min_j", [], ["--maxiter", "3", "--slsqp-maxiter", "3"]),
     ("study_filter", [], ["--maxiter", "3"]),
+    ("study_min_j", [], ["--maxiter", "3", "--slsqp-maxiter", "3"]),
+    ("study_structure", [], ["--maxiter", "3", "--weights", "1"]),
     ("study_start", [], []),
     ("analyse", [], []),
 ]
