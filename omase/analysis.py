@@ -14,7 +14,7 @@ import numpy as np
 
 from .case import Case
 from .errors import CaseError
-from .rfa import load_or_fit
+from .fits import load_or_fit
 from .stability.flutter import FlutterResult, flutter, matched_flutter
 from .stability.margins import MarginsResult, margin_derivatives, margins
 from .stability.sensitivity import flutter_omega_derivatives, flutter_q_derivatives, named
@@ -75,10 +75,10 @@ def advice(case: Case | None, model: ASEModel | None = None, **question) -> str:
     (``density``, ``q_max``, ``q_design``, ``G``): when the stored automatic fit was verified at other conditions,
     the advice says to put this one into the case before refitting."""
     if case is None or case.path is None:
-        return "refit the approximation (omase.rfa.fit_case with the automatic fit)"
+        return "refit the approximation (omase.fits.fit_case with the automatic fit)"
     import json
 
-    from .rfa import is_auto
+    from .fits import is_auto
 
     cmd = f"omase fit {case.path}"
     if not is_auto(case):

@@ -119,7 +119,7 @@ def _bundled(root: Path) -> dict[str, tuple[ASEModel, float]]:
 def eig_per_flutter_point(root: Path) -> dict:
     """Eigen-solutions to refine each case's flutter crossing after the sweep: the safeguarded Newton
     (Eq. 16) against bisection on the same sweep bracket, to the same tolerance (1e-10 relative)."""
-    from .stability.eigen import EIG_COUNT, _bisect_crossing
+    from .stability.eigen import EIG_COUNT, bisect_crossing
     from .stability.flutter import QFamily, flutter
 
     rows = {}
@@ -129,7 +129,7 @@ def eig_per_flutter_point(root: Path) -> dict:
         j = int(np.searchsorted(f.sweep.t, c.t)) - 1
         pa, pb = f.sweep.points[j], f.sweep.points[j + 1]
         n0 = EIG_COUNT.n
-        b = _bisect_crossing(QFamily(f.pencil, f.G), pa, pb, c.branch, c.direction, 1e-10, n0)
+        b = bisect_crossing(QFamily(f.pencil, f.G), pa, pb, c.branch, c.direction, 1e-10, n0)
         rows[name] = {"newton": c.n_eig, "bisection": b.n_eig, "q_f": c.t, "q_f_bisection": b.t}
     return rows
 

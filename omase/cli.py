@@ -378,9 +378,9 @@ def cmd_sensitivities(args) -> int:
 def cmd_fit(args) -> int:
     import numpy as np
 
+    from .fits import fit_case, is_auto, save_fit, stored_fit_path
     from .outputs import case_files, target
     from .plots import rfa_fit
-    from .rfa import fit_case, is_auto, save_fit, stored_fit_path
 
     case = _load(args.case)
     fit_path = stored_fit_path(case)
@@ -477,9 +477,9 @@ def cmd_fit(args) -> int:
 
 def cmd_rootlocus(args) -> int:
     from .analysis import model_of, require
+    from .fits import stored_fit_path
     from .outputs import case_files, target
     from .plots import damping_frequency, root_locus
-    from .rfa import stored_fit_path
     from .stability.flutter import flutter, matched_flutter
 
     case = _load(args.case)
@@ -531,9 +531,9 @@ def cmd_import_nastran(args) -> int:
     import shutil
 
     from .case import load_case, save_case
+    from .fits import fit_case, is_auto
     from .nastran import import_nastran
     from .outputs import publish_case, staging_folder, target
-    from .rfa import fit_case, is_auto
 
     out = target(args.output, "-o", [args.deck, args.op4, args.f06])
     if out.suffix.lower() not in (".yaml", ".yml"):
@@ -558,7 +558,7 @@ def cmd_import_nastran(args) -> int:
         staged = save_case(case, tmp / out.name)
         staged_case = load_case(staged)
         rfa = fit_case(staged_case, progress=None)
-        from .rfa import save_fit
+        from .fits import save_fit
 
         save_fit(staged_case, rfa)
         final = publish_case(tmp, out)
@@ -719,9 +719,9 @@ def cmd_design(args) -> int:
 def cmd_analyse(args) -> int:
     """Clearance summary: flutter and flutter margin, gain and phase margins against requirements, verified."""
     from .analysis import REQUIREMENTS, clearance, model_of, require
+    from .fits import stored_fit_path
     from .outputs import case_files, folder, write_atomic_text
     from .plots import damping_frequency, root_locus
-    from .rfa import stored_fit_path
 
     case = _load(args.case)
     q_max = require(case, args.q_max, "q_max", "--q-max")

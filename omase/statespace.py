@@ -28,13 +28,12 @@ import numpy as np
 
 from .case import Actuator, Case, Sensor
 from .control_law import ControlLaw
+from .gaf import GAF
 from .rfa import RFA
 
 
 def case_gaf(case: Case):
     """The case's tabulated ``[Qs Qc](ik)`` as a cubic spline in k (the exact aerodynamics on the axis)."""
-    from .stability.frequency_domain import GAF
-
     return GAF(case.k, np.concatenate([case.Qs, case.Qc], axis=2))
 
 

@@ -103,8 +103,8 @@ def case_digest(case_path: str) -> tuple[dict[str, str], str | None]:
     import hashlib
 
     from .case import load_case
+    from .fits import stored_fit_path
     from .outputs import case_files
-    from .rfa import stored_fit_path
 
     try:
         case = load_case(case_path)

@@ -22,7 +22,7 @@ KARPEL_U_F, KARPEL_W_F = 301.67, 70.57
 
 def model_of_case(case):
     """ASE model of a case with a fresh fit of its aerodynamics."""
-    from omase.rfa import fit_case
+    from omase.fits import fit_case
     from omase.statespace import ASEModel
 
     return ASEModel.from_case(case, fit_case(case))

@@ -240,7 +240,7 @@ def test_the_filtered_case_is_verified_and_its_filter_costs_gain_margin():
 def _matrix_case_and_chains():
     """``ase_matrix`` (one compensator, two states, shared by both flap halves, gains folded into Cc) and the same
     law written independently as two filter chains (``lowpass2`` in each loop, gains 0.045 and 0.015)."""
-    from omase.rfa import load_or_fit
+    from omase.fits import load_or_fit
     from omase.statespace import ASEModel
 
     case = load_case(CASES / "ase_matrix.yaml")

@@ -239,7 +239,7 @@ def test_the_peak_search_finds_a_narrow_resonance_beside_a_rippled_one():
     filter study, where the multiloop search once refined only maxima around the notch and missed the
     flutter-mode peak: alpha 0.648 instead of 0.559). The reference is a brute-force maximum on a 3e-6 rad/s
     grid around the narrow peak."""
-    from omase.stability.disk import _peak
+    from omase.stability.peaks import peak as _peak
 
     def fun(w):
         narrow = 5.0 / np.sqrt(1 + ((w - 233.6) / 0.25) ** 2)

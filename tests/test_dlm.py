@@ -68,7 +68,7 @@ def test_explicit_mirroring_and_cache(tmp_path):
 def test_goland_doublet_lattice_flutter_beside_sharpy():
     """docs/benchmarks.md section 3: SHARPy's UVLM gives 166 m/s at rho = 1.02; a DLM result belongs in
     roughly 155-170 m/s (coarse 6 x 16 mesh here, the case uses 8 x 24)."""
-    from omase.rfa import fit_case
+    from omase.fits import fit_case
     from omase.stability.flutter import matched_flutter
     from omase.statespace import ASEModel
 

@@ -44,7 +44,7 @@ def test_the_bah_vg_plot_shows_the_elastic_crossing(captured, tmp_path):
 def test_fit_panels_start_at_k_zero(captured, tmp_path):
     """The symlog k axis gave a quarter of each panel to negative k."""
     from omase.case import load_case
-    from omase.rfa import load_or_fit
+    from omase.fits import load_or_fit
 
     case = load_case(ROOT / "cases" / "typical_section" / "ase.yaml")
     rfa = load_or_fit(case)

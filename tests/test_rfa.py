@@ -9,16 +9,8 @@ import pytest
 
 from omase.case import load_case
 from omase.errors import CaseError
-from omase.rfa import (
-    default_lags,
-    fit_case,
-    fit_minimum_state,
-    fit_roger,
-    load_or_fit,
-    normalised_weights,
-    save_fit,
-    weighted_error,
-)
+from omase.fits import fit_case, load_or_fit, save_fit
+from omase.rfa import default_lags, fit_minimum_state, fit_roger, normalised_weights, weighted_error
 from omase_test_support import CASES
 
 K = np.array([0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.7, 0.9, 1.2, 1.6, 2.0])

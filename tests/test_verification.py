@@ -12,7 +12,7 @@ import pytest
 from omase.analysis import model_of
 from omase.autofit import auto_fit
 from omase.case import load_case
-from omase.rfa import fit_case
+from omase.fits import fit_case
 from omase.stability.flutter import flutter, matched_flutter
 from omase.stability.frequency_domain import FDSystem, exact_flutter, exact_margins
 from omase.stability.margins import margins
@@ -89,7 +89,7 @@ def test_critical_points_only_agree_with_the_full_sweep(ase_case, ase_model):
 
 def test_tolerance_from_the_case_analysis_section(tmp_path, ase_case):
     from omase.case import save_case
-    from omase.rfa import save_fit
+    from omase.fits import save_fit
 
     ase_case.tolerance = {"q_f": 1e-6}  # tighter than this fit meets (seen: 3.4e-4)
     path = save_case(ase_case, tmp_path / "ase.yaml")

@@ -19,7 +19,7 @@ import numpy as np
 from omase.analysis import design_record
 from omase.autofit import Condition, auto_fit
 from omase.case import write_atomic_text
-from omase.rfa import fit_settings, load_or_fit, stamp
+from omase.fits import fit_settings, load_or_fit, stamp
 from omase.stability.flutter import flutter
 from omase.stability.margins import margins
 from omase.statespace import ASEModel

@@ -21,7 +21,7 @@ import numpy as np
 
 from omase.aero.dlm import dlm_gaf, trapezoid_grid
 from omase.case import Actuator, Case, Sensor, load_case, save_case
-from omase.rfa import fit_case, save_fit
+from omase.fits import fit_case, save_fit
 from omase.structure.beam import Beam, LumpedMass, assemble, interpolate, modal_analysis
 
 HERE = Path(__file__).resolve().parent

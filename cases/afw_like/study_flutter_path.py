@@ -26,8 +26,8 @@ import numpy as np  # noqa: E402
 
 from omase.analysis import sensitivities  # noqa: E402
 from omase.case import load_case, write_atomic_text  # noqa: E402
+from omase.fits import load_or_fit  # noqa: E402
 from omase.outputs import save_png, write_atomic  # noqa: E402
-from omase.rfa import load_or_fit  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]

@@ -19,8 +19,8 @@ import numpy as np
 
 from omase.analysis import sensitivities
 from omase.case import load_case, write_atomic_text
+from omase.fits import load_or_fit
 from omase.plots import root_locus
-from omase.rfa import load_or_fit
 from omase.stability.flutter import flutter
 
 HERE = Path(__file__).resolve().parent

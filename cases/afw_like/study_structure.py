@@ -28,10 +28,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from omase.case import load_case, write_atomic_text  # noqa: E402
+from omase.fits import fit_case  # noqa: E402
 from omase.om import optimise_verified  # noqa: E402
 from omase.om.verified import design_record  # noqa: E402
 from omase.outputs import save_png  # noqa: E402
-from omase.rfa import fit_case  # noqa: E402
 from omase.stability.flutter import flutter  # noqa: E402
 from omase.stability.margins import margins  # noqa: E402
 from omase.statespace import ASEModel  # noqa: E402

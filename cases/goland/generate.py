@@ -19,7 +19,7 @@ import numpy as np
 
 from omase.aero.strip import strip_gaf
 from omase.case import Case, load_case, save_case
-from omase.rfa import fit_case, save_fit
+from omase.fits import fit_case, save_fit
 from omase.structure.beam import Beam, assemble, modal_analysis
 
 HERE = Path(__file__).resolve().parent

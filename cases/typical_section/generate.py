@@ -24,7 +24,7 @@ import numpy as np
 
 from omase.aero.theodorsen import section_gaf
 from omase.case import Actuator, Case, Sensor, load_case, save_case
-from omase.rfa import fit_case, save_fit
+from omase.fits import fit_case, save_fit
 
 HERE = Path(__file__).resolve().parent
 RHO = 1.225

@@ -6,6 +6,7 @@ import numpy as np
 import openmdao.api as om
 
 from ..statespace import ASEModel
+from .pencil import pencil_shapes
 
 
 def declare_cs_checks(comp: om.ExplicitComponent) -> None:
@@ -37,8 +38,6 @@ def declare_eig_checks(comp: om.ExplicitComponent, model: ASEModel, steps: dict[
     docs/libraries.md), directional with the steps of ``EIG_STEPS`` (absolute, or ``(step, step_calc)``;
     ``steps`` overrides some) for the
     pencil arrays and G, relative 1e-7 for ``q_design`` (never zero: it is refused; the same in Pa and psi)."""
-    from .statespace import pencil_shapes  # statespace.py itself uses declare_cs_checks
-
     steps = EIG_STEPS | (steps or {})
     sizes = {**{k: int(np.prod(s)) for k, s in pencil_shapes(model).items()}, "G": int(np.size(model.G))}
     names = comp._var_rel_names["input"]

@@ -10,7 +10,7 @@ from ..stability.damping import GM_REQ, N_Q, N_STEPS, PM_REQ, RHO, damping_ks, m
 from ..statespace import ASEModel
 from .checks import check_inputs, declare_eig_checks
 from .flutter import nonempty_inputs
-from .statespace import PencilInterface
+from .pencil import PencilInterface
 
 # The KS functions amplify eigenvalue round-off (exp and log of the aggregation): a larger directional step on Ca
 # than the eigen default, still well inside the linear range (Cv's relative default serves).

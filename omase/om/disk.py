@@ -11,7 +11,7 @@ from ..stability.disk import check_skew, disk_analysis, disk_margin_derivatives,
 from ..statespace import ASEModel
 from .checks import check_inputs, declare_eig_checks
 from .flutter import nonempty_inputs
-from .statespace import PencilInterface
+from .pencil import PencilInterface
 
 
 class DiskMarginsComp(om.ExplicitComponent):

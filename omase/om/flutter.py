@@ -9,7 +9,7 @@ from ..stability.damping import reference_frequency
 from ..stability.flutter import flutter, start_instability
 from ..statespace import ASEModel, pencil_eigen_derivatives
 from .checks import check_inputs, declare_eig_checks
-from .statespace import PencilInterface
+from .pencil import PencilInterface
 
 
 def nonempty_inputs(model: ASEModel) -> list[str]:

@@ -21,7 +21,8 @@ from .driver import SteepestDescentDriver
 from .flutter import FlutterComp
 from .margins import MarginsComp
 from .objective import ObjectiveComp
-from .statespace import StateSpaceComp, pencil_names
+from .pencil import pencil_names
+from .statespace import StateSpaceComp
 from .structure import GeneralizedStructureComp, StructuralModificationComp
 
 Q_UNITS = {"SI": "Pa", "in-lb-s": "psi"}

@@ -9,7 +9,7 @@ from ..stability.margins import DB, GAIN_RANGE, margin_pencil_derivatives, margi
 from ..statespace import ASEModel
 from .checks import check_inputs, declare_eig_checks
 from .flutter import nonempty_inputs
-from .statespace import PencilInterface
+from .pencil import PencilInterface
 
 # OpenMDAO has no decibel unit: gain margins carry units=None and say "dB" in their description.
 KEYS = (

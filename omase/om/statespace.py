@@ -1,81 +1,16 @@
-"""StateSpaceComp: structure, actuators and sensors -> the open-loop plant pencil (Eq. 4-8), and the pencil interface
-the stability components read it through."""
+"""StateSpaceComp: structure, actuators and sensors -> the open-loop plant pencil (Eq. 4-8), passed on through the
+pencil interface (:mod:`omase.om.pencil`)."""
 
 from __future__ import annotations
 
 import numpy as np
 import openmdao.api as om
 
-from ..statespace import (
-    ASEModel,
-    Pencil,
-    model_inputs,
-    model_with_inputs,
-    pencil_partials,
-    pencil_pattern,
-)
+from ..statespace import ASEModel, model_inputs, model_with_inputs, pencil_partials
 from .checks import check_inputs, declare_cs_checks
+from .pencil import PencilInterface, pencil_names, pencil_shapes, pencil_values
 
-
-class PencilInterface:
-    """What passes from :class:`StateSpaceComp` to the stability components: each pencil array ``E0, F0, B, Cv,
-    Ca`` as its values at :func:`omase.statespace.pencil_pattern` (a 1-D input of that size), the entries a model
-    input can change. The rest of each array is a constant of the layout, held once here (``base``), so values,
-    partials, check_partials and memory scale with the pattern, not with N x N.
-    """
-
-    def __init__(self, model: ASEModel):
-        self.model = model
-        self.base = model.pencil()
-        self.pattern = pencil_pattern(model)
-
-    @property
-    def names(self) -> list[str]:
-        """The arrays that travel: those a model input reaches (no Ca without an acceleration sensor, no B, Cv
-        without a loop; an empty variable is not one)."""
-        return [k for k, idx in self.pattern.items() if idx.size]
-
-    @property
-    def shapes(self) -> dict[str, tuple[int]]:
-        return {k: (self.pattern[k].size,) for k in self.names}
-
-    def values(self, pencil: Pencil | None = None) -> dict[str, np.ndarray]:
-        """The interface values of a pencil of this layout (default: the model's own)."""
-        pencil = self.base if pencil is None else pencil
-        return {k: np.asarray(getattr(pencil, k)).reshape(-1)[self.pattern[k]] for k in self.names}
-
-    def pencil(self, inputs) -> Pencil:
-        """The full pencil of the interface values ``inputs[k]`` (the constant entries from ``base``)."""
-        arrays = {}
-        for k in self.names:
-            idx = self.pattern[k]
-            v = np.asarray(inputs[k])
-            A = getattr(self.base, k)
-            A = A.astype(np.result_type(A, v))  # a copy (complex under complex step)
-            A.reshape(-1)[idx] = v
-            arrays[k] = A
-        return self.base.with_arrays(**arrays)
-
-    def restrict(self, d: dict) -> dict[str, np.ndarray]:
-        """Derivatives with respect to whole pencil arrays (N x N) -> with respect to the interface values; other
-        entries of ``d`` (G, q_design, ...) flattened as they are."""
-        return {k: np.ravel(v)[self.pattern[k]] if k in self.pattern else np.ravel(v) for k, v in d.items()}
-
-
-def pencil_names(model: ASEModel) -> list[str]:
-    """The pencil arrays that travel between the components of this model (:attr:`PencilInterface.names`)."""
-    return PencilInterface(model).names
-
-
-def pencil_shapes(model: ASEModel) -> dict[str, tuple[int]]:
-    """Shapes of the pencil values that components pass to each other (:class:`PencilInterface`)."""
-    return PencilInterface(model).shapes
-
-
-def pencil_values(model: ASEModel, pencil: Pencil | None = None) -> dict[str, np.ndarray]:
-    """The values a stability component takes for the model's pencil (or another of its layout): for a component
-    used alone, ``prob.set_val(k, v)`` for each of them."""
-    return PencilInterface(model).values(pencil)
+__all__ = ["PencilInterface", "StateSpaceComp", "pencil_names", "pencil_shapes", "pencil_values"]
 
 
 class StateSpaceComp(om.ExplicitComponent):

@@ -33,8 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from ..autofit import Condition, auto_fit
+from ..fits import fit_settings, stamp
 from ..optimality import Optimality
-from ..rfa import fit_settings, stamp
 from ..statespace import ASEModel, model_inputs, model_with_inputs
 from ..verification import Verification, tolerance_of, verify
 from .optimality import driver_optimality
@@ -312,7 +312,7 @@ def optimise_verified(
     checked, and the result says so (``--no-verify`` of ``omase design``). ``progress`` (default: the sink of
     :mod:`omase.om.progress`, if set) receives one line per driver iteration and per verification round.
     """
-    from ..rfa import load_or_fit
+    from ..fits import load_or_fit
     from .driver import SteepestDescentDriver
     from .group import problem_from_case
     from .progress import ProgressRecorder, sink

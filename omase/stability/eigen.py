@@ -488,10 +488,10 @@ def refine_crossing(
             return Crossing(t_new, complex(lam_star), x, y, complex(dl), direction, r, EIG_COUNT.n - n0)
         t_ref, lam_ref, x_ref, dl_ref = t, li, x, dl
         t = t_new
-    return _bisect_crossing(family, pa, pb, r, direction, rtol, n0)
+    return bisect_crossing(family, pa, pb, r, direction, rtol, n0)
 
 
-def _bisect_crossing(
+def bisect_crossing(
     family: Family, pa: EigenPoint, pb: EigenPoint, r: int, direction: str, rtol: float, n0: int, max_iter: int = 80
 ) -> Crossing:
     """Fallback when Newton does not settle (close or coalescing roots make it jump): bisection on the

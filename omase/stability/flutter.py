@@ -168,7 +168,7 @@ def flutter(
         G=G,
     )
     res.eig_refine = EIG_COUNT.n - n0
-    _classify(res, sw, pencil, crossings, lambda c: c.t)
+    classify(res, sw, pencil, crossings, lambda c: c.t)
     return res
 
 
@@ -198,7 +198,7 @@ def start_instability(
     return sigma, {n: np.real(c * v) for n, v in d.items()}
 
 
-def _rigid_branches(sw: Sweep, pencil: Pencil) -> set[int]:
+def rigid_branches(sw: Sweep, pencil: Pencil) -> set[int]:
     """Branches that start at the origin when the structure has rigid-body modes (zero in-vacuo
     frequency): flight-mechanics roots, whose crossings are listed but are not flutter."""
     Ms = pencil.E0[pencil.xd, pencil.xd]
@@ -210,14 +210,14 @@ def _rigid_branches(sw: Sweep, pencil: Pencil) -> set[int]:
     return {int(r) for r in np.flatnonzero(np.abs(sw.lam[0]) < 0.05 * w_el)}
 
 
-def _classify(res: FlutterResult, sw: Sweep, pencil: Pencil, crossings: list[Crossing], q_of) -> None:
+def classify(res: FlutterResult, sw: Sweep, pencil: Pencil, crossings: list[Crossing], q_of) -> None:
     """Fill q_f (lowest destabilising crossing with omega > 0), divergence (the lowest with omega = 0; with
     q_f, the lowest instability ``q_inst``) and the roots unstable from the start.
 
     Every crossing at q > 0 is an instability, whatever branch it is on (an elastic mode, a rigid-body
     root, a lag or actuator root): only roots already unstable at the smallest q analysed do not cross,
     and those are listed apart (flight mechanics, or a loop unstable without airflow)."""
-    rigid = _rigid_branches(sw, pencil)
+    rigid = rigid_branches(sw, pencil)
     res.rigid_branches = sorted(rigid)
     # Upper half-plane (or real) roots only: one of each conjugate pair; (root, rigid-body?).
     start = [(complex(sw.lam[0, r]), r in rigid) for r in sw.unstable_at_start if sw.lam[0, r].imag >= 0]
@@ -298,7 +298,7 @@ def matched_flutter(
         G=fam.G,
         density=density,
     )
-    _classify(res, sw, pencil, crossings, lambda c: q_of_V * c.t**2)
+    classify(res, sw, pencil, crossings, lambda c: q_of_V * c.t**2)
     if res.critical is not None:
         res.V_f = float(res.critical.t)
         res.V = res.V_f  # k_f = omega_f b / V_f

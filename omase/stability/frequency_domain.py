@@ -33,68 +33,17 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.linalg as sla
-from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq
 
 from ..case import Actuator, Sensor
+from ..gaf import GAF, tabulated_gaf
 from .eigen import find_crossings, sweep
 from .instability import LowestInstability
+from .peaks import mu_upper, peak, perron_bound
 
 DB = 20.0 / np.log(10.0)
 DEG = 180.0 / np.pi
 GAIN_RANGE = 100.0  # the state-space search range of the gain margins (omase.stability.margins)
-
-
-class GAF:
-    """``Q(ik)`` (n, n + nc) as a function of k with ``dQ/dk`` and ``d2Q/dk2``: a cubic spline in k of the
-    tabulated matrices (real and imaginary parts, scipy's not-a-knot end conditions), or an analytic
-    function with finite-difference derivatives. ``k_max`` is the top of the range where Q is known."""
-
-    def __init__(self, k: np.ndarray | None = None, Q: np.ndarray | None = None, fun=None, k_max: float | None = None):
-        if fun is not None:
-            self._fun = fun
-            self.k_max = float(np.inf if k_max is None else k_max)
-            self.tabulated = False
-            return
-        k = np.asarray(k, float)
-        self.k_table = k
-        self.k_max = float(k[-1])
-        self.tabulated = True
-        # One complex spline: the same interpolant as splines of the real and imaginary parts (the spline is
-        # linear in the data), at half the cost per evaluation.
-        spline = CubicSpline(k, np.asarray(Q, complex), axis=0)
-        self._splines = [spline.derivative(d) if d else spline for d in (0, 1, 2)]
-
-    def _eval(self, k: float, order: int) -> np.ndarray:
-        if not self.tabulated:
-            if order == 0:
-                return np.asarray(self._fun(k), complex)
-            h = 1e-5 * max(abs(k), 1e-2)
-            lo = max(k - h, 0.0)
-            if order == 1:
-                return (np.asarray(self._fun(k + h)) - np.asarray(self._fun(lo))) / (k + h - lo)
-            return (np.asarray(self._fun(k + h)) - 2 * np.asarray(self._fun(k)) + np.asarray(self._fun(k - h))) / h**2
-        return self._splines[order](k)
-
-    def __call__(self, k: float) -> np.ndarray:
-        return self._eval(k, 0)
-
-    def many(self, k: np.ndarray, order: int = 0) -> np.ndarray:
-        """``Q`` (or its ``order``-th k-derivative) at every k of an array: (m, n, n + nc)."""
-        if self.tabulated:
-            return self._splines[order](np.asarray(k, float))
-        return np.array([self._eval(float(x), order) for x in k])
-
-    def dk(self, k: float) -> np.ndarray:
-        return self._eval(k, 1)
-
-    def dk2(self, k: float) -> np.ndarray:
-        return self._eval(k, 2)
-
-
-def tabulated_gaf(k: np.ndarray, Q: np.ndarray) -> GAF:
-    """Cubic-spline interpolation of tabulated ``Q(ik)`` in k (real and imaginary parts)."""
-    return GAF(k, Q)
 
 
 @dataclass
@@ -881,7 +830,6 @@ def exact_disk_margins(
     omega^2 Mc) T`` with every loop open, ``L = K(i omega) P``, ``S = (I + L)^-1`` over the tabulated range.
     ``seeds`` [rad/s]: frequencies where sharp peaks are expected (the state-space peaks and lightly damped
     roots), sampled exactly by the search so a narrow resonance between grid points is not missed."""
-    from .disk import _peak, mu_upper, perron_bound
 
     n = sys.n
     w_hi = sys.omega_max if omega_max is None else min(omega_max, sys.omega_max)
@@ -905,11 +853,11 @@ def exact_disk_margins(
 
     alphas = []
     for l in range(len(acts)):
-        alphas.append(1.0 / _peak(lambda x, l=l: abs(S(x)[l, l] - c0), w_lo, w_hi, seeds=seeds)[1])
+        alphas.append(1.0 / peak(lambda x, l=l: abs(S(x)[l, l] - c0), w_lo, w_hi, seeds=seeds)[1])
     multi = None
     if multiloop and len(acts) > 1:
         I = np.eye(len(acts))
-        m = _peak(
+        m = peak(
             lambda x: perron_bound(S(x) - c0 * I), w_lo, w_hi, fine=lambda x: mu_upper(S(x) - c0 * I)[0], seeds=seeds
         )[1]
         multi = 1.0 / m

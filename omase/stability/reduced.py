@@ -32,7 +32,7 @@ from scipy.sparse.linalg import LinearOperator, eigs
 from ..errors import ConvergenceError
 from ..statespace import ASEModel, Pencil
 from .eigen import EIG_COUNT, Crossing, find_crossings, on_blas_threads, sweep
-from .flutter import DEFAULT_N_Q, FlutterResult, QFamily, _classify, _rigid_branches, q_grid
+from .flutter import DEFAULT_N_Q, FlutterResult, QFamily, classify, q_grid, rigid_branches
 from .margins import GainFamily, MarginsResult, margins
 
 
@@ -251,7 +251,7 @@ def flutter_reduced(
     fam_r, fam = QFamily(red, G), QFamily(pencil, G)
     sw = sweep(fam_r, q_grid(q_max, n_q))
     n0 = EIG_COUNT.n
-    rigid = _rigid_branches(sw, red)  # flight-mechanics crossings are listed, not flutter: not refined
+    rigid = rigid_branches(sw, red)  # flight-mechanics crossings are listed, not flutter: not refined
     crossings = [
         _refined(c, fam, lift(pencil, red, Phi, c.x))
         if c.branch not in rigid
@@ -261,7 +261,7 @@ def flutter_reduced(
     res = FlutterResult(q_max=q_max, V=model.V, b=model.b, crossings=crossings, sweep=sw, pencil=pencil, G=G)
     res.eig_refine = EIG_COUNT.n - n0
     res.basis = Phi
-    _classify(res, sw, red, crossings, lambda c: c.t)
+    classify(res, sw, red, crossings, lambda c: c.t)
     if res.critical is not None and not res.critical.refined:
         raise ConvergenceError(
             f"flutter crossing near q = {res.critical.t:.6g}: the full-model Newton refinement "

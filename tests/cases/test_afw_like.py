@@ -8,7 +8,7 @@ import pytest
 
 from omase.analysis import model_of
 from omase.case import load_case
-from omase.rfa import load_or_fit
+from omase.fits import load_or_fit
 from omase.stability.flutter import flutter
 from omase_test_support import ROOT, load_script
 

@@ -358,7 +358,7 @@ def _bah_import(out, mach):
 def _consistent_case(path):
     """The case a reader sees: loads, and its stored fit is the one made from its own tables (read_fit checks)."""
     from omase.case import load_case
-    from omase.rfa import read_fit, stored_fit_path
+    from omase.fits import read_fit, stored_fit_path
 
     case = load_case(path)
     read_fit(case, stored_fit_path(case))
