@@ -7,6 +7,7 @@ the sweeps and the OpenMDAO layer share one path. Every state-space answer comes
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -14,12 +15,13 @@ import numpy as np
 
 from .case import Case
 from .errors import CaseError
-from .fits import load_or_fit
+from .fits import is_auto, load_or_fit
+from .stability.disk import disk_analysis, disk_margin_derivatives
 from .stability.flutter import FlutterResult, flutter, matched_flutter
 from .stability.margins import MarginsResult, margin_derivatives, margins
-from .stability.sensitivity import flutter_omega_derivatives, flutter_q_derivatives, named
+from .stability.sensitivity import flutter_omega_derivatives, flutter_q_derivatives, from_pencil, named
 from .statespace import ASEModel, eigen_derivatives
-from .verification import Verification, tolerance_of, unverified, verify
+from .verification import Verification, start_roots, tolerance_of, unverified, verify
 
 REQUIREMENTS = {"FM": 0.44, "GM": 6.0, "PM": 60.0}  # paper / docs/benchmarks.md section 6: FM, |GM| [dB], |PM| [deg]
 MARGIN_KEYS = (("gm_pos", "gm_pos_db"), ("gm_neg", "gm_neg_db"), ("pm_pos", "pm_pos_deg"), ("pm_neg", "pm_neg_deg"))
@@ -76,10 +78,6 @@ def advice(case: Case | None, model: ASEModel | None = None, **question) -> str:
     the advice says to put this one into the case before refitting."""
     if case is None or case.path is None:
         return "refit the approximation (omase.fits.fit_case with the automatic fit)"
-    import json
-
-    from .fits import is_auto
-
     cmd = f"omase fit {case.path}"
     if not is_auto(case):
         return f"let omase choose the fit (aerodynamics.rfa.auto: true) and run `{cmd}`"
@@ -108,8 +106,6 @@ def advice(case: Case | None, model: ASEModel | None = None, **question) -> str:
 def unstable_at_start_json(res: FlutterResult) -> list[dict]:
     """Roots unstable already at the smallest q analysed (upper half-plane), for the JSON contract, with
     their reduced frequency there (beyond the tabulated range the fit extrapolates)."""
-    from .verification import start_roots
-
     return [
         {"re": float(lam.real), "im": float(lam.imag), "rigid_body": bool(rigid), "k": float(k)}
         for lam, rigid, k in start_roots(res, np.inf)
@@ -154,9 +150,6 @@ def disk_sensitivities(model: ASEModel, q_design: float, pencil=None) -> dict[st
     """Derivatives of the disk sizes (``disk_alpha[i,j]``: the loop at actuator i, j its sensor, the first when it
     has several; ``disk_alpha``: all loops at once) with respect to every design variable, from one linear solve
     per peak chained through the pencil arrays (docs/conventions.md)."""
-    from .stability.disk import disk_analysis, disk_margin_derivatives
-    from .stability.sensitivity import from_pencil
-
     dres = disk_analysis(model, q_design, pencil=pencil)
     out = {}
     for d in dres.loops:

@@ -25,14 +25,17 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from .errors import CaseError
 from .rfa import RFA, default_lags, fit_minimum_state, fit_roger, normalised_weights, term_errors
+from .stability.flutter import flutter, matched_flutter
 from .stability.frequency_domain import ExactSolveError, FDSystem, exact_flutter, exact_margins, exact_matched
-from .verification import exact_memo, tolerance_of, verify
+from .stability.margins import margins
+from .statespace import ASEModel, case_gaf
+from .verification import exact_memo, start_roots, tolerance_of, verify
 
 MAX_LAGS = 10  # default cap on the number of lags the automatic fit tries
 CRITICAL_WEIGHT = 100.0  # weight of the points at the critical reduced frequencies, relative to the table's
@@ -111,8 +114,6 @@ def conditions_of(case) -> list[Condition]:
 
 def critical_reduced_frequencies(case, conditions: list[Condition]) -> list[float]:
     """Reduced frequencies of the exact critical roots: flutter (fixed V and matched) and margin crossovers."""
-    from dataclasses import replace
-
     sysx = FDSystem.from_case(case)
     ks: list[float] = []
     for c in conditions:
@@ -149,8 +150,6 @@ def critical_reduced_frequencies(case, conditions: list[Condition]) -> list[floa
 def _fit(case, n_lags: int, k_top: float, critical_k: list[float], method: str) -> RFA:
     """One candidate: the table up to ``k_top`` plus weighted points at the critical k, exact at k = 0, slopes
     of the rigid-body columns exact at k = 0."""
-    from .statespace import case_gaf
-
     Q = np.concatenate([case.Qs, case.Qc], axis=2)
     use = case.k <= k_top * (1 + 1e-12)
     k, Qf = case.k[use], Q[use]
@@ -177,10 +176,6 @@ def _fit(case, n_lags: int, k_top: float, critical_k: list[float], method: str) 
 
 def _check(case, rfa: RFA, conditions: list[Condition], tol: dict) -> tuple[bool, float, list[str]]:
     """Verify one fit at every condition: (ok, worst normalised error, problems)."""
-    from .stability.flutter import flutter, matched_flutter
-    from .stability.margins import margins
-    from .statespace import ASEModel
-
     model = ASEModel.from_case(case, rfa)
     problems: list[str] = []
     worst = 0.0
@@ -196,8 +191,6 @@ def _check(case, rfa: RFA, conditions: list[Condition], tol: dict) -> tuple[bool
         problems += [f"{c.label}: {p}" for p in v.problems]
         # An elastic root unstable at the smallest q beyond the tables is the fit's extrapolation (aerodynamic damping
         # of the wrong sign at high k): the exact solution cannot refute it, so the fit must not produce it.
-        from .verification import start_roots
-
         for lam, rigid, k in start_roots(fr, float(case.k[-1])):
             if not rigid and k > case.k[-1]:
                 problems.append(f"{c.label}: root {lam:.4g} unstable at the smallest q, k = {k:.3g} beyond the tables")

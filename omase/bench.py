@@ -11,15 +11,29 @@ import re
 import resource
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_info
 
+from .analysis import disk_sensitivities, model_of
+from .autofit import auto_fit
+from .case import load_case
+from .control_law import Block, ControlLaw, Loop
 from .rfa import RFA
-from .statespace import ASEModel
+from .stability.damping import lowest_elastic_frequency
+from .stability.disk import disk_analysis
+from .stability.eigen import EIG_COUNT, bisect_crossing
+from .stability.flutter import QFamily, flutter, matched_flutter
+from .stability.frequency_domain import FDSystem, exact_flutter
+from .stability.margins import margin_derivatives, margins
+from .stability.reduced import flutter_reduced, margins_reduced
+from .statespace import PENCIL_ARRAYS, ASEModel, eigen_derivatives, pencil_eigen_derivatives, pencil_pattern
+from .verification import verify
 
 
 def augmented_model(base: ASEModel, n_states: int, n_lags: int = 8, seed: int = 0) -> ASEModel:
@@ -79,8 +93,6 @@ def _median_time(fn: Callable[[], object], repeat: int) -> float:
 
 def machine() -> dict:
     """Cores, CPU, Python and numpy, the BLAS libraries and their thread counts."""
-    from threadpoolctl import threadpool_info
-
     cpu = ""
     try:
         cpu = next(x.split(":", 1)[1].strip() for x in open("/proc/cpuinfo") if x.startswith("model name"))
@@ -101,9 +113,6 @@ def machine() -> dict:
 
 
 def _bundled(root: Path) -> dict[str, tuple[ASEModel, float]]:
-    from .analysis import model_of
-    from .case import load_case
-
     out = {}
     for name, rel in (
         ("HP-1", "cases/typical_section/hp1.yaml"),
@@ -119,9 +128,6 @@ def _bundled(root: Path) -> dict[str, tuple[ASEModel, float]]:
 def eig_per_flutter_point(root: Path) -> dict:
     """Eigen-solutions to refine each case's flutter crossing after the sweep: the safeguarded Newton
     (Eq. 16) against bisection on the same sweep bracket, to the same tolerance (1e-10 relative)."""
-    from .stability.eigen import EIG_COUNT, bisect_crossing
-    from .stability.flutter import QFamily, flutter
-
     rows = {}
     for name, (m, q_max) in _bundled(root).items():
         f = flutter(m, q_max)
@@ -139,11 +145,6 @@ def grad_vs_fd(root: Path, Ns: list[int], repeat: int = 5, n_fd: int = 10, seed:
     stiffness and mass change in the modal basis like an element gauge) from one eigen-triplet,
     against forward finite differences (N flutter solves; timed on ``n_fd`` of them, medians, and
     checked against the analytic values)."""
-    from .analysis import model_of
-    from .case import load_case
-    from .stability.flutter import flutter
-    from .statespace import eigen_derivatives
-
     case = load_case(root / "cases/afw_like/afw_like.yaml")
     m = model_of(case)
     G = np.array([[0.0], [-0.062], [0.0], [-0.0323]])  # the J-minimum with G1 = G3 = 0 (flutter at 2.4 psi)
@@ -191,12 +192,6 @@ def frequency_domain_comparison(root: Path, N: int = 100, repeat: int = 3) -> di
     the exact frequency-domain flutter determinant on the tabulated doublet-lattice Q(ik) (no RFA: spline in k, as
     a p-k code interpolates its tables), and the cost of q_f with N gradients each way (omase: one solve and one
     eigen-triplet; frequency domain: N + 1 solves for forward differences)."""
-    from .analysis import model_of
-    from .case import load_case
-    from .stability.flutter import flutter
-    from .stability.frequency_domain import FDSystem, exact_flutter
-    from .statespace import eigen_derivatives
-
     c = load_case(root / "cases/afw_like/afw_like.yaml")
     m = model_of(c)
     G = np.array([[0.0], [-0.062], [0.0], [-0.0323]])
@@ -228,13 +223,6 @@ def frequency_domain_comparison(root: Path, N: int = 100, repeat: int = 3) -> di
 def verification_cost(root: Path, repeat: int = 3) -> dict:
     """What the exact check and the automatic fit cost beside one state-space flutter solve: the AFW-like start
     law (flutter at the case's V; margins at q_d of the J-minimum gains) and the BAH wing (matched point)."""
-    from .analysis import model_of
-    from .autofit import auto_fit
-    from .case import load_case
-    from .stability.flutter import flutter, matched_flutter
-    from .stability.margins import margins
-    from .verification import verify
-
     out = {}
     c = load_case(root / "cases/afw_like/afw_like.yaml")
     m = model_of(c)
@@ -281,15 +269,6 @@ def law_and_disk_cost(root: Path, repeat: int = 3, n_fd: int = 6) -> dict:
     elastic mode and a second-order roll-off in every loop (8 more states); the disk margins (each loop and all
     at once) and all their analytic derivatives, against central finite differences of the whole disk computation
     (timed on ``n_fd`` structural entries, median times the number of variables)."""
-    from .analysis import disk_sensitivities, model_of
-    from .case import load_case
-    from .control_law import Block, ControlLaw, Loop
-    from .stability.damping import lowest_elastic_frequency
-    from .stability.disk import disk_analysis
-    from .stability.flutter import flutter
-    from .stability.margins import margin_derivatives, margins
-    from .statespace import eigen_derivatives
-
     c = load_case(root / "cases/afw_like/afw_like.yaml")
     G = np.array([[0.01864669], [-0.00565532], [0.02208281], [-0.02612833]])
     m = model_of(c).with_(G=G)
@@ -348,13 +327,6 @@ def model_size(n_states: int, root: Path, dense_check: bool = False) -> dict:
     """Flutter, the margins of both loops and every gradient (q_f and each margin with respect to all
     model inputs) of the AFW-like wing augmented to ``n_states`` states, on the reduced path (and on
     the dense one for comparison when ``dense_check``)."""
-    from .analysis import model_of
-    from .case import load_case
-    from .stability.flutter import flutter
-    from .stability.margins import margin_derivatives, margins
-    from .stability.reduced import flutter_reduced, margins_reduced
-    from .statespace import eigen_derivatives
-
     case = load_case(root / "cases/afw_like/afw_like.yaml")
     base = model_of(case)
     m = base if n_states <= 28 else augmented_model(base, n_states)
@@ -414,10 +386,6 @@ def interface_cost(root: Path, sizes: list[int], repeat: int = 5) -> dict:
     each model size: the entries of E0, F0, B, Cv, Ca dense (N x N and the rest) and at their pattern, and the time
     of one eigenvalue's derivatives with respect to them (every entry, or the pattern's only) - per critical
     point and output, what the partials of FlutterComp, MarginsComp and the KS components cost and hold."""
-    from .analysis import model_of
-    from .case import load_case
-    from .statespace import PENCIL_ARRAYS, pencil_eigen_derivatives, pencil_pattern
-
     base = model_of(load_case(root / "cases/afw_like/afw_like.yaml"))
     G = np.array([[0.0], [-0.062], [0.0], [-0.0323]])
     rng = np.random.default_rng(0)
@@ -442,8 +410,6 @@ def interface_cost(root: Path, sizes: list[int], repeat: int = 5) -> dict:
 def design_seconds(root: Path, quick: bool) -> tuple[float, dict[str, float]]:
     """Wall time of ``omase design cases/afw_like`` (``--quick`` for the quick bench) and each study's own time
     (from its progress lines), written to a scratch directory so the committed reports stay as they are."""
-    import tempfile
-
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "omase.cli", "design", str(root / "cases/afw_like"), "--out", tmp, "--quiet"]
         t0 = time.perf_counter()

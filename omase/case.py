@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import math
 import os
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,6 +17,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from .control_law import BLOCKS, Block, ControlLaw, LawError, Loop, to_spec, validate
 from .errors import CaseError, short
 from .outputs import NAME_MAX, save_npz_atomic, write_atomic, write_atomic_text  # noqa: F401 (re-exported)
 
@@ -292,8 +294,6 @@ MAX_NPZ_ELEMENTS = 20_000_000  # in all arrays of one NPZ file (160 MB of float6
 def _npz_sizes(file: str) -> None:
     """Read every member's header (shape and dtype) before anything is decompressed: a small archive that declares
     a huge array is refused in milliseconds, not after gigabytes of inflation."""
-    import zipfile
-
     total = 0
     try:
         with zipfile.ZipFile(file) as zf:
@@ -628,8 +628,6 @@ def load_case(path: str | os.PathLike) -> Case:
 def _law(file: str, spec: Any, actuators: list[str], sensors: list[str]):
     """``control.law``: filter chains on loops of the gains, ``[{actuator, sensor, name?, blocks: [{kind:
     {param: value}}, ...]}, ...]`` (docs/conventions.md), validated like the rest of the case."""
-    from .control_law import BLOCKS, Block, ControlLaw, LawError, Loop, validate
-
     if not isinstance(spec, list) or not spec:
         raise CaseError(file, "control.law", "expected a non-empty list of loops {actuator, sensor, blocks}")
     loops = []
@@ -678,8 +676,6 @@ MAX_LAW_STATES = 2000  # states of a law in matrix form once realised loop by lo
 def _matrix_law(file: str, ydir: Path, spec: Any, na: int, ns: int):
     """``control.law: {npz: law.npz}`` with ``Ac (nc, nc)``, ``Bc (nc, ns)``, ``Cc (na, nc)`` (all three, or none
     for a static law) and ``Dc (na, ns)`` (default 0): ``x_c' = Ac x_c + Bc y``, ``u = Cc x_c + Dc y``."""
-    from .control_law import ControlLaw, LawError, validate
-
     _check_keys(file, "control.law", spec, "control.law")
     lfile, data = _load_npz(file, ydir, spec["npz"], "control.law.npz")
     unknown = sorted(set(data) - {"Ac", "Bc", "Cc", "Dc"})
@@ -834,8 +830,6 @@ def case_to_dict(case: Case, npz_name: str, law_name: str | None = None) -> dict
         if case.law is not None and case.law.matrices is not None:
             out["control"]["law"] = {"npz": law_name}
         elif case.law is not None:
-            from .control_law import to_spec
-
             out["control"]["law"] = to_spec(
                 case.law, [a.surface for a in case.actuators], [s.name for s in case.sensors]
             )

@@ -23,6 +23,10 @@ from pathlib import Path
 from . import __version__
 from .errors import CaseError, ConvergenceError
 
+# The commands import what they use inside their own functions: `omase --help` and a bad option answer without
+# loading scipy, matplotlib or OpenMDAO. Elsewhere a function imports only an optional dependency (PanelAero,
+# pyNastran, dask, pyarrow, matplotlib) or, in the OpenMDAO plugin's command and report, this module and the plots.
+
 UNITS = {
     "SI": {"q": "Pa", "V": "m/s", "rho": "kg/m^3"},
     "in-lb-s": {"q": "psi", "V": "in/s", "rho": "lb-s^2/in^4"},

@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import logging
 import re
 from pathlib import Path
 
@@ -39,8 +40,6 @@ def _pynastran():
 def _quiet_log():
     """pyNastran's messages go nowhere: its logger prints INFO lines on stdout, which is the command's answer (a
     garbage OP4 printed 'rc2 big=...'); what went wrong reaches the user as omase's one-line error."""
-    import logging
-
     log = logging.getLogger("omase.pyNastran")
     if not log.handlers:
         log.addHandler(logging.NullHandler())

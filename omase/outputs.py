@@ -9,11 +9,17 @@ command's inputs (or a file the case reads), and its folder must be writable.
 
 from __future__ import annotations
 
+import hashlib
 import os
+import re
+import shutil
 import tempfile
 import time
 from collections.abc import Iterable
 from pathlib import Path
+
+import numpy as np
+import yaml
 
 from .errors import CaseError
 
@@ -129,8 +135,6 @@ def write_atomic_text(path: str | os.PathLike, text: str) -> None:
 
 def save_npz_atomic(path: str | os.PathLike, **arrays) -> None:
     """Write an NPZ file atomically."""
-    import numpy as np
-
     write_atomic(Path(path), lambda fh: np.savez(fh, **arrays))
 
 
@@ -151,8 +155,6 @@ _DATA_SUFFIXES = (".npz", ".rfa.npz", ".design.npz", ".law.npz")  # the data fil
 def staging_folder(parent: Path) -> Path:
     """A scratch folder in ``parent`` marked with this process's id; scratch folders of processes that are gone
     (an import killed half-way) are removed first."""
-    import shutil
-
     for d in parent.glob(SCRATCH_PREFIX + "*"):
         try:
             pid = int((d / "owner.pid").read_text())
@@ -192,11 +194,6 @@ def publish_case(staging: Path, out: Path) -> Path:
     the old ones, and the YAML that names them replaces the old YAML in one rename: the commit. Only then are the
     data files an import of this name wrote before (plain or generation names) and the new YAML does not name
     removed; a kill before that leaves them, and the next import removes them."""
-    import hashlib
-    import re
-
-    import yaml
-
     stem, parent = out.stem, out.parent
     staged_yaml = staging / out.name
     data = sorted(p for p in staging.iterdir() if p.name != out.name and p.name != "owner.pid")

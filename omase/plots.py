@@ -12,6 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .outputs import save_png  # noqa: E402
+from .structure.beam import interpolate
 
 
 def _save(fig, path: str | os.PathLike) -> Path:
@@ -207,8 +208,6 @@ def rfa_fit(
 
 def beam_mode_shapes(beam, modes, path: str | os.PathLike, title: str = "", n_show: int = 4) -> Path:
     """Bending deflection and twist of the first modes along the span."""
-    from .structure.beam import interpolate
-
     ys = np.linspace(beam.y[0], beam.y[-1], 200)
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
     n = min(n_show, modes.phi.shape[1])

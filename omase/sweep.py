@@ -26,6 +26,7 @@ failed conditions. The table holds no wall times, so a rerun reproduces it byte 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import os
@@ -36,9 +37,13 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
-from .analysis import Q_UNITS, REQUIREMENTS
+from .analysis import Q_UNITS, REQUIREMENTS, clearance, model_of
+from .case import load_case, number, path_text, read_yaml
 from .errors import CaseError
+from .fits import stored_fit_path
+from .outputs import case_files, save_png, target, write_atomic, write_atomic_text
 
 FORMAT = "omase-sweep/1"
 EXECUTORS = ("serial", "process", "dask")
@@ -84,8 +89,6 @@ class Task:
         """A fingerprint of everything that determines this condition's row: the case's files (YAML, NPZ, stored
         fit) by content, the design dynamic pressure, the gain rule, the requirements and whether it is verified.
         ``--resume`` keeps a row only when its key is this one, so a changed spec or case is recomputed."""
-        import hashlib
-
         doc = {  # by content only (file names without folders): the same key on every machine and clone
             "files": self.files,
             "q_design": self.q_design,
@@ -100,12 +103,6 @@ class Task:
 def case_digest(case_path: str) -> tuple[dict[str, str], str | None]:
     """sha256 of every file the case reads and of its stored fit (only the YAML's when the case does not load:
     that condition's row reports the error), and the case's unit system (None when it does not load)."""
-    import hashlib
-
-    from .case import load_case
-    from .fits import stored_fit_path
-    from .outputs import case_files
-
     try:
         case = load_case(case_path)
         files, units = case_files(case) + [stored_fit_path(case)], case.units
@@ -137,8 +134,6 @@ class SweepSpec:
 def _number(file: str, where: str, v, positive: bool = True) -> float:
     """A number of the spec, by the case reader's rule (finite, at most 1e30 in magnitude: a gain scale of 1e300
     or a q_design of 1e308 is refused, not computed)."""
-    from .case import number
-
     return number(file, where, v, positive=positive)  # positive: zero refused too
 
 
@@ -146,9 +141,6 @@ def load_spec(path: str | os.PathLike) -> SweepSpec:
     """Read and validate a sweep spec before anything runs; every error names the file and the field
     (CaseError, exit 2): unknown or misspelt keys, wrong types, NaN, sizes beyond the limits, outputs that
     cannot be written."""
-    from .case import path_text, read_yaml
-    from .outputs import target
-
     path = Path(path)
     file = str(path)
     data = read_yaml(path)
@@ -248,17 +240,12 @@ def load_spec(path: str | os.PathLike) -> SweepSpec:
 @lru_cache(maxsize=8)
 def _model(case_path: str):
     """The case and its model, once per worker process (the stored fit, or a fit made here)."""
-    from .analysis import model_of
-    from .case import load_case
-
     case = load_case(case_path)
     return case, model_of(case, warn=lambda _msg: None)
 
 
 def run_task(task: Task) -> dict:
     """The verified clearance of one condition -> one row (errors are reported in the row, not raised)."""
-    from .analysis import clearance
-
     row = dict.fromkeys(COLUMNS, None)
     row |= {"case": task.case, "q_design": task.q_design, "gains": task.gains, "error": "", "reasons": ""}
     row["key"] = task.key  # before the model is built (an automatic fit stored on the way changes the files)
@@ -315,8 +302,6 @@ def run_task(task: Task) -> dict:
 
 
 def _limit_threads() -> None:
-    from threadpoolctl import threadpool_limits
-
     threadpool_limits(1)
 
 
@@ -416,8 +401,6 @@ def _cell(v):
 
 def write_table(rows: list[dict], path: Path) -> None:
     """All rows, one table: CSV or Parquet (pyarrow), published atomically."""
-    from .outputs import write_atomic, write_atomic_text
-
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     if path.suffix == ".parquet":
@@ -455,8 +438,6 @@ def clearance_plot(rows: list[dict], path: Path, fm_req: float = 0.44, q_unit: s
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from .outputs import save_png
 
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
     groups: dict[tuple[str, str], list[dict]] = {}
@@ -553,8 +534,6 @@ def _typed(r: dict) -> dict:
 def run_sweep(spec: SweepSpec, progress: Callable[[int, int], None] | None = None, resume: bool = False) -> list[dict]:
     """Every task of the spec on its executor (with ``resume``, only those a previous run did not finish);
     rows are logged as they complete; the table and the plot are written when the spec names them."""
-    from .outputs import write_atomic_text
-
     done = _resumed(spec) if resume else {}
     rows: list[dict | None] = []
     todo: list[tuple[int, Task]] = []

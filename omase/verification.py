@@ -28,10 +28,13 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .stability.disk import disk_geometry
+from .stability.eigen import NOISE, eig_lr
 from .stability.frequency_domain import (
     ExactFlutter,
     ExactSolveError,
     FDSystem,
+    exact_disk_margins,
     exact_flutter,
     exact_margins,
     exact_matched,
@@ -393,8 +396,6 @@ def _start_check(v: Verification, result, sysx: FDSystem, unit: str) -> None:
     elastic = [lam for lam, rigid, k in roots if not rigid and k <= sysx.Q.k_max]
     if not elastic or result.density is not None:
         return
-    from .stability.eigen import eig_lr
-
     lam0, _, _ = eig_lr(*result.pencil.closed(0.0, result.G))
     scale = max(np.max(np.abs(lam0)), 1e-300)
     n0 = int(np.sum((lam0.real > 1e-9 * np.abs(lam0)) & (np.abs(lam0) > 1e-8 * scale) & (lam0.imag >= 0)))
@@ -446,8 +447,6 @@ def _stable_below(crossings, q: float, n_start: int = 0) -> bool:
 def unstable_count(pencil, q: float, G: np.ndarray) -> int:
     """Closed-loop roots in the right half-plane at q, one per conjugate pair (neutral roots at the origin and
     round-off on the axis left out, as the sweeps count them)."""
-    from .stability.eigen import NOISE, eig_lr
-
     lam = eig_lr(*pencil.closed(q, G))[0]
     scale = max(np.max(np.abs(lam)), 1e-300)
     live = (np.abs(lam) >= 1e-8 * scale) & (lam.imag >= 0)
@@ -557,9 +556,6 @@ def check_disk(model, dres, tol: dict, system: FDSystem | None = None) -> tuple[
     """The exact check of disk margins: each loop's and the multiloop disk size from the tabulated Q(ik)
     (:func:`omase.stability.frequency_domain.exact_disk_margins`); the disk-based gain margin within the gain
     tolerance and the phase margin within the phase tolerance. Returns ``(items, problems)``."""
-    from .stability.disk import disk_geometry
-    from .stability.frequency_domain import exact_disk_margins
-
     if not dres.stable:
         return [], []
     sysx = system if system is not None else exact_system(model, dres.G)

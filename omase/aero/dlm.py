@@ -22,14 +22,15 @@ from pathlib import Path
 
 import numpy as np
 
+from ..case import save_npz_atomic
+from ..errors import CaseError
+
 
 def _panelaero():
     try:
         state = np.geterr()
         from panelaero import DLM
     except ImportError:
-        from ..errors import CaseError
-
         raise CaseError("panelaero", "", "not installed: doublet-lattice GAFs need pip install 'omase[dlm]'") from None
     finally:
         np.seterr(**state)  # importing panelaero.DLM silences numpy errors process-wide (docs/libraries.md)
@@ -167,7 +168,5 @@ def dlm_gaf(
         w = -(sj + 1j * (kk / b) * zj)  # normalwash (n, m)
         Q[i] = -(weight.T @ (Qh @ w))
     if path is not None:
-        from ..case import save_npz_atomic
-
         save_npz_atomic(path, Q=Q)
     return Q

@@ -7,6 +7,7 @@ import openmdao.api as om
 from openmdao.core.driver import Driver
 
 from ..descent import descent_step, merit
+from .optimality import scalar_constraints, scaled_bounds
 
 
 class SteepestDescentDriver(Driver):
@@ -97,8 +98,6 @@ class SteepestDescentDriver(Driver):
 
     def _bounds(self):
         """The bounds in the driver's scaling (OpenMDAO keeps them unscaled: ``(v + total_adder) total_scaler``)."""
-        from .optimality import scaled_bounds
-
         dvs = self._dvs().values()
         lo = [scaled_bounds(m, "lower", m["size"], -np.inf) for m in dvs]
         hi = [scaled_bounds(m, "upper", m["size"], np.inf) for m in dvs]
@@ -140,8 +139,6 @@ class SteepestDescentDriver(Driver):
     def _constraint_terms(self) -> list[tuple[str, int, float, float, bool]]:
         """One (name, element, sign, bound, equality) per scalar requirement, in the driver's scaling, so that
         ``sign * (value - bound) >= 0`` (equalities: ``value - bound = 0``); read once per run."""
-        from .optimality import scalar_constraints
-
         if self._terms is None:
             self._terms = []
             for name, k, eq, lo, hi in scalar_constraints(self._constraints()):

@@ -13,6 +13,7 @@ from ..analysis import model_of
 from ..case import Case, load_case
 from ..errors import CaseError
 from ..statespace import ASEModel, model_inputs
+from ..static_aeroelastic import control_effectiveness
 from ..structure.modification import ModalBasis
 from .control import ControlEffectivenessComp, DependentGainComp, RollMomentComp
 from .damping import DampingKSComp, MarginDampingKSComp
@@ -470,8 +471,6 @@ def stability_at_design(prob: om.Problem) -> tuple[bool, str]:
 
 def _roll_at(model: ASEModel, s: DesignSpec, q_d: float | None) -> float:
     """The roll moment of the case's own gains (the default requirement keeps the start feasible)."""
-    from ..static_aeroelastic import control_effectiveness
-
     fixed = s.roll.get("fixed")
     if fixed is not None:
         L = np.asarray(fixed, float)

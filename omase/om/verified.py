@@ -25,6 +25,7 @@ Every round is recorded in ``rounds``; the numerics are the core's (:mod:`omase.
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -32,19 +33,23 @@ from pathlib import Path
 
 import numpy as np
 
+from ..analysis import Q_UNITS, exact_margin_values
+from ..analysis import design_record as record
 from ..autofit import Condition, auto_fit
-from ..fits import fit_settings, stamp
+from ..fits import fit_settings, load_or_fit, stamp
 from ..optimality import Optimality
+from ..stability.flutter import flutter
 from ..statespace import ASEModel, model_inputs, model_with_inputs
-from ..verification import Verification, tolerance_of, verify
+from ..verification import Verification, tolerance_of, unverified, verify
+from .driver import SteepestDescentDriver
+from .group import ASEDesignGroup, problem_from_case
 from .optimality import driver_optimality
+from .progress import ProgressRecorder, sink
 
 
 def design_group(prob, group=None):
     """The :class:`~omase.om.group.ASEDesignGroup` of a problem: ``group`` itself (a group or its pathname), else
     the only one in the model, wherever it sits and whatever its name (an error names the ones found)."""
-    from .group import ASEDesignGroup
-
     if group is not None and not isinstance(group, str):
         return group
     if isinstance(group, str):
@@ -82,15 +87,11 @@ def verify_design(prob, tolerance: dict | None = None, group=None) -> Verificati
     """The exact check of the problem's current design: its state-space q_f, omega_f and margins (the values
     the optimiser saw) against the frequency-domain solution of the case's tabulated Q(ik) at that design.
     Works on any problem holding one :class:`~omase.om.group.ASEDesignGroup` (``group`` says which of several)."""
-    from ..analysis import Q_UNITS
-
     group = design_group(prob, group)
     case = group.options["case"]
     fr, mr = _results(group)
     model = design_model(prob, group)
     if fr is None:
-        from ..stability.flutter import flutter
-
         fr = flutter(model, group.options["q_max"])
     units = Q_UNITS.get(case.units, "") if case is not None else (group.options["q_units"] or "")
     return verify(model, fr, mr, tolerance_of(case, tolerance), q_unit=units)
@@ -101,9 +102,6 @@ def design_record(prob, study: str, design: str, v: Verification | None = None, 
     ``cleared`` by the rule of ``omase analyse``), with the structural variables when the problem has them and
     the ``optimality`` object of the driver's end (:class:`omase.optimality.Optimality`, or what
     :func:`optimise_verified` returned)."""
-    from ..analysis import Q_UNITS
-    from ..analysis import design_record as record
-
     v = verify_design(prob) if v is None else v
     group = design_group(prob)
     fr, mr = _results(group)
@@ -204,8 +202,6 @@ def exact_constraint_values(prob, v: Verification, names, group=None) -> dict[st
     """The exact counterpart of each constraint output that has one, in the output's shape (NaN where the exact
     solution has none, e.g. a margin that does not exist): ``FM`` from the exact lowest instability of any kind,
     the margins (``gm_pos_db`` ...) per loop of the group from the exact check of that loop."""
-    from ..analysis import exact_margin_values
-
     group = design_group(prob, group)
     m = group.options["model"]
     by = exact_margin_values(v)  # per loop (actuator, sensor): the exact value of each margin
@@ -278,8 +274,6 @@ def offset_constraints(constraints: dict, offsets: dict[str, np.ndarray]) -> dic
 
 
 def _fit_summary(rfa) -> tuple[int, float | None]:
-    import json
-
     k_max = None
     if rfa.provenance:
         ch = json.loads(rfa.provenance).get("chosen") or {}
@@ -312,11 +306,6 @@ def optimise_verified(
     checked, and the result says so (``--no-verify`` of ``omase design``). ``progress`` (default: the sink of
     :mod:`omase.om.progress`, if set) receives one line per driver iteration and per verification round.
     """
-    from ..fits import load_or_fit
-    from .driver import SteepestDescentDriver
-    from .group import problem_from_case
-    from .progress import ProgressRecorder, sink
-
     tell = progress or sink()
 
     def say(msg: str) -> None:
@@ -331,8 +320,6 @@ def optimise_verified(
 
     rfa = load_or_fit(case)
     if not verify:
-        from ..verification import unverified
-
         drv = make_driver()
         prob = problem_from_case(
             case, driver=drv, recorder=None if recorder is None else str(recorder), rfa=rfa, **problem_kwargs

@@ -22,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.linalg import eigh
 
 from ..statespace import PENCIL_ARRAYS, Pencil, pencil_eigen_derivatives
 from .eigen import eig_lr
@@ -111,8 +112,6 @@ def damping_ks(
 
 def lowest_elastic_frequency(Ms: np.ndarray, Ks: np.ndarray) -> float | None:
     """The lowest nonzero in-vacuo frequency [rad/s] (the first elastic mode), None when every mode is rigid."""
-    from scipy.linalg import eigh
-
     w = np.sqrt(np.clip(eigh(Ks, Ms, eigvals_only=True), 0.0, None))
     w = w[w > 1e-6 * max(float(w.max()), 1e-300)]
     return float(w.min()) if w.size else None

@@ -27,11 +27,16 @@ chain rule of :func:`omase.statespace.pencil_partials` (the OpenMDAO route) from
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..statespace import Pencil
+from ..errors import CaseError
+from ..statespace import Pencil, pencil_eigen_derivatives
+from .damping import damping_indicator
+from .eigen import eig_lr
+from .margins import roots_stable
 from .peaks import mu_upper, peak, perron_bound
 
 
@@ -65,10 +70,6 @@ class DiskMargin:
 def check_skew(sigma: float, where: str = "skew") -> float:
     """The skew of a disk margin: finite and strictly inside (-1, 1) (at +-1 the disk is a half-plane: no gain
     range on one side). A CaseError naming ``where`` otherwise (the CLI's --skew, OpenMDAO's option)."""
-    import math
-
-    from ..errors import CaseError
-
     if not (isinstance(sigma, (int, float)) and math.isfinite(sigma) and -1 < sigma < 1):
         raise CaseError(where, "", f"must be between -1 and 1 exclusive (0: balanced), got {sigma!r}")
     return float(sigma)
@@ -178,8 +179,6 @@ def disk_margins(
     Returns ``(per loop, all at once, the loop system)``; a disk margin is a distance to instability, so the
     nominal closed loop must be stable at q (the caller checks). ``lam``: the closed-loop roots at q, if the caller
     has them."""
-    from .eigen import eig_lr
-
     G = np.asarray(G, float)
     acts = loop_actuators(G) if acts is None else list(acts)
     ls = LoopSystem(pencil, q, G, acts)
@@ -226,10 +225,6 @@ def disk_continuation(
     go to 0 where that root reaches the imaginary axis (``|S|`` has the closed-loop poles), so the continued margin
     is continuous there and its gradient points back to stability. Neutral roots at the origin are left out.
     ``eig``: the closed-loop ``(lam, X, Y)`` at q, if the caller has them."""
-    from ..statespace import pencil_eigen_derivatives
-    from .damping import damping_indicator
-    from .eigen import eig_lr
-
     lam, X, Y = eig_lr(*pencil.closed(q, G)) if eig is None else eig
     scale = max(float(np.max(np.abs(lam))), 1e-300)
     keep = np.flatnonzero(np.abs(lam) >= 1e-8 * scale)
@@ -288,9 +283,6 @@ def disk_analysis(
     or ``stable = False`` (then, with ``omega_ref`` [rad/s], the optimiser's :func:`disk_continuation`). One
     eigen-solution of the closed loop at q_design serves the stability check, the frequency range and the
     continuation."""
-    from .eigen import eig_lr
-    from .margins import roots_stable
-
     pencil = model.pencil() if pencil is None else pencil
     G = np.asarray(model.G if G is None else G, float)
     acts = loop_actuators(G) if acts is None else list(acts)

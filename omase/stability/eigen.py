@@ -22,7 +22,7 @@ import scipy.linalg as sla
 from scipy.optimize import linear_sum_assignment
 from threadpoolctl import ThreadpoolController
 
-from ..errors import ConvergenceError
+from ..errors import CaseError, ConvergenceError
 
 
 class Counter:
@@ -281,8 +281,6 @@ def on_blas_threads(fn: Callable) -> Callable:
 
 def blas_thread_count() -> int:
     """``OMASE_BLAS_THREADS`` (default 1): a positive integer, else a CaseError naming the variable (exit 2)."""
-    from ..errors import CaseError
-
     text = os.environ.get("OMASE_BLAS_THREADS", "1")
     try:
         n = int(text)

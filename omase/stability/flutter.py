@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..statespace import ASEModel, Pencil
+from ..statespace import ASEModel, Pencil, pencil_eigen_derivatives
+from .damping import damping_indicator
 from .eigen import EIG_COUNT, Crossing, Sweep, find_crossings, sweep
 from .instability import LowestInstability
 
@@ -181,9 +182,6 @@ def start_instability(
     (Eq. 15 at that q); None when no elastic root is unstable there. A design unstable from the start gets a
     flutter margin ``FM = -1 - sigma`` from it, a number with a gradient that points back to stability, instead
     of a floor; FM -> -1 from both sides where the instability moves to q -> 0."""
-    from ..statespace import pencil_eigen_derivatives
-    from .damping import damping_indicator
-
     sw, rigid = res.sweep, set(res.rigid_branches)
     cand = [r for r in sw.unstable_at_start if r not in rigid]
     if not cand:

@@ -36,8 +36,11 @@ import scipy.linalg as sla
 from scipy.optimize import brentq
 
 from ..case import Actuator, Sensor
+from ..control_law import stacked
 from ..gaf import GAF, tabulated_gaf
+from ..statespace import actuator_coefficients
 from .eigen import find_crossings, sweep
+from .flutter import Q_START
 from .instability import LowestInstability
 from .peaks import mu_upper, peak, perron_bound
 
@@ -434,8 +437,6 @@ def exact_flutter(
     The omega sweep follows every root ``q(omega)`` of the boundary pencil with the tracking and refinement
     of the state-space sweeps; each real positive q is refined by Newton to relative 1e-10 in omega.
     """
-    from .flutter import Q_START
-
     G = sys.G if G is None else np.asarray(G, float)
     q_min = Q_START * q_max if q_min is None else q_min
     w_hi = sys.omega_max if omega_max is None else min(omega_max, sys.omega_max)
@@ -496,8 +497,6 @@ class _MatchedFamily:
         A = np.zeros((3 * na, 3 * na))
         B = np.zeros((3 * na, na))
         P = np.zeros((sys.Mc.shape[1], 3 * na))
-        from ..statespace import actuator_coefficients
-
         for i, a in enumerate(sys.actuators):
             r = slice(3 * i, 3 * i + 3)
             row, g = actuator_coefficients(a.a, a.omega, a.zeta)
@@ -509,8 +508,6 @@ class _MatchedFamily:
         if sys.law is not None and sys.law.loops:
             # The filters' states join the actuators': s x_f = A_f x_f + B_f y, z = C_f x_f + D_f y, and
             # u = G_y y + G_z z, so the controller is s c = A_c c + B_c y with c = (x_ac, x_f).
-            from ..control_law import stacked
-
             A_f, B_f, C_f, D_f, pairs = stacked(sys.law, len(sys.sensors))
             G_y, G_z = Gm.copy(), np.zeros((na, len(pairs)))
             for l, (i, j) in enumerate(pairs):

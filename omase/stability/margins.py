@@ -18,7 +18,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..statespace import ASEModel, Pencil, eigen_derivatives, pencil_eigen_derivatives
-from .eigen import Crossing, find_crossings, sweep
+from .eigen import Crossing, eig_lr, find_crossings, sweep
 from .sensitivity import Derivatives, map_derivatives
 
 DB = 20.0 / np.log(10.0)
@@ -321,8 +321,6 @@ SEARCHES = (
 
 def nominal_stable(pencil: Pencil, q: float, G: np.ndarray) -> bool:
     """True when no root (other than neutral ones at the origin) is in the right half-plane."""
-    from .eigen import eig_lr
-
     return roots_stable(eig_lr(*pencil.closed(q, G))[0])
 
 

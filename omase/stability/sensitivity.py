@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..statespace import ASEModel, EigenDerivatives
+from ..statespace import ASEModel, EigenDerivatives, pencil_partials
 
 GROUPS = ("G", "Ms", "Ks", "Bs", "Mc", "a", "omega", "zeta", "sensor", "law")
 
@@ -103,8 +103,6 @@ def from_pencil(dp: dict, model: ASEModel) -> Derivatives:
     """Real derivatives of an output given with respect to the pencil arrays (``E0, F0, B, Cv, Ca``), ``G`` and
     ``q`` (``q`` taken as ``q_design``), chained to every design variable group by
     :func:`omase.statespace.pencil_partials` (the chain rule the OpenMDAO components use)."""
-    from ..statespace import pencil_partials
-
     shapes = {
         "Ms": model.Ms.shape,
         "Ks": model.Ks.shape,

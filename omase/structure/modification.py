@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import CaseError
+
 
 @dataclass
 class ModalBasis:
@@ -92,8 +94,6 @@ class ModalBasis:
 
 def _entry(entry, shape: tuple, where: str) -> tuple[int, int]:
     """A matrix entry ``[k, l]`` of a structural design variable: two integer indices inside ``shape``."""
-    from ..errors import CaseError
-
     ok = isinstance(entry, (list, tuple)) and len(entry) == 2
     ok = ok and all(isinstance(i, (int, np.integer)) and not isinstance(i, bool) for i in entry)
     if not ok or not all(0 <= int(i) < m for i, m in zip(entry, shape)):
