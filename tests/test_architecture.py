@@ -34,7 +34,7 @@ LAYERS = [
     ["autofit"],
     ["fits"],
     ["analysis", "plots"],
-    ["sweep", "bench", "cli"],
+    ["sweep", "bench", "commands", "cli"],
     ["om"],
 ]
 

@@ -1,0 +1,1 @@
+"""The commands of `omase` (omase.cli builds the parser and dispatches), one module per family."""
