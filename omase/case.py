@@ -380,10 +380,55 @@ def read_yaml(path: str | os.PathLike):
 
 
 def load_case(path: str | os.PathLike) -> Case:
-    """Read and validate an ``omase-case/1`` YAML file and the NPZ files it names."""
+    """Read and validate an ``omase-case/1`` YAML file and the NPZ files it names, section by section (each
+    section's reader refuses what it cannot use with a CaseError naming the file and the field)."""
     path = Path(path)
     file = str(path)
-    raw = read_yaml(path)
+    top, units, name = _top(file, read_yaml(path), path)
+    b, V = _reference(file, top)
+    ydir = path.parent
+    s = _structure(file, ydir, top)
+    n = s["Ms"].shape[0]
+    a = _aerodynamics(file, ydir, top, path, s["st"], n)
+    ctl, surfaces = _surfaces(file, top)
+    Mc, Qc, weights = _surface_arrays(s, a, len(surfaces), ydir)
+    no_loop = ([], [], np.zeros((0, 0)), None, None)  # actuators, sensors, G, law, law file without control
+    actuators, sensors, G, law, law_file = _control(file, ydir, ctl, surfaces, n) if ctl is not None else no_loop
+    an = _analysis(file, top, units)
+    st, ae, design_file = s["st"], a["ae"], s["design_file"]
+    return Case(
+        name=name,
+        units=units,
+        b=b,
+        V=V,
+        Ms=s["Ms"],
+        Ks=s["Ks"],
+        Bs=s["Bs"],
+        Mc=Mc,
+        k=a["k"],
+        Qs=a["Qs"],
+        Qc=Qc,
+        modes=s["modes"],
+        rfa=copy.deepcopy(a["rfa"]),
+        weights=weights,
+        surfaces=list(surfaces),
+        actuators=actuators,
+        sensors=sensors,
+        G=G,
+        **an,
+        path=path,
+        has_Bs=s["has_Bs"],
+        design=s["design"],
+        design_file=design_file,
+        input_files=sorted(
+            {st["npz"], ae["npz"]} | ({design_file} if design_file else set()) | ({law_file} if law_file else set())
+        ),
+        law=law,
+    )
+
+
+def _top(file: str, raw: Any, path: Path) -> tuple[dict, str, str]:
+    """The top level: known keys, ``format``, ``units``, ``name``."""
     top = _check_keys(file, "", raw if raw is not None else {}, "")
     if top["format"] != FORMAT:
         raise CaseError(file, "format", f"expected {short(FORMAT)}, got {short(top['format'])}")
@@ -393,12 +438,19 @@ def load_case(path: str | os.PathLike) -> Case:
     name = top.get("name", path.stem)
     if not isinstance(name, str):
         raise CaseError(file, "name", f"expected a string, got {short(name)}")
+    return top, units, name
 
+
+def _reference(file: str, top: dict) -> tuple[float, float]:
+    """``reference``: semichord b and airspeed V."""
     ref = _check_keys(file, "reference", top["reference"], "reference")
     b = _real(file, "reference.semichord", ref["semichord"], positive=True)
     V = _real(file, "reference.velocity", ref["velocity"], positive=True)
+    return b, V
 
-    ydir = path.parent
+
+def _structure(file: str, ydir: Path, top: dict) -> dict[str, Any]:
+    """``structure``: Ms, Ks (checked as a structure), Bs, the design arrays and the mode names."""
     st = _check_keys(file, "structure", top["structure"], "structure")
     sfile, sdata = _load_npz(file, ydir, st["npz"], "structure.npz")
     for key in ("Ms", "Ks"):
@@ -428,7 +480,22 @@ def load_case(path: str | os.PathLike) -> Case:
             raise CaseError(file, "structure.modes", "expected a list of names")
         if len(modes) != n:
             raise CaseError(file, "structure.modes", f"expected {n} names (one per mode), got {len(modes)}")
+    return {
+        "st": st,
+        "sfile": sfile,
+        "sdata": sdata,
+        "Ms": Ms,
+        "Ks": Ks,
+        "Bs": Bs,
+        "has_Bs": has_Bs,
+        "design": design,
+        "design_file": design_file,
+        "modes": modes,
+    }
 
+
+def _aerodynamics(file: str, ydir: Path, top: dict, path: Path, st: dict, n: int) -> dict[str, Any]:
+    """``aerodynamics``: the reduced frequencies k, Qs, and the fit settings ``rfa``."""
     ae = _check_keys(file, "aerodynamics", top["aerodynamics"], "aerodynamics")
     afile, adata = _load_npz(file, ydir, ae["npz"], "aerodynamics.npz")
     for key in ("k", "Qs"):
@@ -456,12 +523,13 @@ def load_case(path: str | os.PathLike) -> Case:
             raise CaseError(file, "aerodynamics.rfa.fit", f"{short(rfa['fit'])} is a file the case reads; name another")
     if k[0] != 0.0:
         raise CaseError(afile, "k", "the rational function fit needs k = 0 (steady) as the first reduced frequency")
+    return {"ae": ae, "afile": afile, "adata": adata, "k": k, "Qs": Qs, "rfa": rfa}
 
-    # Control.
+
+def _surfaces(file: str, top: dict) -> tuple[dict | None, list[str]]:
+    """``control`` (None without one) and its surface names."""
     ctl = top.get("control")
     surfaces: list[str] = []
-    actuators: list[Actuator] = []
-    sensors: list[Sensor] = []
     if ctl is not None:
         ctl = _check_keys(file, "control", ctl, "control")
         surfaces = ctl["surfaces"]
@@ -469,7 +537,13 @@ def load_case(path: str | os.PathLike) -> Case:
             raise CaseError(file, "control.surfaces", "expected a non-empty list of names")
         if len(set(surfaces)) != len(surfaces):
             raise CaseError(file, "control.surfaces", "names must be unique")
-    nc = len(surfaces)
+    return ctl, surfaces
+
+
+def _surface_arrays(s: dict, a: dict, nc: int, ydir: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Mc, Qc (one column per surface) and the fit weights W; the design arrays at p = 1 against Ms, Ks, Mc."""
+    sfile, sdata, afile, adata = s["sfile"], s["sdata"], a["afile"], a["adata"]
+    n, nk = s["Ms"].shape[0], a["k"].size
     if "Mc" in sdata:
         Mc = _array(sfile, "Mc", sdata["Mc"], (n, nc))
     elif nc:
@@ -487,8 +561,9 @@ def load_case(path: str | os.PathLike) -> Case:
         weights = _array(afile, "W", adata["W"], (nk, n, n + nc))
         if np.any(weights < 0):
             raise CaseError(afile, "W", "RFA weights must be non-negative")
+    design, design_file = s["design"], s["design_file"]
     if design is not None:
-        for key, mat in (("Ms", Ms), ("Ks", Ks), ("Mc", Mc)):
+        for key, mat in (("Ms", s["Ms"]), ("Ks", s["Ks"]), ("Mc", Mc)):
             at_one = design[f"{key}0"] + design[f"d{key}"].sum(axis=0)
             scale = max(float(np.abs(mat).max()), 1.0) if mat.size else 1.0
             if at_one.shape != mat.shape or not np.allclose(at_one, mat, rtol=1e-9, atol=1e-12 * scale):
@@ -497,80 +572,101 @@ def load_case(path: str | os.PathLike) -> Case:
                     f"{key}0, d{key}",
                     f"at p = 1 the design matrices must give the case's {key}",
                 )
-    if rfa.get("weights") == "user" and weights is None:
+    if a["rfa"].get("weights") == "user" and weights is None:
         raise CaseError(afile, "W", "missing (aerodynamics.rfa.weights is 'user')")
+    return Mc, Qc, weights
 
-    G = np.zeros((0, 0))
+
+def _control(file: str, ydir: Path, ctl: dict, surfaces: list[str], n: int):
+    """``control``: actuators, sensors, gains and the law (``(actuators, sensors, G, law, law file)``)."""
+    actuators = _actuators(file, ctl, surfaces)
+    sensors = _sensors(file, ctl, n)
     law, law_file = None, None
-    if ctl is not None:
-        acts = ctl["actuators"]
-        if not isinstance(acts, list) or not acts:
-            raise CaseError(file, "control.actuators", "expected a non-empty list")
-        for i, a in enumerate(acts):
-            w = f"control.actuators[{i}]"
-            _check_keys(file, w, a, "control.actuators[]")
-            if a["surface"] not in surfaces:
-                raise CaseError(
-                    file, f"{w}.surface", f"unknown surface {short(a['surface'])} (surfaces: {', '.join(surfaces)})"
-                )
-            actuators.append(
-                Actuator(
-                    surface=a["surface"],
-                    a=_real(file, f"{w}.a", a["a"], positive=True),
-                    omega=_real(file, f"{w}.omega", a["omega"], positive=True),
-                    zeta=_real(file, f"{w}.zeta", a["zeta"], positive=True),
-                )
-            )
-        driven = [a.surface for a in actuators]
-        for s in surfaces:
-            if driven.count(s) != 1:
-                raise CaseError(
-                    file, "control.actuators", f"surface {short(s)} needs exactly one actuator, has {driven.count(s)}"
-                )
-        sens = ctl["sensors"]
-        if not isinstance(sens, list) or not sens:
-            raise CaseError(file, "control.sensors", "expected a non-empty list")
-        for j, s in enumerate(sens):
-            w = f"control.sensors[{j}]"
-            _check_keys(file, w, s, "control.sensors[]")
-            if not isinstance(s["name"], str):
-                raise CaseError(file, f"{w}.name", f"expected a string, got {short(s['name'])}")
-            if s["kind"] not in SENSOR_KINDS:
-                raise CaseError(file, f"{w}.kind", f"expected one of {', '.join(SENSOR_KINDS)}, got {short(s['kind'])}")
-            _real_list(file, f"{w}.modal", s["modal"])
-            loc, dmod = s.get("location"), s.get("modal_d")
-            if loc is not None:
-                if not isinstance(loc, dict) or not loc:
-                    raise CaseError(file, f"{w}.location", "expected a mapping of coordinates, e.g. {y: 0.0}")
-                loc = {str(k): _real(file, f"{w}.location.{k}", v) for k, v in loc.items()}
-            if dmod is not None:
-                if loc is None or not isinstance(dmod, dict) or set(dmod) - set(loc):
-                    raise CaseError(file, f"{w}.modal_d", "needs location and one derivative row per coordinate in it")
-                for key, row in dmod.items():
-                    _real_list(file, f"{w}.modal_d.{key}", row)
-                dmod = {str(k): _array(file, f"{w}.modal_d.{k}", v, (n,)) for k, v in dmod.items()}
-            modal = _array(file, f"{w}.modal", s["modal"], (n,))
-            sensors.append(Sensor(name=s["name"], kind=s["kind"], modal=modal, location=loc, modal_d=dmod))
-        if len({s.name for s in sensors}) != len(sensors):
-            raise CaseError(file, "control.sensors", "sensor names must be unique")
-        matrix_law = isinstance(ctl.get("law"), dict)
-        if "gains" in ctl:
-            gains = ctl["gains"]
-            if not isinstance(gains, list) or not all(isinstance(r, list) for r in gains):
-                raise CaseError(file, "control.gains", "expected a list of rows (one per actuator)")
-            for row in gains:
-                _real_list(file, "control.gains", row)
-            G = _array(file, "control.gains", gains, (len(actuators), len(sensors)))
-        elif matrix_law:
-            G = np.ones((len(actuators), len(sensors)))  # each loop's scale factor: the matrices as they are
+    matrix_law = isinstance(ctl.get("law"), dict)
+    if "gains" in ctl:
+        gains = ctl["gains"]
+        if not isinstance(gains, list) or not all(isinstance(r, list) for r in gains):
+            raise CaseError(file, "control.gains", "expected a list of rows (one per actuator)")
+        for row in gains:
+            _real_list(file, "control.gains", row)
+        G = _array(file, "control.gains", gains, (len(actuators), len(sensors)))
+    elif matrix_law:
+        G = np.ones((len(actuators), len(sensors)))  # each loop's scale factor: the matrices as they are
+    else:
+        raise CaseError(file, "control.gains", "missing")
+    if "law" in ctl:
+        if matrix_law:
+            law, law_file = _matrix_law(file, ydir, ctl["law"], len(actuators), len(sensors))
         else:
-            raise CaseError(file, "control.gains", "missing")
-        if "law" in ctl:
-            if matrix_law:
-                law, law_file = _matrix_law(file, ydir, ctl["law"], len(actuators), len(sensors))
-            else:
-                law = _law(file, ctl["law"], [a.surface for a in actuators], [x.name for x in sensors])
+            law = _law(file, ctl["law"], [a.surface for a in actuators], [x.name for x in sensors])
+    return actuators, sensors, G, law, law_file
 
+
+def _actuators(file: str, ctl: dict, surfaces: list[str]) -> list[Actuator]:
+    """``control.actuators``: one per surface, a (rad/s), omega (rad/s), zeta (Eq. 6)."""
+    acts = ctl["actuators"]
+    if not isinstance(acts, list) or not acts:
+        raise CaseError(file, "control.actuators", "expected a non-empty list")
+    actuators = []
+    for i, a in enumerate(acts):
+        w = f"control.actuators[{i}]"
+        _check_keys(file, w, a, "control.actuators[]")
+        if a["surface"] not in surfaces:
+            raise CaseError(
+                file, f"{w}.surface", f"unknown surface {short(a['surface'])} (surfaces: {', '.join(surfaces)})"
+            )
+        actuators.append(
+            Actuator(
+                surface=a["surface"],
+                a=_real(file, f"{w}.a", a["a"], positive=True),
+                omega=_real(file, f"{w}.omega", a["omega"], positive=True),
+                zeta=_real(file, f"{w}.zeta", a["zeta"], positive=True),
+            )
+        )
+    driven = [a.surface for a in actuators]
+    for s in surfaces:
+        if driven.count(s) != 1:
+            raise CaseError(
+                file, "control.actuators", f"surface {short(s)} needs exactly one actuator, has {driven.count(s)}"
+            )
+    return actuators
+
+
+def _sensors(file: str, ctl: dict, n: int) -> list[Sensor]:
+    """``control.sensors``: name, kind (rate or acceleration), modal row, and an optional location with the
+    modal row's derivatives (Eq. 30)."""
+    sens = ctl["sensors"]
+    if not isinstance(sens, list) or not sens:
+        raise CaseError(file, "control.sensors", "expected a non-empty list")
+    sensors = []
+    for j, s in enumerate(sens):
+        w = f"control.sensors[{j}]"
+        _check_keys(file, w, s, "control.sensors[]")
+        if not isinstance(s["name"], str):
+            raise CaseError(file, f"{w}.name", f"expected a string, got {short(s['name'])}")
+        if s["kind"] not in SENSOR_KINDS:
+            raise CaseError(file, f"{w}.kind", f"expected one of {', '.join(SENSOR_KINDS)}, got {short(s['kind'])}")
+        _real_list(file, f"{w}.modal", s["modal"])
+        loc, dmod = s.get("location"), s.get("modal_d")
+        if loc is not None:
+            if not isinstance(loc, dict) or not loc:
+                raise CaseError(file, f"{w}.location", "expected a mapping of coordinates, e.g. {y: 0.0}")
+            loc = {str(k): _real(file, f"{w}.location.{k}", v) for k, v in loc.items()}
+        if dmod is not None:
+            if loc is None or not isinstance(dmod, dict) or set(dmod) - set(loc):
+                raise CaseError(file, f"{w}.modal_d", "needs location and one derivative row per coordinate in it")
+            for key, row in dmod.items():
+                _real_list(file, f"{w}.modal_d.{key}", row)
+            dmod = {str(k): _array(file, f"{w}.modal_d.{k}", v, (n,)) for k, v in dmod.items()}
+        modal = _array(file, f"{w}.modal", s["modal"], (n,))
+        sensors.append(Sensor(name=s["name"], kind=s["kind"], modal=modal, location=loc, modal_d=dmod))
+    if len({s.name for s in sensors}) != len(sensors):
+        raise CaseError(file, "control.sensors", "sensor names must be unique")
+    return sensors
+
+
+def _analysis(file: str, top: dict, units: str) -> dict[str, Any]:
+    """``analysis``: q_design, q_max, density, densities, tolerance (the Case fields of those names)."""
     an = top.get("analysis") or {}
     an = _check_keys(file, "analysis", an, "analysis")
     q_design = _real(file, "analysis.q_design", an["q_design"], positive=True) if "q_design" in an else None
@@ -589,40 +685,7 @@ def load_case(path: str | os.PathLike) -> Case:
     if "tolerance" in an:
         tol = _check_keys(file, "analysis.tolerance", an["tolerance"], "analysis.tolerance")
         tolerance = {k: _real(file, f"analysis.tolerance.{k}", v, positive=True) for k, v in tol.items()}
-
-    return Case(
-        name=name,
-        units=units,
-        b=b,
-        V=V,
-        Ms=Ms,
-        Ks=Ks,
-        Bs=Bs,
-        Mc=Mc,
-        k=k,
-        Qs=Qs,
-        Qc=Qc,
-        modes=modes,
-        rfa=copy.deepcopy(rfa),
-        weights=weights,
-        surfaces=list(surfaces),
-        actuators=actuators,
-        sensors=sensors,
-        G=G,
-        q_design=q_design,
-        q_max=q_max,
-        density=density,
-        densities=densities,
-        tolerance=tolerance,
-        path=path,
-        has_Bs=has_Bs,
-        design=design,
-        design_file=design_file,
-        input_files=sorted(
-            {st["npz"], ae["npz"]} | ({design_file} if design_file else set()) | ({law_file} if law_file else set())
-        ),
-        law=law,
-    )
+    return {"q_design": q_design, "q_max": q_max, "density": density, "densities": densities, "tolerance": tolerance}
 
 
 def _law(file: str, spec: Any, actuators: list[str], sensors: list[str]):
