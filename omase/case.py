@@ -7,6 +7,7 @@ and the field. A valid case round-trips exactly through :func:`save_case` / :fun
 from __future__ import annotations
 
 import copy
+import json
 import math
 import os
 import zipfile
@@ -31,46 +32,43 @@ DENSITY_MAX = {"SI": 1e5, "in-lb-s": 1e5 * 9.357e-8}  # kg/m^3; lb-s^2/in^4 (1 k
 RFA_METHODS = ("minimum-state", "roger")
 SENSOR_KINDS = ("rate", "acceleration")
 
-# Allowed keys per section; a reader rejects any other key, naming it.
-_KEYS: dict[str, tuple[str, ...]] = {
-    "": ("format", "name", "units", "reference", "structure", "aerodynamics", "control", "analysis"),
-    "reference": ("semichord", "velocity"),
-    "structure": ("npz", "modes", "design"),
-    "aerodynamics": ("npz", "rfa"),
-    "aerodynamics.rfa": (
-        "method",
-        "auto",
-        "max_lags",
-        "lags",
-        "n_lags",
-        "weights",
-        "exact_k",
-        "max_iter",
-        "tol",
-        "fit",
-        "k_max",
-    ),
-    "control": ("surfaces", "actuators", "sensors", "gains", "law"),
-    "control.actuators[]": ("surface", "a", "omega", "zeta"),
-    "control.sensors[]": ("name", "kind", "modal", "location", "modal_d"),
-    "control.law[]": ("name", "actuator", "sensor", "blocks"),
-    "control.law": ("npz",),
-    "analysis": ("q_design", "q_max", "density", "densities", "tolerance"),
-    "analysis.tolerance": ("q_f", "omega_f", "gm_db", "pm_deg"),
+# The schema's shape - sections, their keys in order, required keys, types and defaults - is written once, as the JSON
+# Schema shipped in the package (published as docs/omase-case-1.schema.json for editors); the reader takes each
+# section's allowed and required keys from it, and checks the meaning (sizes, definiteness, names) in code below.
+SCHEMA_FILE = Path(__file__).resolve().parent / "schema" / "omase-case-1.schema.json"
+SCHEMA: dict[str, Any] = json.loads(SCHEMA_FILE.read_text())
+# Where each section the reader checks sits in the schema ("[]": the items of an array; an int: a oneOf branch).
+_SECTIONS: dict[str, tuple] = {
+    "": (),
+    "reference": ("reference",),
+    "structure": ("structure",),
+    "aerodynamics": ("aerodynamics",),
+    "aerodynamics.rfa": ("aerodynamics", "rfa"),
+    "control": ("control",),
+    "control.actuators[]": ("control", "actuators", "[]"),
+    "control.sensors[]": ("control", "sensors", "[]"),
+    "control.law[]": ("control", "law", 0, "[]"),
+    "control.law": ("control", "law", 1),
+    "analysis": ("analysis",),
+    "analysis.tolerance": ("analysis", "tolerance"),
 }
+
+
+def _schema_node(where: tuple) -> dict[str, Any]:
+    node = SCHEMA
+    for step in where:
+        if step == "[]":
+            node = node["items"]
+        else:
+            node = node["oneOf"][step] if isinstance(step, int) else node["properties"][step]
+    return node
+
+
+# Allowed keys per section (a reader rejects any other key, naming it) and required ones, from the schema.
+_KEYS: dict[str, tuple[str, ...]] = {s: tuple(_schema_node(w)["properties"]) for s, w in _SECTIONS.items()}
+_REQUIRED: dict[str, tuple[str, ...]] = {s: tuple(_schema_node(w).get("required", ())) for s, w in _SECTIONS.items()}
 # Fit settings the automatic fit chooses itself; a case that gives one fixes its fit (auto: false).
 MANUAL_RFA_KEYS = ("lags", "n_lags", "exact_k", "k_max")
-_REQUIRED: dict[str, tuple[str, ...]] = {
-    "": ("format", "reference", "structure", "aerodynamics"),
-    "reference": ("semichord", "velocity"),
-    "structure": ("npz",),
-    "aerodynamics": ("npz",),
-    "control": ("surfaces", "actuators", "sensors"),  # gains: required unless the law is given as matrices
-    "control.actuators[]": ("surface", "a", "omega", "zeta"),
-    "control.sensors[]": ("name", "kind", "modal"),
-    "control.law[]": ("actuator", "sensor", "blocks"),
-    "control.law": ("npz",),
-}
 
 
 @dataclass
