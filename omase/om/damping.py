@@ -3,21 +3,19 @@ q_d (MarginDampingKSComp)."""
 
 from __future__ import annotations
 
-import numpy as np
 import openmdao.api as om
 
 from ..stability.damping import GM_REQ, N_Q, N_STEPS, PM_REQ, RHO, damping_ks, margin_damping_ks, reference_frequency
 from ..statespace import ASEModel
-from .checks import check_inputs, declare_eig_checks
-from .flutter import nonempty_inputs
-from .pencil import PencilInterface
+from .at_design import AtDesignPressure
+from .checks import declare_eig_checks
 
 # The KS functions amplify eigenvalue round-off (exp and log of the aggregation): a larger directional step on Ca
 # than the eigen default, still well inside the linear range (Cv's relative default serves).
 KS_STEPS = {"Ca": 1e-9}
 
 
-class _KSComp(om.ExplicitComponent):
+class _KSComp(AtDesignPressure, om.ExplicitComponent):
     """Pencil arrays, gains and q_d in, one KS output with analytic partials (the core function's)."""
 
     OUT = ""
@@ -42,30 +40,14 @@ class _KSComp(om.ExplicitComponent):
 
     def setup(self):
         m = self.options["model"]
-        self._iface = PencilInterface(m)
-        for name, shape in self._iface.shapes.items():
-            self.add_input(name, shape=shape, desc=f"pencil array {name} at its pattern (PencilInterface)")
-        self.add_input("G", val=m.G, units=self.options["g_units"], desc="control gains (actuators x sensors)")
-        self.add_input("q_design", val=np.nan, units=self.options["q_units"], desc="design dynamic pressure")
+        self.add_pencil_inputs()
         self.add_output(self.OUT, val=0.0, desc=self.__doc__.split("\n")[0])
-        self._wrt = [*nonempty_inputs(m), "q_design"]
         self.declare_partials(self.OUT, self._wrt)
         declare_eig_checks(self, m, KS_STEPS)
-        self._cache = None
-
-    @property
-    def result(self):
-        """The core result (DampingKS or MarginDampingKS) of the last evaluation (None before)."""
-        return None if self._cache is None else self._cache[1]
 
     def _solve(self, inputs):
-        key = tuple(np.asarray(inputs[k]).tobytes() for k in [*self._iface.names, "G", "q_design"])
-        if self._cache is None or self._cache[0] != key:
-            check_inputs(self, inputs, [*self._iface.names, "G", "q_design"])
-            pencil = self._iface.pencil(inputs)
-            res = self._ks(pencil, float(inputs["q_design"][0].real), np.asarray(inputs["G"]).real)
-            self._cache = (key, res)
-        return self._cache[1]
+        """The core DampingKS or MarginDampingKS (``result``)."""
+        return self.solved(inputs, lambda P, G, q_d: self._ks(P, q_d, G))
 
     def compute(self, inputs, outputs):
         outputs[self.OUT] = self._solve(inputs).value

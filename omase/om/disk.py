@@ -9,12 +9,11 @@ from ..objective import smallest
 from ..stability.damping import reference_frequency
 from ..stability.disk import check_skew, disk_analysis, disk_margin_derivatives, loop_actuators
 from ..statespace import ASEModel
-from .checks import check_inputs, declare_eig_checks
-from .flutter import nonempty_inputs
-from .pencil import PencilInterface
+from .at_design import AtDesignPressure
+from .checks import declare_eig_checks
 
 
-class DiskMarginsComp(om.ExplicitComponent):
+class DiskMarginsComp(AtDesignPressure, om.ExplicitComponent):
     """Disk sizes ``alpha`` at q_design (:mod:`omase.stability.disk`): ``disk_alpha`` per loop broken at an actuator
     command (the actuators with a nonzero gain in the model), ``disk_alpha_multi`` all loops at once (the D-scaled
     upper bound of mu, so a lower bound of the margin; with two loops or more) and ``disk_alpha_min``, a KS lower
@@ -61,45 +60,33 @@ class DiskMarginsComp(om.ExplicitComponent):
         acts = self.options["actuators"]
         self._acts = loop_actuators(m.G) if acts is None else [int(i) for i in acts]
         n = len(self._acts)
-        self._iface = PencilInterface(m)
-        for name, shape in self._iface.shapes.items():
-            self.add_input(name, shape=shape, desc=f"pencil array {name} at its pattern (PencilInterface)")
-        self.add_input("G", val=m.G, units=self.options["g_units"], desc="control gains (actuators x sensors)")
-        self.add_input("q_design", val=np.nan, units=self.options["q_units"], desc="design dynamic pressure")
+        self.add_pencil_inputs()
         self.add_output("disk_alpha", shape=n, desc="disk size of each loop (broken at its actuator command)")
         self._outs = ["disk_alpha", "disk_alpha_min"]
         if n > 1:
             self.add_output("disk_alpha_multi", val=0.0, desc="disk size of all loops at once (mu upper bound)")
             self._outs.insert(1, "disk_alpha_multi")
         self.add_output("disk_alpha_min", val=0.0, desc="KS lower bound of the smallest disk size")
-        self._wrt = [*nonempty_inputs(m), "q_design"]
         self.declare_partials(self._outs, self._wrt)
         declare_eig_checks(self, m)
-        self._cache = None
-
-    @property
-    def result(self):
-        """The core result (DiskResult) of the last evaluation, for reports and the exact check (None before)."""
-        return None if self._cache is None else self._cache[1]
 
     def _solve(self, inputs):
-        key = tuple(np.asarray(inputs[k]).tobytes() for k in [*self._iface.names, "G", "q_design"])
-        if self._cache is None or self._cache[0] != key:
-            check_inputs(self, inputs, [*self._iface.names, "G", "q_design"])
-            m = self.options["model"]
-            G = np.asarray(inputs["G"]).real.copy()
-            w = self.options["omega_ref"]
-            res = disk_analysis(
+        """The core DiskResult (``result``)."""
+        m = self.options["model"]
+        w = self.options["omega_ref"]
+
+        def solve(P, G, q_d):
+            return disk_analysis(
                 m,
-                float(inputs["q_design"][0]),
+                q_d,
                 G=G,
                 sigma=self.options["skew"],
-                pencil=self._iface.pencil(inputs),
+                pencil=P,
                 acts=self._acts,  # a loop whose gain is zero now keeps its place (its disk: 2/(1 + skew))
                 omega_ref=reference_frequency(m.Ms, m.Ks) if w is None else w,
             )
-            self._cache = (key, res)
-        return self._cache[1]
+
+        return self.solved(inputs, solve)
 
     def _values(self, res) -> list:
         """The margins in output order: each loop's, then the multiloop one (at an unstable design, the

@@ -7,9 +7,8 @@ import openmdao.api as om
 
 from ..stability.margins import DB, GAIN_RANGE, margin_pencil_derivatives, margins
 from ..statespace import ASEModel
-from .checks import check_inputs, declare_eig_checks
-from .flutter import nonempty_inputs
-from .pencil import PencilInterface
+from .at_design import AtDesignPressure
+from .checks import declare_eig_checks
 
 # OpenMDAO has no decibel unit: gain margins carry units=None and say "dB" in their description.
 KEYS = (
@@ -23,7 +22,7 @@ KEYS = (
 CAPS = {"gm_pos": DB * np.log(GAIN_RANGE), "gm_neg": -DB * np.log(GAIN_RANGE), "pm_pos": 180.0, "pm_neg": -180.0}
 
 
-class MarginsComp(om.ExplicitComponent):
+class MarginsComp(AtDesignPressure, om.ExplicitComponent):
     """Positive and negative gain and phase margins of each loop ``(i, j)`` in ``loops`` at q_design.
 
     The loop is broken at ``G_ij`` only. When the nominal loop is unstable at q_design each margin is the signed
@@ -42,35 +41,18 @@ class MarginsComp(om.ExplicitComponent):
     def setup(self):
         m = self.options["model"]
         nl = len(self.options["loops"])
-        self._iface = PencilInterface(m)
-        for name, shape in self._iface.shapes.items():
-            self.add_input(name, shape=shape, desc=f"pencil array {name} at its pattern (PencilInterface)")
-        self.add_input("G", val=m.G, units=self.options["g_units"], desc="control gains (actuators x sensors)")
-        self.add_input("q_design", val=np.nan, units=self.options["q_units"], desc="design dynamic pressure")
-        self._wrt = [*nonempty_inputs(m), "q_design"]
+        self.add_pencil_inputs()
         for _, out, unit in KEYS:
             self.add_output(out, shape=nl, units=unit, desc=f"{out.replace('_', ' ')} per loop [{unit or 'dB'}]")
             self.declare_partials(out, self._wrt)
         declare_eig_checks(self, m)
-        self._cache = None
-
-    @property
-    def result(self):
-        """The core result (MarginsResult) of the last evaluation, for reports and the exact check (None before)."""
-        return None if self._cache is None else self._cache[1]
 
     def _solve(self, inputs):
-        key = tuple(np.asarray(inputs[k]).tobytes() for k in [*self._iface.names, "G", "q_design"])
-        if self._cache is None or self._cache[0] != key:
-            check_inputs(self, inputs, [*self._iface.names, "G", "q_design"])
-            m = self.options["model"]
-            G = np.asarray(inputs["G"]).real.copy()
-            loops = [tuple(ij) for ij in self.options["loops"]]
-            q_d = float(inputs["q_design"][0])
-            res = margins(m, q_d, G=G, pencil=self._iface.pencil(inputs), loops=loops, restoring=True)
-            by_loop = {(lp.i, lp.j): lp for lp in res.loops}
-            self._cache = (key, res, by_loop)
-        return self._cache[1], self._cache[2]
+        """The core MarginsResult (``result``) and its loops by (actuator, sensor)."""
+        m = self.options["model"]
+        loops = [tuple(ij) for ij in self.options["loops"]]
+        res = self.solved(inputs, lambda P, G, q_d: margins(m, q_d, G=G, pencil=P, loops=loops, restoring=True))
+        return res, {(lp.i, lp.j): lp for lp in res.loops}
 
     def compute(self, inputs, outputs):
         res, by_loop = self._solve(inputs)
