@@ -33,26 +33,42 @@ def cmd_fit(args) -> int:
     prov = json.loads(rfa.provenance) if rfa.provenance else {}
     rfa_fit(case.k, Q, rfa, png, names, critical_k=prov.get("critical_k"))
     if args.json:
-        print(
-            json.dumps(
-                {
-                    "method": rfa.method,
-                    "auto": bool(prov.get("auto", False)),
-                    "lags": rfa.lags.tolist(),
-                    "n_states": rfa.n_states,
-                    "iterations": rfa.iterations,
-                    "weighted_error": float(rfa.history[-1]),
-                    "error": rfa.error.tolist(),
-                    "fit": str(path),
-                    "png": str(png),
-                    "verified": prov.get("met") if prov else None,
-                    "critical_k": prov.get("critical_k"),
-                    "tolerance": prov.get("tolerance"),
-                    "conditions": prov.get("conditions"),
-                }
-            )
-        )
+        print(json.dumps(_fit_json(rfa, prov, path, png)))
         return 0 if not prov or prov.get("met") else EXIT_NOT_CLEARED
+    _print_fit(case, rfa, prov, Q, names)
+    print(f"  stored: {path}\n  picture: {png}")
+    if prov and not prov["met"]:
+        eprint(
+            "omase: warning: the automatic fit did not meet the tolerance; "
+            "raise aerodynamics.rfa.max_lags or the tolerance"
+        )
+        return EXIT_NOT_CLEARED
+    return 0
+
+
+def _fit_json(rfa, prov: dict, path, png) -> dict:
+    """The JSON of ``omase fit --json`` (docs/conventions.md)."""
+    return {
+        "method": rfa.method,
+        "auto": bool(prov.get("auto", False)),
+        "lags": rfa.lags.tolist(),
+        "n_states": rfa.n_states,
+        "iterations": rfa.iterations,
+        "weighted_error": float(rfa.history[-1]),
+        "error": rfa.error.tolist(),
+        "fit": str(path),
+        "png": str(png),
+        "verified": prov.get("met") if prov else None,
+        "critical_k": prov.get("critical_k"),
+        "tolerance": prov.get("tolerance"),
+        "conditions": prov.get("conditions"),
+    }
+
+
+def _print_fit(case, rfa, prov: dict, Q, names: list[str]) -> None:
+    """The fit as a person reads it: lags, how it was chosen and verified, the error of every term."""
+    import numpy as np
+
     print(
         f"{case.name}: {rfa.method} fit, lags {', '.join(f'{g:.4g}' for g in rfa.lags)} "
         f"({rfa.n_states} aerodynamic states), {rfa.iterations} iterations"
@@ -98,11 +114,3 @@ def cmd_fit(args) -> int:
     print("  " + " " * w + "".join(f" {nm[:10]:>10}" for nm in names))
     for i in range(case.n):
         print("  " + f"{names[i]:<{w}}" + "".join(f" {rfa.error[i, j]:>10.3%}" for j in range(Q.shape[2])))
-    print(f"  stored: {path}\n  picture: {png}")
-    if prov and not prov["met"]:
-        eprint(
-            "omase: warning: the automatic fit did not meet the tolerance; "
-            "raise aerodynamics.rfa.max_lags or the tolerance"
-        )
-        return EXIT_NOT_CLEARED
-    return 0
