@@ -23,7 +23,7 @@ class AtDesignPressure:
             self.add_input(name, shape=shape, desc=f"pencil array {name} at its pattern (PencilInterface)")
         self.add_input("G", val=m.G, units=self.options["g_units"], desc="control gains (actuators x sensors)")
         self.add_input("q_design", val=np.nan, units=self.options["q_units"], desc="design dynamic pressure")
-        self._wrt = [*self._iface.names, *(["G"] if np.size(m.G) else []), "q_design"]
+        self._wrt = [*self._iface.wrt, "q_design"]
         self._cache = None
 
     @property

@@ -6,7 +6,6 @@ import numpy as np
 import openmdao.api as om
 
 from ..statespace import ASEModel
-from .pencil import pencil_shapes
 
 
 def declare_cs_checks(comp: om.ExplicitComponent) -> None:
@@ -39,11 +38,11 @@ def declare_eig_checks(comp: om.ExplicitComponent, model: ASEModel, steps: dict[
     ``steps`` overrides some) for the
     pencil arrays and G, relative 1e-7 for ``q_design`` (never zero: it is refused; the same in Pa and psi)."""
     steps = EIG_STEPS | (steps or {})
-    sizes = {**{k: int(np.prod(s)) for k, s in pencil_shapes(model).items()}, "G": int(np.size(model.G))}
     names = comp._var_rel_names["input"]
     for wrt, h in steps.items():
         h, calc = h if isinstance(h, tuple) else (h, "abs")
-        if wrt in names and sizes.get(wrt, 1) > 0:
+        # The pencil inputs that exist have entries (PencilInterface.names); G has none in an open-loop model.
+        if wrt in names and (wrt != "G" or np.size(model.G)):
             comp.set_check_partial_options(
                 wrt=wrt, method="fd", form="central", step=h, step_calc=calc, directional=True
             )

@@ -12,12 +12,6 @@ from .checks import check_inputs, declare_eig_checks
 from .pencil import PencilInterface
 
 
-def nonempty_inputs(model: ASEModel) -> list[str]:
-    """The pencil arrays that travel (:class:`~omase.om.statespace.PencilInterface`) and ``G`` if it has entries
-    (an open-loop model has no B, Cv, Ca, G: OpenMDAO refuses partials with respect to an input of size 0)."""
-    return [*PencilInterface(model).names, *(["G"] if np.size(model.G) else [])]
-
-
 class FlutterComp(om.ExplicitComponent):
     """Lowest instability of the closed loop in (0, q_max]: flutter, divergence, and the flutter margin.
 
@@ -64,7 +58,7 @@ class FlutterComp(om.ExplicitComponent):
         self.add_output("omega_f", val=1.0, units="rad/s", desc="flutter frequency")
         self.add_output("q_div", val=1.0, units=qu, desc="lowest zero-frequency instability (divergence)")
         self.add_output("q_inst", val=1.0, units=qu, desc="lowest instability of any kind, min(q_f, q_div)")
-        self._wrt = nonempty_inputs(m)
+        self._wrt = self._iface.wrt
         self._outs = ["q_f", "omega_f", "q_div", "q_inst"]
         self.declare_partials(self._outs, self._wrt)
         if self.options["with_fm"]:

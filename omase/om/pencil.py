@@ -27,6 +27,12 @@ class PencilInterface:
         return [k for k, idx in self.pattern.items() if idx.size]
 
     @property
+    def wrt(self) -> list[str]:
+        """The inputs an eigenvalue's partials are declared for: the pencil arrays that travel and ``G`` if it has
+        entries (OpenMDAO refuses partials with respect to an input of size 0: an open-loop model has no G)."""
+        return [*self.names, *(["G"] if np.size(self.model.G) else [])]
+
+    @property
     def shapes(self) -> dict[str, tuple[int]]:
         return {k: (self.pattern[k].size,) for k in self.names}
 
