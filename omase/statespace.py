@@ -527,26 +527,20 @@ def pencil_eigen_derivatives(
     dG = np.outer(yB, z) / den
     Gz = Ga @ z if Ga.size else np.zeros(pencil.B.shape[1])
 
-    def outer(k: str, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        # u v^T / den, whole or at the pattern: the same products in the same order either way (a round-off
-        # difference in these gradients moves the end of an optimiser that stops short, see docs/benchmarks.md)
+    def uv(k: str, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        # u v^T, whole or at the pattern: the same products, divided by den in the same order either way (a
+        # round-off difference in these gradients moves the end of an optimiser that stops short, docs/benchmarks.md)
         if at is None:
-            return np.outer(u, v) / den
+            return np.outer(u, v)
         r, c = np.divmod(at[k], v.size)
-        return u[r] * v[c] / den
-
-    def scaled(k: str, f: complex, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        if at is None:
-            return f * np.outer(u, v) / den
-        r, c = np.divmod(at[k], v.size)
-        return f * (u[r] * v[c]) / den
+        return u[r] * v[c]
 
     out: dict[str, np.ndarray | complex] = {
-        "E0": -lam * outer("E0", yc, x),
-        "F0": outer("F0", yc, x),
-        "B": outer("B", yc, Gz),
-        "Cv": outer("Cv", yBG, x),
-        "Ca": scaled("Ca", lam, yBG, x),
+        "E0": -lam * (uv("E0", yc, x) / den),
+        "F0": uv("F0", yc, x) / den,
+        "B": uv("B", yc, Gz) / den,
+        "Cv": uv("Cv", yBG, x) / den,
+        "Ca": lam * uv("Ca", yBG, x) / den,
     }
     out["G"] = dG if pencil.place is None else pencil.place.grad(dG)
     out["q"] = (yc @ (pencil.F1 @ x) - lam * (yc @ (pencil.E1 @ x))) / den

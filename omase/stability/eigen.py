@@ -69,14 +69,20 @@ def eig_lr(F: np.ndarray, E: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     ``w`` to the pencil's by ``E^H y = w`` (so ``y^H E x = w^H x``).
     """
     EIG_COUNT.n += 1
+    lam, W, X = _geev(_system_matrix(F, E))
+    Y = np.linalg.solve(E.conj().T, W)
+    return lam, X, Y
+
+
+def _system_matrix(F: np.ndarray, E: np.ndarray) -> np.ndarray:
+    """``E^-1 F`` (one pencil or a stack of them), refused with a ConvergenceError when an input is not finite or E is
+    singular."""
     if not (np.all(np.isfinite(F)) and np.all(np.isfinite(E))):
         raise ConvergenceError("eigen-solution of a matrix with NaN or infinite entries (an input is not finite)")
     A = np.linalg.solve(E, F)
     if not np.all(np.isfinite(A)):
         raise ConvergenceError("eigen-solution: the mass matrix of the closed loop is singular (E^-1 F not finite)")
-    lam, W, X = _geev(A)
-    Y = np.linalg.solve(E.conj().T, W)
-    return lam, X, Y
+    return A
 
 
 _GEEV: dict[tuple[str, int], tuple] = {}
@@ -138,12 +144,7 @@ def eigen_points(family: Family, ts: list[float]) -> list[EigenPoint]:
     if len(ts) > step:
         return [p for i in range(0, len(ts), step) for p in eigen_points(family, ts[i : i + step])]
     EIG_COUNT.n += len(ts)
-    if not (np.all(np.isfinite(F)) and np.all(np.isfinite(E))):
-        raise ConvergenceError("eigen-solution of a matrix with NaN or infinite entries (an input is not finite)")
-    A = np.linalg.solve(E, F)
-    if not np.all(np.isfinite(A)):
-        raise ConvergenceError("eigen-solution: the mass matrix of the closed loop is singular (E^-1 F not finite)")
-    sols = [_geev(a) for a in A]
+    sols = [_geev(a) for a in _system_matrix(F, E)]
     lam = np.array([s[0] for s in sols])
     W = np.array([s[1] for s in sols])
     X = np.array([s[2] for s in sols])

@@ -49,6 +49,13 @@ DEG = 180.0 / np.pi
 GAIN_RANGE = 100.0  # the state-space search range of the gain margins (omase.stability.margins)
 
 
+def actuator_response(a: Actuator, s):
+    """``T(s) = a omega^2 / ((s + a)(s^2 + 2 zeta omega s + omega^2))`` (Eq. 6) and ``dT/ds``, at one s or an array."""
+    den2 = s * s + 2 * a.zeta * a.omega * s + a.omega**2
+    t = a.a * a.omega**2 / ((s + a.a) * den2)
+    return t, -t * (1.0 / (s + a.a) + (2 * s + 2 * a.zeta * a.omega) / den2)
+
+
 @dataclass
 class ExactCrossing:
     """A boundary point of the exact solution: a root on the imaginary axis at ``omega`` (0: a real root
@@ -161,10 +168,7 @@ class FDSystem:
         T = np.zeros((nc, len(self.actuators)), complex)
         dT = np.zeros_like(T)
         for i, a in enumerate(self.actuators):
-            den2 = s * s + 2 * a.zeta * a.omega * s + a.omega**2
-            t = a.a * a.omega**2 / ((s + a.a) * den2)
-            T[self.surface_of[i], i] = t
-            dT[self.surface_of[i], i] = -t * (1.0 / (s + a.a) + (2 * s + 2 * a.zeta * a.omega) / den2)
+            T[self.surface_of[i], i], dT[self.surface_of[i], i] = actuator_response(a, s)
         return T, dT
 
     def C(self, s: complex) -> np.ndarray:
@@ -210,10 +214,7 @@ class FDSystem:
         T = np.zeros((m, nc, na), complex)
         dT = np.zeros_like(T)
         for i, a in enumerate(self.actuators):
-            den2 = s * s + 2 * a.zeta * a.omega * s + a.omega**2
-            t = a.a * a.omega**2 / ((s + a.a) * den2)
-            T[:, self.surface_of[i], i] = t
-            dT[:, self.surface_of[i], i] = -t * (1.0 / (s + a.a) + (2 * s + 2 * a.zeta * a.omega) / den2)
+            T[:, self.surface_of[i], i], dT[:, self.surface_of[i], i] = actuator_response(a, s)
         if self.law is None:
             K, dK = np.broadcast_to(G, (m, *G.shape)), np.zeros((m, *G.shape))
         else:
@@ -661,8 +662,7 @@ def _broken_loop_many(sys: FDSystem, q: float, i: int, j: int, omega: np.ndarray
     s = 1j * omega
     n = sys.n
     Qc = sys.Q.many(omega * sys.b / sys.V)[:, :, n:]
-    a = sys.actuators[i]
-    t = a.a * a.omega**2 / ((s + a.a) * (s * s + 2 * a.zeta * a.omega * s + a.omega**2))
+    t = actuator_response(sys.actuators[i], s)[0]
     u = (-(omega[:, None] ** 2) * sys.Mc[:, sys.surface_of[i]] + q * Qc[:, :, sys.surface_of[i]]) * t[:, None]
     f = sys.law.response_many(s, sys.G.shape)[:, i, j] if sys.law is not None else np.ones(omega.size)
     v = (s[:, None] * sys.Cr[j] + (s * s)[:, None] * sys.Ca[j]) * f[:, None]
