@@ -10,7 +10,7 @@ import jsonschema
 import pytest
 import yaml
 
-from omase.case import _KEYS, _REQUIRED, SCHEMA, SCHEMA_FILE, load_case
+from omase.case import KEYS, REQUIRED, SCHEMA, SCHEMA_FILE, load_case
 from omase.errors import CaseError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,11 +30,11 @@ def test_every_bundled_case_is_valid_against_the_schema(path):
 
 
 def test_the_reader_takes_its_keys_from_the_schema():
-    assert _KEYS[""] == tuple(SCHEMA["properties"])
-    assert _KEYS["control.sensors[]"] == tuple(
+    assert KEYS[""] == tuple(SCHEMA["properties"])
+    assert KEYS["control.sensors[]"] == tuple(
         SCHEMA["properties"]["control"]["properties"]["sensors"]["items"]["properties"]
     )
-    assert _REQUIRED[""] == tuple(SCHEMA["required"])
+    assert REQUIRED[""] == tuple(SCHEMA["required"])
 
 
 @pytest.mark.parametrize(
