@@ -14,39 +14,25 @@ what the filters cost the roll response (their phase lag at the roll mode, the c
 
 from __future__ import annotations
 
-import argparse
 import copy
-import importlib.util
-import os
+import sys
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from omase.control_law import Block, ControlLaw, Loop
+from omase.om.verified import design_model, design_record
+from omase.stability.damping import lowest_elastic_frequency
+from omase.stability.disk import disk_analysis
+from omase.verification import check_disk, tolerance_of
 
-from omase.case import load_case, write_atomic_text  # noqa: E402
-from omase.control_law import Block, ControlLaw, Loop  # noqa: E402
-from omase.om import optimise_verified  # noqa: E402
-from omase.om.verified import design_model, design_record  # noqa: E402
-from omase.outputs import save_png  # noqa: E402
-from omase.stability.damping import lowest_elastic_frequency  # noqa: E402
-from omase.stability.disk import disk_analysis  # noqa: E402
-from omase.verification import check_disk, tolerance_of  # noqa: E402
+if str(Path(__file__).resolve().parent) not in sys.path:
+    sys.path.append(str(Path(__file__).resolve().parent))  # study_frame.py, beside this script
+import study_frame as frame  # noqa: E402
 
-HERE = Path(__file__).resolve().parent
-ROOT = HERE.parents[1]
 LOWPASS = {"omega": 250.0, "zeta": 0.7}  # above the flutter frequencies (184-214 rad/s), below the actuators'
 NOTCH_DAMPING = {"zeta_zero": 0.1, "zeta_pole": 0.5}
 ROLL_OMEGA = 2 * np.pi  # rad/s: the roll response's band (1 Hz) where the filters' phase lag is read
-
-
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(f"afw_like_{name}", HERE / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def first_elastic_frequency(case) -> float:
@@ -63,23 +49,15 @@ def filtered(case):
 
 
 def run(case, G0, law: bool, label: str, maxiter: int = 30) -> dict:
-    os.environ.setdefault("OPENMDAO_REPORTS", "0")
-    gen, drivers = _load("generate"), _load("drivers")
-    spec = gen.te_loops_spec(case) | dict(ks_rho=drivers.GM_KS_RHO)
+    spec = frame.load("generate").te_loops_spec(case) | dict(ks_rho=frame.GM_KS_RHO)
     if law:
         spec |= dict(law=True, law_bounds=(0.5, 2.0))
-    res = optimise_verified(
-        case,
-        lambda: drivers.slsqp(maxiter),
-        start={"G": G0},
-        verify=_load("exact_check").VERIFY,
-        **spec,
-    )
+    res = frame.verified_run(case, maxiter, start={"G": G0}, **spec)
     p = res.problem
     m = design_model(p)
     dres = disk_analysis(m, case.q_design)
     ditems, dprob = check_disk(m, dres, tolerance_of(case)) if res.verified else ([], [])
-    out = {k: np.array(p.get_val(k)).ravel().copy() for k in ("G_closed", "q_f", "FM", "gm_pos_db", "J", "roll_moment")}
+    out = frame.values(p, ("G_closed", "q_f", "FM", "gm_pos_db", "J", "roll_moment"))
     out["optimality"] = res.optimality
     out |= {
         "L_req": p.model.ase.gains.options["L_req"],
@@ -95,13 +73,6 @@ def run(case, G0, law: bool, label: str, maxiter: int = 30) -> dict:
     }
     p.cleanup()
     return out
-
-
-def _pair(a, b, spec=".3f") -> str:
-    def f(v):
-        return "none" if v is None else format(v, spec)
-
-    return f"{f(a)} [{f(b)}]"
 
 
 def report(case, G0, results: dict) -> list[str]:
@@ -125,20 +96,19 @@ def report(case, G0, results: dict) -> list[str]:
         "disk TE_out | disk both | J | verified | cleared | converged |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    chk, drivers = _load("exact_check"), _load("drivers")
     for label, r in results.items():
         g, rec, dres = r["G_closed"], r["record"], r["disk"]
         ex = {x["loop"]: x["alpha_exact"] for x in r["disk_exact"]}
         by = {d.loop: d for d in dres.loops}
-        disk = [_pair(by[i].alpha, ex.get(f"loop {acts[i]}"), ".3f") for i in (1, 3)]
-        both = _pair(dres.multi.alpha, ex.get("all loops at once"), ".3f") if dres.multi is not None else "-"
+        disk = [frame.pair(by[i].alpha, ex.get(f"loop {acts[i]}"), ".3f") for i in (1, 3)]
+        both = frame.pair(dres.multi.alpha, ex.get("all loops at once"), ".3f") if dres.multi is not None else "-"
         gm = {lp["actuator"]: (lp["gm_pos_db"], lp["gm_pos_db_exact"]) for lp in rec["margins"]}
         lines.append(
-            f"| {label} | {g[1]:.4f} | {g[3]:.4f} | {_pair(rec['q_f'], rec['q_f_exact'])} | "
-            f"{chk.instability_cell(rec)} | "
-            f"{_pair(*gm['TE_in'], '.2f')} | {_pair(*gm['TE_out'], '.2f')} | {disk[0]} | {disk[1]} | {both} | "
-            f"{r['J'][0]:.3f} | {'yes' if r['verified'] else 'NO'} | {chk.verdict_cell(rec)} | "
-            f"{drivers.optimality_cell(r['optimality'])} |"
+            f"| {label} | {g[1]:.4f} | {g[3]:.4f} | {frame.pair(rec['q_f'], rec['q_f_exact'])} | "
+            f"{frame.instability_cell(rec)} | {frame.pair(*gm['TE_in'], '.2f')} | {frame.pair(*gm['TE_out'], '.2f')} | "
+            f"{disk[0]} | {disk[1]} | {both} | "
+            f"{r['J'][0]:.3f} | {'yes' if r['verified'] else 'NO'} | {frame.verdict_cell(rec)} | "
+            f"{frame.optimality_cell(r['optimality'])} |"
         )
     f = results["gains and filters designed together"]
     law = f["model"].law
@@ -213,7 +183,7 @@ def report(case, G0, results: dict) -> list[str]:
         "- The disk margins (gain and phase varying together) say the same loop by loop and with both loops",
         "  varying at once (the last disk column, never larger than either loop's).",
         "- Every instability counts: "
-        + "; ".join(f"{k}: {chk.instability_text(r['record'])}" for k, r in results.items())
+        + "; ".join(f"{k}: {frame.instability_text(r['record'])}" for k, r in results.items())
         + ". The notch and the roll-off have unit gain at zero frequency, so they leave the static roll-rate",
         "  feedback through the reversing trailing-edge surfaces as it is: "
         + (
@@ -228,18 +198,16 @@ def report(case, G0, results: dict) -> list[str]:
         "Verification rounds:",
         "",
     ]
-    for label, r in results.items():
-        lines.append(f"- {label}:")
-        lines += [f"  - {x}" for x in r["rounds"]]
-        if r["disk_problems"]:
-            lines.append("  - disk margins: " + "; ".join(r["disk_problems"]))
+    lines += frame.rounds_lines(
+        results.items(), lambda r: ["  - disk margins: " + "; ".join(r["disk_problems"])] if r["disk_problems"] else []
+    )
     lines += ["", "![filter study](filter.png)", ""]
     return lines
 
 
 def figure(case, results: dict, out: Path) -> None:
     w = np.geomspace(1.0, 1000.0, 600)
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, ax = frame.subplots(1, 2, figsize=(11, 4.2))
     for label, r in results.items():
         m = r["model"]
         if m.law is None:
@@ -253,25 +221,14 @@ def figure(case, results: dict, out: Path) -> None:
         a.set_ylabel(yl)
         a.grid(alpha=0.3, which="both")
     ax[0].legend(fontsize=7)
-    fig.suptitle("AFW-like wing: the roll-rate loop filters, held and designed", wrap=True)
-    fig.tight_layout()
-    save_png(fig, out / "filter.png")  # atomic: never half a picture
-    plt.close(fig)
+    frame.save_figure(fig, out / "filter.png", "AFW-like wing: the roll-rate loop filters, held and designed")
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
-    ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
-    ap.add_argument("--maxiter", type=int, default=30, help="SLSQP iteration limit per round (default 30)")
-    flutter_path = _load("study_flutter_path")
-    flutter_path.path_memo_option(ap)
-    args = ap.parse_args(argv)
-    if args.no_verify:
-        os.environ["OMASE_VERIFY"] = "0"
-    case = load_case(HERE / "afw_like.yaml")
+    args, case, out = frame.start(frame.parser(path_memo=True), argv)
+    flutter_path = frame.load("study_flutter_path")
     path = flutter_path.shared_path(case, args.path_memo)["path"]
-    G0 = path[_load("study_min_j").start_step(path)]["G"]
+    G0 = path[frame.load("study_min_j").start_step(path)]["G"]
     results = {
         "static gains": run(case, G0, False, "static gains", args.maxiter),
         "filters held at their start": run(filtered(case), G0, False, "filters held at their start", args.maxiter),
@@ -279,14 +236,10 @@ def main(argv=None) -> int:
             filtered(case), G0, True, "gains and filters designed together", args.maxiter
         ),
     }
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
     figure(case, results, out)
-    _load("exact_check").write_designs(out, "filter", [r["record"] for r in results.values()])
-    lines = report(case, G0, results)
-    write_atomic_text(out / "filter.md", "\n".join(lines))
-    print("\n".join(lines[11:16]))
-    return 0
+    return frame.finish(
+        out, "filter", [r["record"] for r in results.values()], report(case, G0, results), slice(11, 16)
+    )
 
 
 if __name__ == "__main__":

@@ -12,39 +12,19 @@ named; the procedure then returns to the best point and stops, as the paper's di
 
 from __future__ import annotations
 
-import argparse
-import importlib.util
-import os
 import pickle
+import sys
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from omase.analysis import sensitivities
+from omase.fits import load_or_fit
+from omase.outputs import write_atomic
 
-from omase.analysis import sensitivities  # noqa: E402
-from omase.case import load_case, write_atomic_text  # noqa: E402
-from omase.fits import load_or_fit  # noqa: E402
-from omase.outputs import save_png, write_atomic  # noqa: E402
-
-HERE = Path(__file__).resolve().parent
-ROOT = HERE.parents[1]
-
-
-def _generator():
-    spec = importlib.util.spec_from_file_location("afw_like_generate", HERE / "generate.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def _check():
-    spec = importlib.util.spec_from_file_location("afw_like_exact_check", HERE / "exact_check.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+if str(Path(__file__).resolve().parent) not in sys.path:
+    sys.path.append(str(Path(__file__).resolve().parent))  # study_frame.py, beside this script
+import study_frame as frame  # noqa: E402
 
 
 def evaluate(cm, case, G: np.ndarray, L: np.ndarray, label: str = "") -> dict:
@@ -79,8 +59,8 @@ def evaluate(cm, case, G: np.ndarray, L: np.ndarray, label: str = "") -> dict:
 
 
 def flutter_path(case, dq_step: float = 0.1, max_steps: int = 20, bound: float = 0.16) -> dict:
-    gen = _generator()
-    cm = _check().CheckedModel(case)
+    gen = frame.load("generate")
+    cm = frame.CheckedModel(case)
     L = np.array([row[3] for row in gen.table1(case, load_or_fit(case))])
     L_req = float(case.G[:, 0] @ L)
 
@@ -145,31 +125,13 @@ def shared_path(case, memo: Path | None) -> dict:
     return res
 
 
-def path_memo_option(ap: argparse.ArgumentParser) -> None:
-    """The ``--path-memo`` option of the studies that start from the flutter-only path."""
-    ap.add_argument(
-        "--path-memo", type=Path, default=None, help="file sharing the flutter-only path within one `omase design` run"
-    )
-
-
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
-    ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
-    path_memo_option(ap)
-    args = ap.parse_args(argv)
-    if args.no_verify:
-        os.environ["OMASE_VERIFY"] = "0"
-    case = load_case(HERE / "afw_like.yaml")
+    args, case, out = frame.start(frame.parser(maxiter=None, path_memo=True), argv)
     res = shared_path(case, args.path_memo)
     path, exp, change, best = res["path"], res["expected"], res["change"], res["best"]
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    chk = _check()
     bp = path[best]
-    chk.write_designs(out, "flutter_path", [chk.record("flutter_path", f"best point (step {best})", *bp["analysis"])])
     g4 = np.array([p["G"][3, 0] for p in path])
-    fig, ax = plt.subplots(3, 2, figsize=(11, 11))
+    fig, ax = frame.subplots(3, 2, figsize=(11, 11))
     ax[0, 0].plot(g4, [p["q_f"] for p in path], "o-", label="calculated")
     ax[0, 0].plot(g4[1:], [e[0] for e in exp[1:]], "s--", label="expected from previous point")
     ax[0, 0].axhline(case.q_design, color="k", lw=0.8, ls=":", label="q_d")
@@ -211,10 +173,9 @@ def main(argv=None) -> int:
         a.set_xlabel("G4 [rad s/rad]")
         a.grid(alpha=0.3)
         a.legend(fontsize=8)
-    fig.suptitle("AFW-like wing: design for flutter margin only (G1 = G3 = 0, G2 dependent)", wrap=True)
-    fig.tight_layout()
-    save_png(fig, out / "flutter-path.png")  # atomic: never half a picture
-    plt.close(fig)
+    frame.save_figure(
+        fig, out / "flutter-path.png", "AFW-like wing: design for flutter margin only (G1 = G3 = 0, G2 dependent)"
+    )
 
     lines = [
         "# AFW-like wing: design for flutter margin only (the paper's Figs. 3-7)",
@@ -265,13 +226,13 @@ def main(argv=None) -> int:
         ]
     else:
         lines += [f"No change of mechanism before the gain bound; best point: step {best}.", ""]
-    rec = chk.record("flutter_path", "best point", *bp["analysis"])
+    rec = frame.record("flutter_path", "best point", *bp["analysis"])
     lines += [
         "Expected values agree with the calculated ones to first order away from the change; near it the",
         "derivatives change fast (the paper saw the same between G4 = 0.065 and 0.075).",
         "",
         "The path follows q_f, the oscillatory flutter point, as the paper's procedure does. Eq. 10 counts every",
-        f"root: at the best point the lowest instability is {chk.instability_text(rec)}, so the point is "
+        f"root: at the best point the lowest instability is {frame.instability_text(rec)}, so the point is "
         + (
             "cleared by the rule of `omase analyse`."
             if rec["cleared"]
@@ -281,9 +242,8 @@ def main(argv=None) -> int:
         "![flutter path](flutter-path.png)",
         "",
     ]
-    write_atomic_text(out / "flutter_path.md", "\n".join(lines))
-    print("\n".join(lines[5:]))
-    return 0
+    best_record = frame.record("flutter_path", f"best point (step {best})", *bp["analysis"])
+    return frame.finish(out, "flutter_path", [best_record], lines, slice(5, None))
 
 
 if __name__ == "__main__":

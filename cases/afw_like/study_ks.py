@@ -19,58 +19,41 @@ optimisation paths, and the constraint functions scanned along G4, are written t
 
 from __future__ import annotations
 
-import argparse
-import importlib.util
-import os
+import sys
 import time
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import openmdao.api as om  # noqa: E402
+from omase.analysis import model_of
+from omase.om.verified import design_record
+from omase.stability.damping import damping_ks, reference_frequency
+from omase.stability.flutter import flutter
+from omase.stability.frequency_domain import FDSystem, exact_flutter
+from omase.static_aeroelastic import control_effectiveness
 
-from omase.analysis import model_of  # noqa: E402
-from omase.case import load_case, write_atomic_text  # noqa: E402
-from omase.om import optimise_verified  # noqa: E402
-from omase.om.verified import design_record  # noqa: E402
-from omase.outputs import save_png  # noqa: E402
-from omase.stability.damping import damping_ks, reference_frequency  # noqa: E402
-from omase.stability.flutter import flutter  # noqa: E402
-from omase.stability.frequency_domain import FDSystem, exact_flutter  # noqa: E402
-from omase.static_aeroelastic import control_effectiveness  # noqa: E402
+if str(Path(__file__).resolve().parent) not in sys.path:
+    sys.path.append(str(Path(__file__).resolve().parent))  # study_frame.py, beside this script
+import study_frame as frame  # noqa: E402
 
-HERE = Path(__file__).resolve().parent
-ROOT = HERE.parents[1]
 FM_REQ = 0.44
 KEYS = ("G_closed", "q_f", "q_div", "FM", "gm_pos_db", "J", "ks_damping")
 LABELS = {"FM": "FM >= 0.44 (root finding)", "ks": "KS damping <= 0", "q_div": "max q_div (roll instability)"}
 
 
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(f"afw_like_{name}", HERE / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def run(case, constraint: str, maxiter: int, recorder: Path) -> dict:
     """SLSQP with the flutter requirement as ``FM`` (lowest instability) or ``ks`` (KS damping), or (``q_div``)
     maximising the roll instability's dynamic pressure; verified and refitted as needed."""
-    os.environ.setdefault("OPENMDAO_REPORTS", "0")
-    gen, drivers = _load("generate"), _load("drivers")
+    gen = frame.load("generate")
     cons = {"FM": {"FM": {"lower": FM_REQ}}, "ks": {"ks_damping": {"upper": 0.0}}, "q_div": {}}[constraint]
     objective = {"objective": "q_div", "objective_options": {"scaler": -1.0}} if constraint == "q_div" else {}
     t0 = time.perf_counter()
-    res = optimise_verified(
+    res = frame.verified_run(
         case,
-        lambda: drivers.slsqp(maxiter),
-        verify=_load("exact_check").VERIFY,
+        maxiter,
         recorder=recorder,
         constraints=cons,
-        ks_rho=drivers.GM_KS_RHO,
+        ks_rho=frame.GM_KS_RHO,
         **objective,
         gains=[("TE_in", "roll_rate"), ("TE_out", "roll_rate")],
         dependent="TE_in",
@@ -82,34 +65,24 @@ def run(case, constraint: str, maxiter: int, recorder: Path) -> dict:
     )
     p = res.problem
     seconds = time.perf_counter() - t0
-    out = {k: np.array(p.get_val(k)).ravel().copy() for k in KEYS}
+    out = frame.values(p, KEYS) | frame.counts(res)
     out |= dict(
         seconds=seconds,
         success=bool(res.driver.result.success),
         message=res.message,
-        iterations=sum(int(d._scipy_optimize_result.nit) for d in res.drivers),
-        n_eval=sum(d.result.model_evals for d in res.drivers),
-        n_grad=sum(d.result.deriv_evals for d in res.drivers),
         verified=res.verified,
         rounds=res.history_lines(),
         record=design_record(p, "ks", LABELS[constraint], res.verification, res.optimality),
         optimality=res.optimality,
     )
     p.cleanup()
-    out["path"] = []
-    for r in range(len(res.rounds)):
-        f = recorder if r == 0 else recorder.with_name(f"{recorder.stem}.round{r}{recorder.suffix}")
-        cr = om.CaseReader(str(f))
-        out["path"] += [
-            {k: np.array(c.get_val(k)).ravel().copy() for k in KEYS}
-            for c in (cr.get_case(i) for i in cr.list_cases("driver", out_stream=None))
-        ]
+    out["path"] = [c for cases in frame.recorded(recorder, len(res.rounds), KEYS) for c in cases]
     return out
 
 
 def scan(case, g4: np.ndarray) -> dict:
     """q_f and the KS damping along G4 with G2 from the roll requirement (baseline structure)."""
-    gen = _load("generate")
+    gen = frame.load("generate")
     m = model_of(case)
     spec = gen.roll_spec(case)
     L = control_effectiveness(m.Ks, m.rfa.A0, case.q_design, np.array(spec["r"]), spec["rigid"]).elastic
@@ -140,23 +113,14 @@ def scan(case, g4: np.ndarray) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--maxiter", type=int, default=30, help="SLSQP iteration limit per round (default 30)")
+    ap = frame.parser()
     ap.add_argument("--scan", type=int, default=41, help="points of the G4 scan")
-    ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
-    ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
-    args = ap.parse_args(argv)
-    if args.no_verify:
-        os.environ["OMASE_VERIFY"] = "0"
-    case = load_case(HERE / "afw_like.yaml")
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "histories").mkdir(parents=True, exist_ok=True)
+    args, case, out = frame.start(ap, argv, histories=True)
     runs = {c: run(case, c, args.maxiter, out / "histories" / f"ks_{c}.sql") for c in ("FM", "ks", "q_div")}
     sc = scan(case, np.linspace(0.0, -0.045, args.scan))
     q_top = case.q_design * (1 + FM_REQ)
 
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
+    fig, ax = frame.subplots(1, 3, figsize=(15, 4.2))
     a = ax[0]
     a.plot(sc["g4"], sc["q_f"], "k-", label="q_f, flutter (state space)")
     a.plot(sc["g4"], sc["q_f_exact"], "k:", lw=2, label="q_f (exact, tabulated Q)")
@@ -183,14 +147,12 @@ def main(argv=None) -> int:
     ax[2].set_ylabel("GM_m [dB]")
     for x in ax:
         x.grid(alpha=0.3)
-    fig.suptitle("AFW-like wing: maximise GM_m subject to the flutter requirement, FM vs KS damping", wrap=True)
-    fig.tight_layout()
-    save_png(fig, out / "ks.png")  # atomic: never half a picture
-    plt.close(fig)
+    frame.save_figure(
+        fig, out / "ks.png", "AFW-like wing: maximise GM_m subject to the flutter requirement, FM vs KS damping"
+    )
 
     i_kink = int(np.argmax(sc["q_f"]))
-    chk, drivers = _load("exact_check"), _load("drivers")
-    qr = _load("study_min_j").reversal_pressures(case)
+    qr = frame.load("study_min_j").reversal_pressures(case)
     lines = [
         "# AFW-like wing: the flutter requirement as FM (root finding) or as a KS damping constraint",
         "",
@@ -210,31 +172,18 @@ def main(argv=None) -> int:
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
 
-    def mex(rec, loop):
-        for lp in rec["margins"]:
-            if lp["actuator"] == loop:
-
-                def f(v):
-                    return "none" if v is None else f"{v:.2f}"
-
-                return f"{f(lp['gm_pos_db'])} [{f(lp['gm_pos_db_exact'])}]"
-        return "-"
-
     for c, r in runs.items():
         g, rec = r["G_closed"], r["record"]
-        qf = "none" if rec["q_f"] is None else f"{rec['q_f']:.3f}"
-        qx = "none" if rec["q_f_exact"] is None else f"{rec['q_f_exact']:.3f}"
+        gm = [frame.margin_cell(rec, a, "gm_pos_db") for a in ("TE_in", "TE_out")]
         lines.append(
-            f"| {LABELS[c]} | {g[1]:.4f} | {g[3]:.4f} | {qf} [{qx}] | {chk.instability_cell(rec)} | "
-            f"{r['ks_damping'][0]:.4f} | {mex(rec, 'TE_in')} | {mex(rec, 'TE_out')} | "
-            f"{'yes' if r['verified'] else 'NO'} | {chk.verdict_cell(rec)} | "
-            f"{drivers.optimality_cell(r['optimality'])} | {r['iterations']} / {r['n_eval']} / {r['n_grad']} | "
+            f"| {LABELS[c]} | {g[1]:.4f} | {g[3]:.4f} | {frame.pair(rec['q_f'], rec['q_f_exact'])} | "
+            f"{frame.instability_cell(rec)} | {r['ks_damping'][0]:.4f} | {gm[0]} | {gm[1]} | "
+            f"{'yes' if r['verified'] else 'NO'} | {frame.verdict_cell(rec)} | "
+            f"{frame.optimality_cell(r['optimality'])} | {r['iterations']} / {r['n_eval']} / {r['n_grad']} | "
             f"{r['message']} |"
         )
     lines += ["", "Verification rounds:", ""]
-    for c, r in runs.items():
-        lines.append(f"- {LABELS[c]}:")
-        lines += [f"  - {x}" for x in r["rounds"]]
+    lines += frame.rounds_lines((LABELS[c], r) for c, r in runs.items())
     cleared = [c for c, r in runs.items() if r["record"]["cleared"]]
     qd_best = runs["q_div"]["record"]["divergence_q_exact"]
     conv = runs["q_div"]["optimality"] is not None and runs["q_div"]["optimality"].converged
@@ -272,10 +221,7 @@ def main(argv=None) -> int:
         "![q_f, q_div and KS along G4, and the optimisation paths](ks.png)",
         "",
     ]
-    _load("exact_check").write_designs(out, "ks", [r["record"] for r in runs.values()])
-    write_atomic_text(out / "ks.md", "\n".join(lines))
-    print("\n".join(lines[7:11]))
-    return 0
+    return frame.finish(out, "ks", [r["record"] for r in runs.values()], lines, slice(7, 11))
 
 
 if __name__ == "__main__":

@@ -16,26 +16,21 @@ differentiable at its minimum; the paper's min has a kink there).
 
 from __future__ import annotations
 
-import argparse
-import importlib.util
-import os
+import sys
 import time
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import openmdao.api as om  # noqa: E402
+from omase.analysis import model_of
+from omase.om import SteepestDescentDriver
+from omase.om.verified import design_record
+from omase.static_aeroelastic import reversal_q
 
-from omase.case import load_case, write_atomic_text  # noqa: E402
-from omase.om import SteepestDescentDriver, optimise_verified  # noqa: E402
-from omase.om.verified import design_record  # noqa: E402
-from omase.outputs import save_png  # noqa: E402
+if str(Path(__file__).resolve().parent) not in sys.path:
+    sys.path.append(str(Path(__file__).resolve().parent))  # study_frame.py, beside this script
+import study_frame as frame  # noqa: E402
 
-HERE = Path(__file__).resolve().parent
-ROOT = HERE.parents[1]
 GAIN_BOUND = 0.16  # |G| <= 0.16 (DesignSpec's default): the design variables are scaled by it
 SD_STEP = 0.01 / GAIN_BOUND  # the paper's initial step, 0.01 rad/(rad/s), in the driver's scaled units
 PAPER_TABLE3 = {
@@ -45,15 +40,8 @@ PAPER_TABLE3 = {
 }
 
 
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(f"afw_like_{name}", HERE / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def spec_for(case, free: list[str], constraint: bool) -> dict:
-    gen = _load("generate")
+    gen = frame.load("generate")
     gains = [(s, "roll_rate") for s in ["TE_in"] + free]
     return dict(
         gains=gains,
@@ -61,7 +49,7 @@ def spec_for(case, free: list[str], constraint: bool) -> dict:
         roll=gen.roll_spec(case),
         loops=[(1, 0), (3, 0)],
         roll_constraint=constraint,
-        ks_rho=_load("drivers").GM_KS_RHO,  # a smooth J: its minimum has a gradient a first-order check can show
+        ks_rho=frame.GM_KS_RHO,  # a smooth J: its minimum has a gradient a first-order check can show
     )
 
 
@@ -99,23 +87,20 @@ def run(
     """One verified design run (optimise - check - refit, :func:`omase.om.optimise_verified`); with ``recorder``
     every driver evaluation of every round is kept there (and returned as ``cases``); ``requirements``: the
     clearance requirements as constraints (both drivers)."""
-    os.environ.setdefault("OPENMDAO_REPORTS", "0")
     t0 = time.perf_counter()
     log: list[str] = []
-    res = optimise_verified(
+    res = frame.verified_run(
         case,
         make_driver,
         start={"G": G0},
-        verify=_load("exact_check").VERIFY,
         recorder=recorder,
         log=log.append,
         constraints=requirements,
         **spec_for(case, free, constraint),
     )
     p = res.problem
-    drivers = _load("drivers")
-    jump = None if res.optimality is None or res.optimality.converged else drivers.jump_along_descent(p)
-    out = {k: np.array(p.get_val(k)).ravel().copy() for k in KEYS}
+    jump = None if res.optimality is None or res.optimality.converged else frame.jump_along_descent(p)
+    out = frame.values(p, KEYS)
     out["seconds"] = time.perf_counter() - t0
     out["L_req"] = p.model.ase.gains.options["L_req"]
     out["n_eval"] = sum(d.result.model_evals for d in res.drivers)
@@ -129,17 +114,7 @@ def run(
     out["message"] = res.message
     p.cleanup()
     if recorder is not None:
-        out["cases_by_round"] = []
-        for r in range(len(res.rounds)):
-            rp = Path(recorder)
-            f = rp if r == 0 else rp.with_name(f"{rp.stem}.round{r}{rp.suffix}")
-            cr = om.CaseReader(str(f))
-            out["cases_by_round"].append(
-                [
-                    {k: np.array(c.get_val(k)).ravel().copy() for k in KEYS}
-                    for c in (cr.get_case(i) for i in cr.list_cases("driver", out_stream=None))
-                ]
-            )
+        out["cases_by_round"] = frame.recorded(recorder, len(res.rounds), KEYS)
     return out
 
 
@@ -148,7 +123,7 @@ def figures(h: list, cases: list[dict], out: Path) -> None:
     expected-next-J segment of every step, drawn from the gradient at the point it left)."""
     its = [e[0] for e in h]
     acc = np.array([e[4] for e in h])
-    fig, ax = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
+    fig, ax = frame.subplots(2, 2, figsize=(11, 7), sharex=True)
     series = [
         ("J", [c["J"][0] for c in cases[: len(h)]]),
         ("q_f [psi]", [c["q_f"][0] for c in cases[: len(h)]]),
@@ -165,12 +140,10 @@ def figures(h: list, cases: list[dict], out: Path) -> None:
     ax[0, 0].legend()
     for a in ax[1]:
         a.set_xlabel("steepest-descent evaluation")
-    fig.suptitle("Fig. 8 (this wing): G1 = G3 = 0, steepest descent on J, step 0.01 halved on a rise", wrap=True)
-    fig.tight_layout()
-    save_png(fig, out / "min-j-steps.png")  # atomic: never half a picture
-    plt.close(fig)
+    title = "Fig. 8 (this wing): G1 = G3 = 0, steepest descent on J, step 0.01 halved on a rise"
+    frame.save_figure(fig, out / "min-j-steps.png", title)
 
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    fig, axes = frame.subplots(1, 2, figsize=(12, 4.5))
     g4 = np.array([e[1][0] for e in h])
     J = np.array([e[2] for e in h])
     for a, zoom in zip(axes, (False, True)):
@@ -195,47 +168,35 @@ def figures(h: list, cases: list[dict], out: Path) -> None:
             a.set_ylim(0.0, 1.15 * J.max())
             a.set_title("all steps (expected segments clipped at J = 0)", wrap=True)
             a.legend()
-    fig.suptitle("Fig. 9 (this wing): J versus G4 with the expected-next-J segments", wrap=True)
-    fig.tight_layout()
-    save_png(fig, out / "min-j-g4.png")  # atomic: never half a picture
-    plt.close(fig)
+    frame.save_figure(fig, out / "min-j-g4.png", "Fig. 9 (this wing): J versus G4 with the expected-next-J segments")
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser()
+    ap = frame.parser(maxiter=None, path_memo=True)
     ap.add_argument("--maxiter", type=int, default=200, help="steepest-descent iteration limit (default 200)")
     ap.add_argument("--slsqp-maxiter", type=int, default=30, help="SLSQP iteration limit (default 30)")
-    ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
-    ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
-    flutter_path = _load("study_flutter_path")
-    flutter_path.path_memo_option(ap)
-    args = ap.parse_args(argv)
-    if args.no_verify:
-        os.environ["OMASE_VERIFY"] = "0"
-    case = load_case(HERE / "afw_like.yaml")
+    args, case, out = frame.start(ap, argv, histories=True)
+    flutter_path = frame.load("study_flutter_path")
     fp = flutter_path.shared_path(case, args.path_memo)  # the whole flutter-only path: start and best point
     path = fp["path"]
     start = start_step(path)
     G0 = path[start]["G"]
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
     results, histories = {}, {}
     rec = out / "histories"
-    rec.mkdir(exist_ok=True)
     for label, free, tag in (("min J, G1 = G3 = 0", ["TE_out"], "g4"), ("min J", ["LE_in", "LE_out", "TE_out"], "all")):
 
         def sd():
             return SteepestDescentDriver(maxiter=args.maxiter, step=SD_STEP, disp=False)
 
         def slsqp():
-            return _load("drivers").slsqp(args.slsqp_maxiter)
+            return frame.slsqp(args.slsqp_maxiter)
 
         # With the leading-edge gains free, both drivers minimise J subject to the clearance requirements: without
         # them the steepest descent ends at PM-_4 = -24 deg (the paper's J has no phase-margin term) and SLSQP where a
         # lightly damped low-frequency root meets the axis, which no fit follows (3 rounds, 90 iterations,
         # unverified). With G1 = G3 = 0 they cannot be met (the roll instability below 2.16 psi), and the runs show
         # the plain minimum the paper's comparison needs.
-        req = _load("drivers").REQUIREMENTS if tag == "all" else None
+        req = frame.REQUIREMENTS if tag == "all" else None
         name = f"{label} (steepest descent)"
         results[name] = r = run(case, G0, free, sd, recorder=rec / f"min_j_{tag}_sd.sql", label=name, requirements=req)
         hist, cases = _joined_history(r["drivers"], r["cases_by_round"])
@@ -255,19 +216,13 @@ def main(argv=None) -> int:
         r["iterations"] = sum(int(d._scipy_optimize_result.nit) for d in r["drivers"])
 
     figures(*histories["min J, G1 = G3 = 0"], out)
-    chk = _load("exact_check")
-    chk.write_designs(out, "min_j", [r["record"] for r in results.values()])
-    write_atomic_text(out / "min_j.md", "\n".join(report(case, fp, start, G0, results)))
-    print("\n".join(report(case, fp, start, G0, results)[5:]))
-    return 0
+    records = [r["record"] for r in results.values()]
+    return frame.finish(out, "min_j", records, report(case, fp, start, G0, results), slice(5, None))
 
 
 def reversal_pressures(case) -> dict[str, float | None]:
     """The control-reversal dynamic pressure of every surface of the baseline wing (psi; None: none below q_max)."""
-    from omase.analysis import model_of
-    from omase.static_aeroelastic import reversal_q
-
-    m, spec = model_of(case), _load("generate").roll_spec(case)
+    m, spec = model_of(case), frame.load("generate").roll_spec(case)
     q = reversal_q(m.Ks, m.rfa.A0, np.asarray(spec["r"], float), spec["rigid"], float(case.q_max))
     return {a.surface: q[m.surface_of[i]] for i, a in enumerate(m.actuators)}
 
@@ -278,13 +233,6 @@ def _m(rec: dict, loop: int, name: str) -> tuple:
         if lp["actuator"] == ("LE_in", "TE_in", "LE_out", "TE_out")[loop]:
             return lp[name], lp[f"{name}_exact"]
     return None, None
-
-
-def _pair(a, b, spec=".2f") -> str:
-    def f(v):
-        return "none" if v is None else format(v, spec)
-
-    return f"{f(a)} [{f(b)}]"
 
 
 def _fm(rec: dict, case) -> str:
@@ -301,8 +249,7 @@ def report(case, fp: dict, start: int, G0: np.ndarray, results: dict) -> list[st
     """min_j.md from the verified results: state space beside the exact values, the paper's Table 3 apart."""
     path = fp["path"]
     best = path[fp["best"]]
-    chk, drivers = _load("exact_check"), _load("drivers")
-    brec = chk.record("flutter_path", "best point", *best["analysis"])
+    brec = frame.record("flutter_path", "best point", *best["analysis"])
     lines = [
         "# AFW-like wing: minimise J (the paper's Figs. 8-9 and Table 3), both drivers, every final design checked",
         "",
@@ -326,20 +273,22 @@ def report(case, fp: dict, start: int, G0: np.ndarray, results: dict) -> list[st
         "GM_4 [dB] | PM+_2 [deg] | PM-_4 [deg] | J | verified | cleared | converged |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         f"| flutter only, best point | 0 | {best['G'][1, 0]:.4f} | 0 | {best['G'][3, 0]:.4f} | "
-        f"{_pair(best['q_f'], best['q_f_exact'], '.3f')} | {_pair(best['omega_f'], best['omega_f_exact'], '.1f')} | "
-        f"{chk.instability_cell(brec)} | {_fm(brec, case)} | {best['gm_pos_2']:.2f} | {best['gm_pos_4']:.2f} | "
+        f"{frame.pair(best['q_f'], best['q_f_exact'], '.3f')} | "
+        f"{frame.pair(best['omega_f'], best['omega_f_exact'], '.1f')} | "
+        f"{frame.instability_cell(brec)} | {_fm(brec, case)} | {best['gm_pos_2']:.2f} | {best['gm_pos_4']:.2f} | "
         f"- | - | - | {'yes' if best['verified'] else 'NO'} | {'yes' if brec['cleared'] else 'NO'} | - |",
     ]
     for label, r in results.items():
         g, rec = r["G_closed"], r["record"]
         lines.append(
             f"| {label} | {g[0]:.4f} | {g[1]:.4f} | {g[2]:.4f} | {g[3]:.4f} | "
-            f"{_pair(rec['q_f'], rec['q_f_exact'], '.3f')} | {_pair(rec['omega_f'], rec['omega_f_exact'], '.1f')} | "
-            f"{chk.instability_cell(rec)} | {_fm(rec, case)} | {_pair(*_m(rec, 1, 'gm_pos_db'))} | "
-            f"{_pair(*_m(rec, 3, 'gm_pos_db'))} | "
-            f"{_pair(*_m(rec, 1, 'pm_pos_deg'), '.1f')} | {_pair(*_m(rec, 3, 'pm_neg_deg'), '.1f')} | "
+            f"{frame.pair(rec['q_f'], rec['q_f_exact'], '.3f')} | "
+            f"{frame.pair(rec['omega_f'], rec['omega_f_exact'], '.1f')} | "
+            f"{frame.instability_cell(rec)} | {_fm(rec, case)} | {frame.pair(*_m(rec, 1, 'gm_pos_db'), '.2f')} | "
+            f"{frame.pair(*_m(rec, 3, 'gm_pos_db'), '.2f')} | "
+            f"{frame.pair(*_m(rec, 1, 'pm_pos_deg'), '.1f')} | {frame.pair(*_m(rec, 3, 'pm_neg_deg'), '.1f')} | "
             f"{r['J'][0]:.3f} | {'yes' if r['verified'] else 'NO'} | {'yes' if rec['cleared'] else 'NO'} | "
-            f"{drivers.optimality_cell(r['optimality'])} |"
+            f"{frame.optimality_cell(r['optimality'])} |"
         )
     lines += [
         "",
@@ -357,11 +306,10 @@ def report(case, fp: dict, start: int, G0: np.ndarray, results: dict) -> list[st
         "Verification rounds of each run (fit, why the driver stopped, the check of its last design, refits):",
         "",
     ]
-    for label, r in results.items():
-        lines.append(f"- {label}:")
-        lines += [f"  - {x}" for x in r["rounds"]]
-        if not r["verified"]:
-            lines.append(f"  - **{r['message']}**: " + "; ".join(r["record"]["problems"][:3]))
+    lines += frame.rounds_lines(
+        results.items(),
+        lambda r: [] if r["verified"] else [f"  - **{r['message']}**: " + "; ".join(r["record"]["problems"][:3])],
+    )
     L_req = results["min J (SLSQP)"]["L_req"]
     lines += [
         "",
@@ -396,7 +344,7 @@ def report(case, fp: dict, start: int, G0: np.ndarray, results: dict) -> list[st
         f"  reverse at {qr['TE_in']:.3f} psi (TE_in) and {qr['TE_out']:.3f} psi (TE_out), below q_d (1 + 0.44) = "
         f"{1.44 * case.q_design:.2f} psi.",
         "  Past reversal the roll-rate feedback drives the roll-subsidence root to the right: "
-        + "; ".join(f"{r['design']}: {chk.instability_text(r)}" for r in te4)
+        + "; ".join(f"{r['design']}: {frame.instability_text(r)}" for r in te4)
         + ". Minimising J trades that FM against the gain margins; no G1 = G3 = 0 design can hold the roll",
         "  requirement without the roll instability below 2.16 psi (the study of the KS constraint, `ks.md`, shows the",
         "  best FM a converged run reaches), so these designs are not cleared.",
@@ -413,7 +361,7 @@ def report(case, fp: dict, start: int, G0: np.ndarray, results: dict) -> list[st
         f"(best {j_all:.3f} against {j_4:.3f}); the paper: 0.656 against 0.727. The leading-edge surfaces do not",
         "  reverse below q_max (their effectiveness grows with q), so the free-gain designs take the roll moment",
         "  without the roll instability: "
-        + "; ".join(f"{r['record']['design']}: {chk.instability_text(r['record'])}" for r in (sdall, slall))
+        + "; ".join(f"{r['record']['design']}: {frame.instability_text(r['record'])}" for r in (sdall, slall))
         + ".",
         f"- Cleared by the rule of `omase analyse` (every instability, every margin, exact values): {len(cleared)} of "
         f"{len(results)}"

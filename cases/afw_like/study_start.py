@@ -10,44 +10,29 @@ from the requirement).
 
 from __future__ import annotations
 
-import argparse
-import importlib.util
-import os
+import json
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from omase.analysis import sensitivities
-from omase.case import load_case, write_atomic_text
 from omase.fits import load_or_fit
 from omase.plots import root_locus
 from omase.stability.flutter import flutter
 
-HERE = Path(__file__).resolve().parent
-ROOT = HERE.parents[1]
+if str(Path(__file__).resolve().parent) not in sys.path:
+    sys.path.append(str(Path(__file__).resolve().parent))  # study_frame.py, beside this script
+import study_frame as frame  # noqa: E402
+
 PAPER = {"dq": [-0.31, 4.14, 1.23, 7.60], "dq_c": [-1.27, None, 0.22, 6.08]}  # the paper's Table 2 (AFW)
-
-
-def _generator():
-    spec = importlib.util.spec_from_file_location("afw_like_generate", HERE / "generate.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def _check():
-    spec = importlib.util.spec_from_file_location("afw_like_exact_check", HERE / "exact_check.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def table2(case, h: float = 1e-5) -> dict:
     """Analytic and finite-difference dq_f/dG_i and constrained dq_f/dG~_i at the case's gains, on the case's
     fit checked against the exact solution there (refitted if it fails); the open loop beside it."""
-    gen = _generator()
-    chk = _check()
-    cm = chk.CheckedModel(case)
+    gen = frame.load("generate")
+    cm = frame.CheckedModel(case)
     L = np.array([row[3] for row in gen.table1(case, load_or_fit(case))])
     L_req = float(case.G[:, 0] @ L)
     G0 = np.zeros_like(case.G)
@@ -76,8 +61,8 @@ def table2(case, h: float = 1e-5) -> dict:
         "open_loop": open_loop,
         "refits": cm.refits,
         "records": [
-            chk.record("start", "open loop", *open_loop, q_design=case.q_design),
-            chk.record("start", "start law (G2 = -0.124)", model, res, mr, v),
+            frame.record("start", "open loop", *open_loop, q_design=case.q_design),
+            frame.record("start", "start law (G2 = -0.124)", model, res, mr, v),
         ],
         "L": L,
         "L_req": L_req,
@@ -90,17 +75,8 @@ def table2(case, h: float = 1e-5) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
-    ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
-    args = ap.parse_args(argv)
-    if args.no_verify:
-        os.environ["OMASE_VERIFY"] = "0"
-    case = load_case(HERE / "afw_like.yaml")
+    _, case, out = frame.start(frame.parser(maxiter=None), argv)
     t = table2(case)
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    _check().write_designs(out, "start", t["records"])
     v, (_, ol, _, vo) = t["verification"], t["open_loop"]
     root_locus(
         t["result"],
@@ -153,9 +129,7 @@ def main(argv=None) -> int:
         "![start-point root loci](start-rootlocus.png)",
         "",
     ]
-    write_atomic_text(out / "start.md", "\n".join(lines))
-    print("\n".join(lines[4:]))
-    return 0
+    return frame.finish(out, "start", t["records"], lines, slice(4, None))
 
 
 def _f(v, spec: str) -> str:
@@ -163,8 +137,6 @@ def _f(v, spec: str) -> str:
 
 
 def _fit_line(case) -> str:
-    import json
-
     rfa = load_or_fit(case)
     prov = json.loads(rfa.provenance) if rfa.provenance else {}
     if not prov:

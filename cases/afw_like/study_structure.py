@@ -15,45 +15,35 @@ prediction, as the paper recommends.
 
 from __future__ import annotations
 
-import argparse
-import importlib.util
-import os
+import sys
 import time
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from omase.fits import fit_case
+from omase.om.verified import design_record
+from omase.stability.flutter import flutter
+from omase.stability.margins import margins
+from omase.statespace import ASEModel
+from omase.structure.beam import modal_analysis
+from omase.verification import tolerance_of, verify
 
-from omase.case import load_case, write_atomic_text  # noqa: E402
-from omase.fits import fit_case  # noqa: E402
-from omase.om import optimise_verified  # noqa: E402
-from omase.om.verified import design_record  # noqa: E402
-from omase.outputs import save_png  # noqa: E402
-from omase.stability.flutter import flutter  # noqa: E402
-from omase.stability.margins import margins  # noqa: E402
-from omase.statespace import ASEModel  # noqa: E402
-from omase.structure.beam import modal_analysis  # noqa: E402
-from omase.verification import tolerance_of, verify  # noqa: E402
+if str(Path(__file__).resolve().parent) not in sys.path:
+    sys.path.append(str(Path(__file__).resolve().parent))  # study_frame.py, beside this script
+import study_frame as frame  # noqa: E402
 
-HERE = Path(__file__).resolve().parent
-ROOT = HERE.parents[1]
 OUT_KEYS = ("G_closed", "q_f", "omega_f", "FM", "gm_pos_db", "gm_neg_db", "pm_pos_deg", "pm_neg_deg", "J")
 
 
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(f"afw_like_{name}", HERE / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+def _label(weight: float | None) -> str:
+    return "control only" if weight is None else f"structure + control, w = {weight:g}"
 
 
 def start_gains(case, memo: Path | None = None) -> np.ndarray:
     """The start: the flutter-only path's first point stable at q_d (as study_min_j.py starts); ``memo``: the
     path shared within one ``omase design`` run."""
-    fp = _load("study_flutter_path").shared_path(case, memo)
+    fp = frame.load("study_flutter_path").shared_path(case, memo)
     return next(p["G"] for p in fp["path"] if p["stable_at_qd"] and p["q_f"] is not None)
 
 
@@ -61,39 +51,34 @@ def design(
     case, weight: float | None, maxiter: int, recorder: Path | None = None, G0: np.ndarray | None = None
 ) -> dict:
     """One SLSQP run: ``weight`` None = control only (structure fixed), else the mass-penalty weight w."""
-    os.environ.setdefault("OPENMDAO_REPORTS", "0")
-    gen, drivers = _load("generate"), _load("drivers")
+    gen = frame.load("generate")
     basis, p0, lo, hi = gen.structural_basis()
-    spec = gen.te_loops_spec(case) | dict(ks_rho=drivers.GM_KS_RHO)
+    spec = gen.te_loops_spec(case) | dict(ks_rho=frame.GM_KS_RHO)
     if weight is not None:
         spec |= dict(basis=basis, struct_bounds=(lo, hi), mass_penalty=float(weight))
     G = (start_gains(case) if G0 is None else G0).copy()
     start = {"G": G} | ({"p_struct": p0} if weight is not None else {})
     t0 = time.perf_counter()
-    res = optimise_verified(
+    res = frame.verified_run(
         case,
-        lambda: drivers.slsqp(maxiter),
+        maxiter,
         start=start,
-        verify=_load("exact_check").VERIFY,
         recorder=recorder,
         objective="J" if weight is None else "J_mass",
-        constraints=drivers.REQUIREMENTS,
+        constraints=frame.REQUIREMENTS,
         **spec,
     )
     p = res.problem
-    out = {k: np.array(p.get_val(k)).ravel().copy() for k in OUT_KEYS}
+    out = frame.values(p, OUT_KEYS) | frame.counts(res)
     out["p"] = np.array(p.get_val("p_struct")).ravel().copy() if weight is not None else p0.copy()
     out["mass"] = basis.mass(out["p"])
     out["mass0"] = basis.mass(p0)
     out["Ms"], out["Ks"] = (np.array(p.get_val(k)).copy() for k in ("Ms", "Ks"))
-    label = "control only" if weight is None else f"structure + control, w = {weight:g}"
+    label = _label(weight)
     out |= dict(
         weight=weight,
         seconds=time.perf_counter() - t0,
         success=bool(res.driver.result.success),
-        iterations=sum(int(d._scipy_optimize_result.nit) for d in res.drivers),
-        n_eval=sum(d.result.model_evals for d in res.drivers),
-        n_grad=sum(d.result.deriv_evals for d in res.drivers),
         names=basis.names,
         L_req=float(p.model.ase.gains.options["L_req"]),
         roll=float(p.get_val("roll_moment")[0]),
@@ -118,7 +103,7 @@ def design(
 def fresh_check(case, r: dict) -> dict:
     """Flutter and margins of the final design from a fresh modal analysis of the modified FE model (new
     modes, doublet-lattice GAFs and minimum-state fit) beside the fixed-modal-basis prediction."""
-    gen = _load("generate")
+    gen = frame.load("generate")
     bm = gen.fe_beam(r["p"])
     fresh = gen.afw_like(bm=bm)
     fresh.G = r["G_closed"].reshape(case.G.shape)
@@ -133,7 +118,7 @@ def fresh_check(case, r: dict) -> dict:
         ex = {(x["actuator"]): x for x in v.loops}
         lp = {x.i: x for x in mg.loops}
         w2 = np.linalg.eigvals(np.linalg.solve(m.Ms, m.Ks)).real
-        rec = _load("exact_check").record("structure", label, m, f, mg, v)
+        rec = frame.record("structure", label, m, f, mg, v)
         res[label] = {
             "record": rec,
             "q_f": f.q_f,
@@ -155,24 +140,10 @@ def fresh_check(case, r: dict) -> dict:
     return res
 
 
-def _fmt(v, spec=".2f"):
-    return "none" if v is None else format(v, spec)
-
-
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser()
+    ap = frame.parser(path_memo=True)
     ap.add_argument("--weights", type=float, nargs="*", default=[4.0, 0.25], help="mass-penalty weights w")
-    ap.add_argument("--maxiter", type=int, default=30, help="SLSQP iteration limit per round (default 30)")
-    ap.add_argument("--out", type=Path, default=ROOT / "reports" / "afw_like", help="report directory")
-    ap.add_argument("--no-verify", action="store_true", help="skip the exact check (the report says so)")
-    _load("study_flutter_path").path_memo_option(ap)
-    args = ap.parse_args(argv)
-    if args.no_verify:
-        os.environ["OMASE_VERIFY"] = "0"
-    case = load_case(HERE / "afw_like.yaml")
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "histories").mkdir(parents=True, exist_ok=True)
+    args, case, out = frame.start(ap, argv, histories=True)
     G0 = start_gains(case, args.path_memo)
     runs = [design(case, None, args.maxiter, out / "histories" / "structure_control_only.sql", G0)]
     for w in args.weights:
@@ -181,10 +152,10 @@ def main(argv=None) -> int:
     chk = fresh_check(case, best)
 
     # One colour per design in every panel (the legend of the first names them); o cleared, x not cleared.
-    fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(14, 4.2))
+    fig, (a1, a2, a3) = frame.subplots(1, 3, figsize=(14, 4.2))
     for n, r in enumerate(runs):
         dm = 100 * (r["mass"] - r["mass0"]) / r["mass0"]
-        lab = "control only" if r["weight"] is None else f"structure + control, w = {r['weight']:g}"
+        lab = _label(r["weight"])
         style = dict(marker="o" if r["cleared"] else "x", ms=9, ls="none", color=f"C{n}")
         a1.plot(dm, r["J"][0], label=lab + ("" if r["cleared"] else " (not cleared)"), **style)
         a2.plot(dm, min(r["gm_pos_db"]), **style)
@@ -200,13 +171,9 @@ def main(argv=None) -> int:
         a.grid(alpha=0.3)
     for a in (a2, a3):
         a.legend(fontsize=8)
-    fig.suptitle("AFW-like wing: structure/control trade (SLSQP, FM >= 0.44, GM >= 6 dB, |PM| >= 60 deg)", wrap=True)
-    fig.tight_layout()
-    save_png(fig, out / "structure-trade.png")  # atomic: never half a picture
-    plt.close(fig)
+    title = "AFW-like wing: structure/control trade (SLSQP, FM >= 0.44, GM >= 6 dB, |PM| >= 60 deg)"
+    frame.save_figure(fig, out / "structure-trade.png", title)
 
-    chk_mod, drivers = _load("exact_check"), _load("drivers")
-    chk_mod.write_designs(out, "structure", [r["record"] for r in runs])
     lines = [
         "# AFW-like wing: simultaneous structure/control design (beyond the paper)",
         "",
@@ -228,30 +195,26 @@ def main(argv=None) -> int:
     ]
 
     def mex(r, loop, name):
-        for lp in r["record"]["margins"]:
-            if lp["actuator"] == loop:
-                sp = ".1f" if "pm" in name else ".2f"
-                return f"{_fmt(lp[name], sp)} [{_fmt(lp[name + '_exact'], sp)}]"
-        return "-"
+        return frame.margin_cell(r["record"], loop, name, ".1f" if "pm" in name else ".2f")
 
     for r in runs:
-        lab = "control only" if r["weight"] is None else f"structure + control, w = {r['weight']:g}"
+        lab = _label(r["weight"])
         g = r["G_closed"]
         rec = r["record"]
         lines.append(
             f"| {lab} | {g[1]:.4f} | {g[3]:.4f} | " + " | ".join(f"{v:.3f}" for v in r["p"]) + " | "
             f"{100 * (r['mass'] - r['mass0']) / r['mass0']:+.2f} % | "
-            f"{_fmt(rec['q_f'], '.3f')} [{_fmt(rec['q_f_exact'], '.3f')}] | "
-            f"{chk_mod.instability_cell(rec)} | {mex(r, 'TE_in', 'gm_pos_db')} | {mex(r, 'TE_out', 'gm_pos_db')} | "
+            f"{frame.pair(rec['q_f'], rec['q_f_exact'], '.3f')} | "
+            f"{frame.instability_cell(rec)} | {mex(r, 'TE_in', 'gm_pos_db')} | {mex(r, 'TE_out', 'gm_pos_db')} | "
             f"{mex(r, 'TE_in', 'pm_pos_deg')} | {mex(r, 'TE_in', 'pm_neg_deg')} | {mex(r, 'TE_out', 'pm_pos_deg')} | "
             f"{mex(r, 'TE_out', 'pm_neg_deg')} | {r['J'][0]:.3f} | {'yes' if r['verified'] else 'NO'} | "
-            f"{chk_mod.verdict_cell(rec)} | {drivers.optimality_cell(r['optimality'])} | "
+            f"{frame.verdict_cell(rec)} | {frame.optimality_cell(r['optimality'])} | "
             f"{r['iterations']} / {r['n_eval']} / {r['n_grad']} |"
         )
     fb, fr = chk["fixed basis"], chk["fresh modes"]
     control_only = runs[0]
     structural = [r for r in runs[1:] if r["cleared"]]
-    qr = _load("study_min_j").reversal_pressures(case)
+    qr = frame.load("study_min_j").reversal_pressures(case)
     lines += [
         "",
         "Roll requirement held in every run: L = "
@@ -276,10 +239,7 @@ def main(argv=None) -> int:
         "Verification rounds of each run:",
         "",
     ]
-    for r in runs:
-        lab = "control only" if r["weight"] is None else f"structure + control, w = {r['weight']:g}"
-        lines.append(f"- {lab}:")
-        lines += [f"  - {x}" for x in r["rounds"]]
+    lines += frame.rounds_lines((_label(r["weight"]), r) for r in runs)
     lines += [
         "",
         "![trade](structure-trade.png)",
@@ -298,13 +258,13 @@ def main(argv=None) -> int:
     for label, v in (("fixed basis (optimiser)", fb), ("fresh modes (FE, DLM, fit)", fr)):
         lines.append(
             f"| {label} | {', '.join(f'{x:.2f}' for x in v['freq_hz'])} | "
-            f"{_fmt(v['q_f'], '.3f')} [{_fmt(v['q_f_exact'], '.3f')}] | "
-            f"{_fmt(v['omega_f'], '.1f')} [{_fmt(v['omega_f_exact'], '.1f')}] | "
-            f"{chk_mod.instability_cell(v['record'])} | {_fmt(v['gm2'])} [{_fmt(v['gm2_exact'])}] | "
-            f"{_fmt(v['gm4'])} [{_fmt(v['gm4_exact'])}] | {_fmt(v['pm2'], '.1f')} [{_fmt(v['pm2_exact'], '.1f')}] | "
-            f"{_fmt(v['pm4'], '.1f')} [{_fmt(v['pm4_exact'], '.1f')}] | "
+            f"{frame.pair(v['q_f'], v['q_f_exact'], '.3f')} | "
+            f"{frame.pair(v['omega_f'], v['omega_f_exact'], '.1f')} | "
+            f"{frame.instability_cell(v['record'])} | {frame.pair(v['gm2'], v['gm2_exact'], '.2f')} | "
+            f"{frame.pair(v['gm4'], v['gm4_exact'], '.2f')} | {frame.pair(v['pm2'], v['pm2_exact'], '.1f')} | "
+            f"{frame.pair(v['pm4'], v['pm4_exact'], '.1f')} | "
             f"{'yes' if v['verified'] else 'NO: ' + '; '.join(v['record']['problems'][:2])} | "
-            f"{chk_mod.verdict_cell(v['record'])} |"
+            f"{frame.verdict_cell(v['record'])} |"
         )
     lines += [
         f"| FE modal analysis | {', '.join(f'{x:.2f}' for x in chk['fe_hz'])} | | | | | | | | | |",
@@ -315,9 +275,7 @@ def main(argv=None) -> int:
         "analysis (and to restart the optimiser from it when they matter).",
         "",
     ]
-    write_atomic_text(out / "structure.md", "\n".join(lines))
-    print("\n".join(lines[9:]))
-    return 0
+    return frame.finish(out, "structure", [r["record"] for r in runs], lines, slice(9, None))
 
 
 if __name__ == "__main__":
