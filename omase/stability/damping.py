@@ -87,27 +87,45 @@ def damping_ks(
         sigma[k, keep] = lam[keep].real / np.sqrt(np.abs(lam[keep]) ** 2 + omega_ref**2)
         lams[k] = lam
         vecs.append((X, Y))
+    value, smax, w = _ks(sigma, rho)
+    out = DampingKS(value, smax, q, sigma, lams, omega_ref=omega_ref)
+    if derivatives:
+        points = [(q[k], G, (1.0 + fm_req, s[k])) for k in range(n_q)]  # dq_k/dq_d = (1 + fm_req) k/n_q
+        out.derivatives = _ks_derivatives(pencil, G.shape, points, lams, vecs, w, omega_ref)
+    return out
+
+
+def _ks(sigma: np.ndarray, rho: float) -> tuple[float, float, np.ndarray]:
+    """``(KS, sigma_max, dKS/dsigma)`` of the indicators ``sigma`` (NaN: left out)."""
     smax = float(np.nanmax(sigma))
     e = np.where(np.isnan(sigma), 0.0, np.exp(rho * (np.nan_to_num(sigma, nan=-np.inf) - smax)))
     total = e.sum()
-    out = DampingKS(float(smax + np.log(total) / rho), smax, q, sigma, lams, omega_ref=omega_ref)
-    if not derivatives:
-        return out
-    w = e / total  # dKS/dsigma_jk
+    return float(smax + np.log(total) / rho), smax, e / total
+
+
+def _ks_derivatives(pencil: Pencil, G_shape: tuple, points: list, lams, vecs, w, omega_ref: float, adjust=None):
+    """The derivatives of a KS damping with respect to the pencil arrays, ``G`` and ``q_design``: Eq. 15 for every
+    root that carries weight (``w > 1e-12``), at its point ``(q, G, factors of dq/dq_design)``; ``adjust(k, dG)``: the
+    chain rule from the point's gains to the design's (a perturbed loop)."""
     acc: dict[str, np.ndarray | float] = {n: 0.0 for n in (*PENCIL_ARRAYS, "G")}
     acc["q_design"] = 0.0
     for k, j in zip(*np.nonzero(w > 1e-12)):
+        q_k, G_k, dq = points[k]
         lam = lams[k, j]
         c = damping_indicator(lam, omega_ref)[1]
         X, Y = vecs[k]
-        d = pencil_eigen_derivatives(pencil, q[k], G, lam, X[:, j], Y[:, j])
+        d = pencil_eigen_derivatives(pencil, q_k, G_k, lam, X[:, j], Y[:, j])
+        if adjust is not None:
+            d["G"] = adjust(k, d["G"])
         for n in (*PENCIL_ARRAYS, "G"):
             acc[n] = acc[n] + w[k, j] * np.real(c * d[n])
-        acc["q_design"] += w[k, j] * float(np.real(c * d["q"])) * (1.0 + fm_req) * s[k]
+        term = w[k, j] * float(np.real(c * d["q"]))
+        for f in dq:  # the chain factors one by one, in the order the formula reads
+            term = term * f
+        acc["q_design"] += term
     shapes = {"E0": pencil.E0.shape, "F0": pencil.F0.shape, "B": pencil.B.shape, "Cv": pencil.Cv.shape}
-    shapes |= {"Ca": pencil.Ca.shape, "G": G.shape}
-    out.derivatives = {n: (np.zeros(shapes[n]) + acc[n]) for n in shapes} | {"q_design": float(acc["q_design"])}
-    return out
+    shapes |= {"Ca": pencil.Ca.shape, "G": G_shape}
+    return {n: (np.zeros(shapes[n]) + acc[n]) for n in shapes} | {"q_design": float(acc["q_design"])}
 
 
 def lowest_elastic_frequency(Ms: np.ndarray, Ks: np.ndarray) -> float | None:
@@ -220,29 +238,17 @@ def margin_damping_ks(
         lams[p] = lam
         vecs.append((X, Y))
         gains.append(Gp)
-    smax = float(np.nanmax(sigma))
-    e = np.where(np.isnan(sigma), 0.0, np.exp(rho * (np.nan_to_num(sigma, nan=-np.inf) - smax)))
-    total = e.sum()
-    out = MarginDampingKS(float(smax + np.log(total) / rho), smax, factors, pert, sigma, lams)
-    if not derivatives:
-        return out
-    w = e / total
-    acc: dict[str, np.ndarray | float] = {n: 0.0 for n in (*PENCIL_ARRAYS, "G")}
-    acc["q_design"] = 0.0
-    for p, j in zip(*np.nonzero(w > 1e-12)):
-        lam = lams[p, j]
-        c = damping_indicator(lam, omega_ref)[1]
-        X, Y = vecs[p]
-        d = pencil_eigen_derivatives(pencil, q_design, gains[p], lam, X[:, j], Y[:, j])
-        dG = np.array(d["G"], complex)
-        if pert[p] >= 0:
-            i, k = loops[pert[p]]
-            dG[i, k] *= factors[p]  # G*_ij = f G_ij
-        d["G"] = dG
-        for n in (*PENCIL_ARRAYS, "G"):
-            acc[n] = acc[n] + w[p, j] * np.real(c * d[n])
-        acc["q_design"] += w[p, j] * float(np.real(c * d["q"]))
-    shapes = {"E0": pencil.E0.shape, "F0": pencil.F0.shape, "B": pencil.B.shape, "Cv": pencil.Cv.shape}
-    shapes |= {"Ca": pencil.Ca.shape, "G": G.shape}
-    out.derivatives = {n: (np.zeros(shapes[n]) + acc[n]) for n in shapes} | {"q_design": float(acc["q_design"])}
+    value, smax, w = _ks(sigma, rho)
+    out = MarginDampingKS(value, smax, factors, pert, sigma, lams)
+    if derivatives:
+
+        def adjust(p: int, dG) -> np.ndarray:
+            dG = np.array(dG, complex)
+            if pert[p] >= 0:
+                i, k = loops[pert[p]]
+                dG[i, k] *= factors[p]  # G*_ij = f G_ij
+            return dG
+
+        points = [(q_design, Gp, ()) for Gp in gains]
+        out.derivatives = _ks_derivatives(pencil, G.shape, points, lams, vecs, w, omega_ref, adjust)
     return out
