@@ -245,6 +245,12 @@ def _parser_design(sub) -> None:
     ds.add_argument(
         "--quiet", action="store_true", help="no line per optimiser evaluation and verification round (default: shown)"
     )
+    ds.add_argument(
+        "--native-simd",
+        action="store_true",
+        help="this CPU's fastest numpy and OpenBLAS kernels (AVX-512 where present); default: the AVX2 kernels every "
+        "x86-64 machine shares, so that the reports are the same on each",
+    )
     ds.set_defaults(func=cmd_design)
 
 

@@ -14,7 +14,8 @@ PKG = Path(__file__).resolve().parents[1] / "omase"
 # Bottom to top; a module may import its own layer's earlier entries and any lower layer, never a higher one.
 # The same list, in words, is docs/architecture.md.
 LAYERS = [
-    ["", "structure", "aero", "stability", "errors", "outputs"],  # the package files (empty, or the version)
+    # the package files (empty, or the version), plumbing
+    ["", "structure", "aero", "stability", "errors", "outputs", "reproducible"],
     ["control_law", "case", "rfa", "gaf", "structure.beam", "structure.modification", "aero.theodorsen", "aero.strip"],
     ["aero.dlm", "nastran"],
     ["statespace", "static_aeroelastic", "objective", "optimality", "descent"],

@@ -20,6 +20,7 @@ import io
 import multiprocessing
 import os
 import re
+import subprocess
 import sys
 import tempfile
 import time
@@ -27,16 +28,17 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from omase.outputs import write_atomic_text
+from omase.reproducible import PIN_FLAG, is_pinned, pinned_environment
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 
-# (study, arguments, arguments with --quick), longest first so that two workers finish together. The minimum-J study
-# is the longest (89 s of the measured 131 s on a 2-core AMD EPYC 9005, Zen 5): it starts at once on one worker and
-# computes the flutter-only path itself (3 s) if the path study on the other worker has not yet written it to the
-# run's memo (PATH_STUDIES; the path is deterministic, so both give the same). The other worker takes the path, the
-# KS and filter studies (42 and 48 s), the short ones go to whichever worker is free: 101 s in all, against 131 s
-# when the minimum-J study ran after the KS one on the same worker.
+# (study, arguments, arguments with --quick), the longest first so that two workers finish together: on a 2-core AMD
+# EPYC 9005 (Zen 5), pinned kernels, filter 43 s, KS 38 s, minimum J 38 s, structure 10 s, flutter path 3 s, 82 s
+# wall. The minimum-J study starts at once and computes the flutter-only path itself (3 s) when the path study on the
+# other worker has not yet written it to the run's memo (PATH_STUDIES; the path is deterministic: the same either
+# way). Unpinned (--native-simd) the minimum-J run took 89-95 s there (four refit rounds instead of two), and this
+# order ran 102 s against 131 s with it after the KS study.
 STUDIES = [
     ("study_min_j", [], ["--maxiter", "3", "--slsqp-maxiter", "3"]),
     ("study_flutter_path", [], []),
@@ -193,7 +195,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--force", action="store_true", help="write into a non-empty folder omase did not write")
     ap.add_argument("--no-verify", action="store_true", help="skip the exact check of the designs (the reports say so)")
     ap.add_argument("--quiet", action="store_true", help="no line per optimiser evaluation (default: one on stderr)")
+    ap.add_argument(
+        "--native-simd",
+        action="store_true",
+        help="this CPU's fastest numpy and OpenBLAS kernels (AVX-512 where present) instead of the AVX2 ones every "
+        "x86-64 machine shares (default: pinned): round-off, and with it unconverged designs, then differ by machine",
+    )
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = ap.parse_args(argv)
+    if not args.native_simd and not is_pinned():
+        env, note = pinned_environment()
+        if env.get(PIN_FLAG) == "1":  # the libraries read the pin when they load: the studies run in a new process
+            return subprocess.call([sys.executable, str(Path(__file__).resolve()), *argv], env=env)
+        print(f"omase design: {note}", flush=True)
     out = args.out.resolve()
     if args.no_verify:
         os.environ["OMASE_VERIFY"] = "0"  # the studies (and their worker processes) read it
@@ -216,6 +230,8 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     failed = []
     print(f"omase design: {len(STUDIES)} studies of the AFW-like wing on {args.jobs} processes -> {out}", flush=True)
+    if is_pinned():
+        print(f"  {pinned_environment()[1]}", flush=True)
     scratch = tempfile.TemporaryDirectory(prefix="omase-design-")  # private (0700), removed at the end
     memo = ["--path-memo", str(Path(scratch.name) / "flutter_path.pickle")]
     with (

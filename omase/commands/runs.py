@@ -132,4 +132,5 @@ def cmd_design(args) -> int:
     argv += ["--force"] if args.force else []
     argv += ["--no-verify"] if args.no_verify else []
     argv += ["--quiet"] if args.quiet else []
+    argv += ["--native-simd"] if args.native_simd else []
     return int(mod.main(argv) or 0)
