@@ -152,15 +152,6 @@ class CheckedModel:
         raise AssertionError("unreachable")
 
 
-def fmt(v, spec: str = ".4f") -> str:
-    return "none" if v is None else format(v, spec)
-
-
-def side_by_side(fr, v) -> str:
-    """``q_f [exact q_f]`` for a table cell."""
-    return f"{fmt(fr.q_f)} [{fmt(v.q_f_exact)}]"
-
-
 def write_designs(out: Path, study: str, records: list[dict]) -> Path:
     """This study's final designs, for ``designs.json``."""
     path = Path(out) / "designs" / f"{study}.json"
@@ -196,9 +187,7 @@ def instability_cell(rec: dict) -> str:
     li = rec["lowest_instability"]
     q, qx = li["q"], li["q_exact"]
     kind = li["kind_exact"] or li["kind"] or ""
-    f = "none" if qx is None else f"{qx:.3f}"
-    g = "none" if q is None else f"{q:.3f}"
-    return f"{f} ({kind}) [{g}]" if kind else f"{f} [{g}]"
+    return f"{none_or(qx, '.3f')} ({kind}) [{none_or(q, '.3f')}]" if kind else pair(qx, q, ".3f")
 
 
 def verdict_cell(rec: dict) -> str:
