@@ -16,7 +16,17 @@ PKG = Path(__file__).resolve().parents[1] / "omase"
 LAYERS = [
     # the package files (empty, or the version), plumbing
     ["", "structure", "aero", "stability", "errors", "outputs", "reproducible"],
-    ["control_law", "case", "rfa", "gaf", "structure.beam", "structure.modification", "aero.theodorsen", "aero.strip"],
+    [
+        "control_law",
+        "structure.beam",
+        "structure.basis",
+        "structure.modification",
+        "case",
+        "rfa",
+        "gaf",
+        "aero.theodorsen",
+        "aero.strip",
+    ],
     ["aero.dlm", "nastran"],
     ["statespace", "static_aeroelastic", "objective", "optimality", "descent"],
     [
