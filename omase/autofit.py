@@ -61,9 +61,11 @@ class Condition:
     Mc: np.ndarray | None = None
     loops: list[tuple[int, int]] | None = None
     law: object = None  # a design's filter parameters (omase.control_law.ControlLaw); None: the case's law
+    Bs: np.ndarray | None = None  # a design's structural damping (modal damping that follows the structure)
 
     def structure(self) -> dict:
-        return {k: v for k, v in (("Ms", self.Ms), ("Ks", self.Ks), ("Mc", self.Mc)) if v is not None}
+        pairs = (("Ms", self.Ms), ("Ks", self.Ks), ("Mc", self.Mc), ("Bs", self.Bs))
+        return {k: v for k, v in pairs if v is not None}
 
     def to_json(self) -> dict:
         out = {"label": self.label, "G": np.asarray(self.G).tolist(), "q_max": self.q_max}

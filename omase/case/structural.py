@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import CaseError
+from ..structure.modification import modal_damping
 from .fields import check_keys, checked_array
 from .files import load_npz
 
@@ -77,18 +78,24 @@ def _structural(file: str, Ms: np.ndarray, Ks: np.ndarray) -> None:
 
 
 DESIGN_ARRAYS = ("names", "Ms0", "Ks0", "Mc0", "dMs", "dKs", "dMc")
+# The case's design point, bounds, structural mass, and modal damping that follows the structure.
+DESIGN_OPTIONAL = ("p0", "lower", "upper", "mass0", "dmass", "zeta")
 
 
 def design_arrays(file: str, data: dict, n: int, nc: int | None) -> dict[str, np.ndarray]:
     """Structural design variables in a fixed modal basis: ``Ks = Ks0 + sum_i p_i dKs[i]`` etc.
     (Eq. 25-26); ``names`` (nv,), ``Ms0, Ks0`` (n, n), ``Mc0`` (n, nc), ``dMs, dKs`` (nv, n, n),
-    ``dMc`` (nv, n, nc); at ``p = 1`` the matrices are the case's own."""
+    ``dMc`` (nv, n, nc). Optional: ``p0`` (nv,), the case's design point (default: every variable 1),
+    ``lower, upper`` (nv,) its bounds (``lower <= p0 <= upper``), ``mass0`` and ``dmass`` (nv,), the structural
+    mass ``mass0 + p . dmass`` (for a mass penalty), ``zeta`` (scalar, 0..1) modal damping of the current modes
+    (``Bs`` follows the structure, :func:`omase.structure.modification.modal_damping`). At ``p0`` the matrices are
+    the case's own (``Bs`` too, with ``zeta``)."""
     for key in DESIGN_ARRAYS:
         if key not in data:
             raise CaseError(file, key, "missing")
-    unknown = [k for k in data if k not in DESIGN_ARRAYS]
+    unknown = [k for k in data if k not in DESIGN_ARRAYS + DESIGN_OPTIONAL]
     if unknown:
-        raise CaseError(file, unknown[0], f"unknown array (allowed: {', '.join(DESIGN_ARRAYS)})")
+        raise CaseError(file, unknown[0], f"unknown array (allowed: {', '.join(DESIGN_ARRAYS + DESIGN_OPTIONAL)})")
     names = [str(x) for x in np.atleast_1d(data["names"])]
     nv = len(names)
     out: dict[str, Any] = {"names": np.array(names)}
@@ -102,7 +109,34 @@ def design_arrays(file: str, data: dict, n: int, nc: int | None) -> dict[str, np
         ("dMc", (nv, n, ncol)),
     ):
         out[key] = checked_array(file, key, data[key], shape)
+    for key, shape in (
+        ("p0", (nv,)),
+        ("lower", (nv,)),
+        ("upper", (nv,)),
+        ("mass0", ()),
+        ("dmass", (nv,)),
+        ("zeta", ()),
+    ):
+        if key in data:
+            out[key] = checked_array(file, key, data[key], shape)
+    if "zeta" in out and not 0.0 <= float(out["zeta"]) < 1.0:
+        raise CaseError(file, "zeta", f"modal damping ratio {float(out['zeta']):g}: expected 0 <= zeta < 1")
+    p0 = out.get("p0", np.ones(nv))
+    lo, hi = out.get("lower", np.full(nv, -np.inf)), out.get("upper", np.full(nv, np.inf))
+    bad = np.flatnonzero(~((lo <= p0) & (p0 <= hi)))
+    if bad.size:
+        i = int(bad[0])
+        raise CaseError(
+            file, "p0", f"{names[i]} = {p0[i]:g} outside its bounds [{lo[i]:g}, {hi[i]:g}] (lower <= p0 <= upper)"
+        )
+    if ("mass0" in out) != ("dmass" in out):
+        raise CaseError(file, "dmass" if "mass0" in out else "mass0", "missing (mass0 and dmass come together)")
     return out
+
+
+def design_point(design: dict) -> np.ndarray:
+    """The case's structural design point ``p0`` (every variable 1 unless the design arrays give it)."""
+    return np.asarray(design.get("p0", np.ones(len(design["names"]))), float)
 
 
 def surface_arrays(s: dict, a: dict, nc: int, ydir: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -128,15 +162,21 @@ def surface_arrays(s: dict, a: dict, nc: int, ydir: Path) -> tuple[np.ndarray, n
             raise CaseError(afile, "W", "RFA weights must be non-negative")
     design, design_file = s["design"], s["design_file"]
     if design is not None:
+        p0 = design_point(design)
         for key, mat in (("Ms", s["Ms"]), ("Ks", s["Ks"]), ("Mc", Mc)):
-            at_one = design[f"{key}0"] + design[f"d{key}"].sum(axis=0)
+            at_one = design[f"{key}0"] + np.tensordot(p0, design[f"d{key}"], axes=1)
             scale = max(float(np.abs(mat).max()), 1.0) if mat.size else 1.0
             if at_one.shape != mat.shape or not np.allclose(at_one, mat, rtol=1e-9, atol=1e-12 * scale):
                 raise CaseError(
                     str(ydir / design_file),
                     f"{key}0, d{key}",
-                    f"at p = 1 the design matrices must give the case's {key}",
+                    f"at p = p0 (default 1) the design matrices must give the case's {key}",
                 )
+        if "zeta" in design:
+            Bs = modal_damping(s["Ms"], s["Ks"], float(design["zeta"]))
+            scale = max(float(np.abs(Bs).max()), 1e-300)
+            if not np.allclose(Bs, s["Bs"], rtol=1e-9, atol=1e-9 * scale):
+                raise CaseError(str(ydir / design_file), "zeta", "at p = p0 its modal damping must give the case's Bs")
     if a["rfa"].get("weights") == "user" and weights is None:
         raise CaseError(afile, "W", "missing (aerodynamics.rfa.weights is 'user')")
     return Mc, Qc, weights

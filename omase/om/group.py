@@ -11,6 +11,7 @@ import openmdao.api as om
 
 from ..analysis import model_of
 from ..case import Case, load_case
+from ..case.structural import design_point
 from ..errors import CaseError
 from ..statespace import ASEModel, model_inputs
 from ..static_aeroelastic import control_effectiveness
@@ -49,7 +50,8 @@ class DesignSpec:
     or ``{"fixed": [...]}`` (given L_i like the paper's Table 1); ``L_req`` defaults to the value at
     the case's gains; ``struct``: structural design variables ``{name: {"Ks": [[k, l]], ...}}``
     scaling entries of the generalized matrices (or ``basis``: a ModalBasis from an FE model), with
-    ``struct_bounds``; ``roll_constraint``: the requirement as an equality constraint instead of a
+    ``struct_bounds`` (default: the case's ``lower, upper`` with ``struct="case"``, else 0.5..2);
+    ``roll_constraint``: the requirement as an equality constraint instead of a
     dependent gain (for SLSQP); ``ks_rho``: KS aggregation of the gain margins in J;
     ``ks_damping``: add the smooth damping constraint output ``ks_damping`` (options of
     :class:`~omase.om.damping.DampingKSComp`: ``fm_req``, ``rho``, ``n_q``); ``ks_margins``: add the smooth
@@ -72,7 +74,7 @@ class DesignSpec:
     L_req: float | None = None
     struct: dict = field(default_factory=dict)
     basis: ModalBasis | None = None
-    struct_bounds: tuple = (0.5, 2.0)
+    struct_bounds: tuple | None = None
     roll_constraint: bool = False
     ks_rho: float | None = None
     q_design: float | None = None
@@ -335,12 +337,17 @@ def problem_from_case(
     model = model_of(case) if rfa is None else ASEModel.from_case(case, rfa)
     s = DesignSpec(**spec)
     file = case.file
-    if s.struct == "case":  # the case's own structural design variables (structure.design)
+    case_design = s.struct == "case"
+    if case_design:  # the case's own structural design variables (structure.design)
         if case.design is None:
             raise CaseError(file, "structure.design", "missing: the case declares no structural design variables")
         d = case.design
-        s.basis = ModalBasis([str(x) for x in d["names"]], d["Ks0"], d["Ms0"], d["Mc0"], d["dKs"], d["dMs"], d["dMc"])
+        s.basis = ModalBasis.from_design(d)
         s.struct = {}
+        if s.struct_bounds is None and "lower" in d and "upper" in d:
+            s.struct_bounds = (d["lower"], d["upper"])
+    if s.struct_bounds is None:
+        s.struct_bounds = (0.5, 2.0)
     acts = [a.surface for a in model.actuators]
     sens = [x.name for x in model.sensors]
     s.gains = [(_find(acts, i, "actuator", file), _find(sens, j, "sensor", file)) for i, j in s.gains]
@@ -399,6 +406,8 @@ def problem_from_case(
         prob.set_val("Ms_gen", model.Ms)
         prob.set_val("Ks_gen", model.Ks)
         prob.set_val("Mc_gen", model.Mc)
+    if case_design:
+        prob.set_val("p_struct", design_point(case.design))  # the case's own design point
     prob.set_val("G", model.G)
     if q_d is not None:
         prob.set_val("q_design", q_d)

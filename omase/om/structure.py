@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import openmdao.api as om
 
-from ..structure.modification import ModalBasis, modified_matrices
+from ..structure.modification import ModalBasis, modal_damping, modal_damping_derivatives, modified_matrices
 from .checks import declare_cs_checks
 
 
@@ -13,7 +13,9 @@ class StructuralModificationComp(om.ExplicitComponent):
     """Design variables ``p_struct`` (gauges, stiffness scales, lumped masses) -> ``Ms, Ks, Mc``.
 
     Linear in ``p_struct`` by Eq. 26, so the partials are the constant reduced matrices of Eq. 25,
-    declared once with their sparsity.
+    declared once with their sparsity. With the basis's ``zeta`` the structural damping follows the structure:
+    the output ``Bs``, modal damping ``zeta`` of the modes at ``p_struct``
+    (:func:`omase.structure.modification.modal_damping`), with its analytic partials (dense: n x n by nv).
     """
 
     def initialize(self):
@@ -36,11 +38,27 @@ class StructuralModificationComp(om.ExplicitComponent):
             if rows.size:  # a matrix no variable touches has no partials to declare
                 self.declare_partials(name, "p_struct", rows=rows, cols=cols, val=flat[rows, cols])
         declare_cs_checks(self)
+        if b.zeta is not None:
+            self.add_output(
+                "Bs", shape=(n, n), desc=f"structural damping: modal damping {b.zeta:g} of the current modes"
+            )
+            self.declare_partials("Bs", "p_struct")
+            # Through a Cholesky factor and a symmetric eigen-solution complex step is wrong: central differences.
+            self.set_check_partial_options(wrt="p_struct", method="fd", form="central", step=1e-6)
 
     def compute(self, inputs, outputs):
         b = self.options["basis"]
         outputs["Ms"], outputs["Ks"], outputs["Mc"] = modified_matrices(b, inputs["p_struct"])
         outputs["mass_struct"] = b.mass(inputs["p_struct"])
+        if b.zeta is not None:
+            outputs["Bs"] = modal_damping(outputs["Ms"].real, outputs["Ks"].real, b.zeta)
+
+    def compute_partials(self, inputs, partials):
+        b = self.options["basis"]
+        if b.zeta is not None:
+            Ms, Ks, _ = modified_matrices(b, inputs["p_struct"].real)
+            d = modal_damping_derivatives(Ms, Ks, b.zeta, b.dMs, b.dKs)  # (nv, n, n)
+            partials["Bs", "p_struct"] = d.reshape(b.n_vars, -1).T
 
 
 class GeneralizedStructureComp(om.ExplicitComponent):

@@ -139,6 +139,7 @@ def design_condition(prob, label: str) -> Condition:
         np.array(m.Mc, float),
         [tuple(map(int, ij)) for ij in group.loops],
         m.law,
+        np.array(m.Bs, float),
     )
 
 

@@ -90,6 +90,34 @@ def test_structural_modification_complex_step(ase_model):
     assert_check_partials(g.check_partials(out_stream=None), atol=1e-12, rtol=1e-12)
 
 
+def test_structural_modification_with_modal_damping_plain_check_partials():
+    """Bs follows the structure (the basis's zeta): its analytic partials against a plain check_partials (central
+    differences, declared: complex step is wrong through Cholesky and eigh), and its value against the modes of
+    (Ks, Ms) computed here: X^T Bs X = diag(2 zeta omega), the rigid-body mode undamped."""
+    import scipy.linalg as sla
+
+    rng = np.random.default_rng(3)
+    n, nv = 4, 2
+    B = rng.normal(size=(n, n))
+    Ms0 = B @ B.T + n * np.eye(n)
+    C = rng.normal(size=(n - 1, n - 1))
+    Ks0 = np.zeros((n, n))
+    Ks0[1:, 1:] = C @ C.T + np.eye(n - 1)  # coordinate 0 rigid
+    dMs = np.array([(lambda a: 0.1 * (a + a.T))(rng.normal(size=(n, n))) for _ in range(nv)])
+    dKs = np.zeros((nv, n, n))
+    for i in range(nv):
+        D = rng.normal(size=(n - 1, n - 1))
+        dKs[i, 1:, 1:] = 0.3 * (D + D.T)
+    basis = ModalBasis(["a", "b"], Ks0, Ms0, np.zeros((n, 0)), dKs, dMs, np.zeros((nv, n, 0)), zeta=0.02)
+    p = _prob(StructuralModificationComp(basis=basis), {"p_struct": [0.4, -0.3]})
+    Ms, Ks, Bs = (p.get_val(k) for k in ("Ms", "Ks", "Bs"))
+    w2, X = sla.eigh(Ks, Ms)
+    assert np.allclose(X.T @ Bs @ X, np.diag(2 * 0.02 * np.sqrt(np.maximum(w2, 0))), atol=1e-12)
+    data = p.check_partials(out_stream=None)
+    # Central differences of step 1e-6 on entries of size ~1: truncation ~1e-12, round-off ~1e-10 relative.
+    assert_check_partials(data, atol=1e-8, rtol=1e-7)
+
+
 def test_statespace_plain_check_partials_is_complex_step(ase_model_two_sensors):
     from omase.case import Sensor
 
