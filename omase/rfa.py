@@ -179,6 +179,69 @@ def _lstsq_eq(A: np.ndarray, b: np.ndarray, C: np.ndarray | None, d: np.ndarray 
     return up + N @ z
 
 
+ARROW_ROWS = 12  # rows of the data from which the minimum-state steps use the arrow-structured solve
+
+
+def _arrow_lstsq(
+    s: np.ndarray,
+    Lf: np.ndarray,
+    lag: np.ndarray,
+    w: np.ndarray,
+    b: np.ndarray,
+    fixed: np.ndarray | None = None,
+    slope: np.ndarray | None = None,
+    lags: np.ndarray | None = None,
+):
+    """One column of the minimum-state E-step (or D-step) by its structure.
+
+    Minimise ``sum_{l,a} |w_la (s_l A1_a + s_l^2 A2_a + Lf_a . (lag_l * e) - b_la)|^2`` over ``A1, A2`` (r,) and
+    ``e`` (L,), where the rows ``fixed`` match the slope at k = 0 exactly, ``A1_a + (Lf_a / lags) . e = slope_a``
+    (A1_a eliminated). The local unknowns of row a meet only the equations of row a (an arrow-shaped system): a
+    Householder QR of each row's local columns splits its equations into as many that hold them and the rest, which
+    hold ``e`` alone; the stacked rest is one small least-squares problem in ``e`` (L columns instead of 2 r + L),
+    then each row's local unknowns follow from its triangle. The same minimiser as the full constrained problem,
+    several times faster for twenty modes. Returns ``(A1, A2, e)``, or None when a row's unknowns are not determined
+    (then the caller solves the full problem).
+    """
+    nk, r = w.shape
+    L = lag.shape[1]
+    fixed = np.zeros(r, bool) if fixed is None else np.asarray(fixed, bool)
+    ww = np.concatenate([w, w]).T  # (r, 2 nk): the real rows, then the imaginary rows
+    cols = np.stack([np.concatenate([s.real, s.imag]), np.concatenate([(s * s).real, (s * s).imag])], axis=1)
+    sh = Lf[:, None, :] * lag[None, :, :]  # (r, nk, L)
+    shr = np.concatenate([sh.real, sh.imag], axis=1) * ww[:, :, None]  # (r, 2 nk, L)
+    rhs = np.concatenate([b.real, b.imag]).T * ww  # (r, 2 nk)
+    if fixed.any():  # A1_a = slope_a - (Lf_a / lags) . e: its column moves into the shared and right-hand sides
+        g = Lf[fixed] / lags[None, :]  # (nf, L)
+        s1 = cols[:, 0][None, :] * ww[fixed]  # (nf, 2 nk)
+        shr[fixed] -= s1[:, :, None] * g[:, None, :]
+        rhs[fixed] -= s1 * slope[fixed][:, None]
+    out_e_rows, backs = [], []
+    for group, local in ((~fixed, [0, 1]), (fixed, [1])):
+        if not group.any():
+            continue
+        loc = ww[group][:, :, None] * cols[None, :, local]  # (ng, 2 nk, nl)
+        q, R = np.linalg.qr(loc, mode="complete")
+        m = len(local)
+        d = np.abs(np.diagonal(R[:, :m, :m], axis1=1, axis2=2))
+        if not np.all(d > 1e-12 * max(float(d.max()), 1e-300)):
+            return None
+        qt = np.swapaxes(q, 1, 2)
+        shq = qt @ shr[group]
+        rq = (qt @ rhs[group][:, :, None])[:, :, 0]
+        out_e_rows.append((shq[:, m:, :].reshape(-1, L), rq[:, m:].reshape(-1)))
+        backs.append((group, local, R[:, :m, :m], shq[:, :m, :], rq[:, :m]))
+    e = sla.lstsq(
+        np.concatenate([a for a, _ in out_e_rows]), np.concatenate([v for _, v in out_e_rows]), lapack_driver="gelsy"
+    )[0]
+    A = np.zeros((r, 2))
+    for group, local, Rm, shm, rm in backs:
+        A[np.ix_(group, local)] = np.linalg.solve(Rm, (rm - shm @ e)[:, :, None])[:, :, 0]
+    if fixed.any():
+        A[fixed, 0] = slope[fixed] - (Lf[fixed] / lags[None, :]) @ e
+    return A[:, 0], A[:, 1], e
+
+
 def _ri(M: np.ndarray) -> np.ndarray:
     """Stack real and imaginary parts along the first axis (complex equations -> real ones)."""
     return np.concatenate([M.real, M.imag], axis=0)
@@ -336,6 +399,13 @@ def fit_minimum_state(
         cbase = basis(sc, lagc_) if ex.size else None
         sbase = np.hstack([eye, np.zeros((r, r)), Lf / lags[None, :]])  # d/ds at s = 0
         for j in range(c):
+            # Only slope rows as equalities: the arrow-structured solve, for many rows (the full one is faster for a
+            # few: a six-mode fit 0.10 s full, 0.15 s arrow; twenty modes 7.7 s full, 2.9 s arrow).
+            if cbase is None and r >= ARROW_ROWS:
+                fast = _arrow_lstsq(s, Lf, lag, W_[:, :, j], dQ_[:, :, j], sm_[:, j], sl_[:, j], lags)
+                if fast is not None:
+                    A1[:, j], A2[:, j], Rf[:, j] = fast
+                    continue
             w = W_[:, :, j].reshape(-1)
             A = _ri(w[:, None] * base)
             b = _ri(w * dQ_[:, :, j].reshape(-1))

@@ -153,3 +153,27 @@ def test_error_per_term_reported(generator):
     fit = fit_case(case)
     assert fit.error.shape == (3, 3)
     assert np.all(fit.error >= 0) and fit.error.max() < 0.05
+
+
+def test_arrow_solve_is_the_full_least_squares_solve(monkeypatch):
+    """The minimum-state steps' arrow-structured solve (many rows) against the full constrained least-squares solve
+    (the reference, forced by raising ARROW_ROWS): the AFW-like structure case (20 rows, 24 columns, the rigid roll
+    column's slope constrained), 30 iterations. Seen: 1e-12 relative in every matrix after 200 iterations."""
+    from omase import rfa as rfa_mod
+    from omase.case import load_case
+    from omase.statespace import case_gaf
+    from omase_test_support import ROOT
+
+    case = load_case(ROOT / "cases" / "afw_like" / "afw_like_structure.yaml")
+    assert case.n >= rfa_mod.ARROW_ROWS  # the arrow solve serves this case
+    Q = np.concatenate([case.Qs, case.Qc], axis=2)
+    rigid = np.r_[np.max(np.abs(case.Ks), axis=0) == 0.0, np.zeros(case.nc, bool)]
+    slope = np.imag(case_gaf(case).dk(0.0))
+    args = (case.k, Q, case.n, rfa_mod.default_lags(5, 1.0), rfa_mod.normalised_weights(Q))
+    kw = dict(max_iter=30, slope=slope, slope_columns=rigid)
+    fast = rfa_mod.fit_minimum_state(*args, **kw)
+    monkeypatch.setattr(rfa_mod, "ARROW_ROWS", 10**6)
+    full = rfa_mod.fit_minimum_state(*args, **kw)
+    for name in ("A1", "A2", "D", "E"):
+        a, b = getattr(full, name), getattr(fast, name)
+        assert np.max(np.abs(a - b)) <= 1e-9 * np.max(np.abs(a)), name
