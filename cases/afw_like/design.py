@@ -34,11 +34,12 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 
 # (study, arguments, arguments with --quick), the longest first so that two workers finish together: on a 2-core AMD
-# EPYC 9005 (Zen 5), pinned kernels, filter 43 s, KS 38 s, minimum J 38 s, structure 10 s, flutter path 3 s, 82 s
-# wall. The minimum-J study starts at once and computes the flutter-only path itself (3 s) when the path study on the
-# other worker has not yet written it to the run's memo (PATH_STUDIES; the path is deterministic: the same either
-# way). Unpinned (--native-simd) the minimum-J run took 89-95 s there (four refit rounds instead of two), and this
-# order ran 102 s against 131 s with it after the KS study.
+# EPYC 9005 (Zen 5), pinned kernels, filter 43 s, KS 38 s, minimum J 38 s, flutter path 3 s with the structure study
+# on the six-mode basis (10 s), 82 s wall; with the structure study on the 20-vector multi-design basis (57 states,
+# docs/structure.md) the same machine ran structure 131 s, filter 68 s, minimum J 64 s, KS 63 s, 201 s wall. The
+# minimum-J study starts at once and computes the flutter-only path itself (3 s) when the path study on the other
+# worker has not yet written it to the run's memo (PATH_STUDIES; the path is deterministic: the same either way).
+# Unpinned (--native-simd) the minimum-J run took 89-95 s there (four refit rounds instead of two).
 STUDIES = [
     ("study_min_j", [], ["--maxiter", "3", "--slsqp-maxiter", "3"]),
     ("study_flutter_path", [], []),

@@ -33,6 +33,10 @@ ZETA = 0.01  # modal structural damping
 N_EL, N_MODES = 20, 6
 MACH, V = 0.9, 11000.0  # in/s
 K_TABLE = np.array([0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0, 1.2, 1.5])
+# The multi-design basis's higher vectors reach 3500 rad/s at the baseline (k = 3.4) and about 4970 rad/s with every
+# gauge 2 (k = 4.75): their tables go to k = 5 so that the exact check covers every root (4 chordwise panels per
+# wavelength at the root there; these vectors carry little lift).
+K_TABLE_HIGH = np.r_[K_TABLE, 2.0, 2.5, 3.0, 4.0, 5.0]
 # (name, span fraction from, to, edge, hinge chord fraction)
 SURFACES = [
     ("LE_in", 0.25, 0.55, "LE", 0.15),
@@ -122,14 +126,30 @@ def fe_beam(p: np.ndarray) -> Beam:
     return Beam(bm.y, bm.EI * t, bm.GJ * t, bm.m * fm, bm.x_cg, bm.I_alpha * fm, bm.bc, lumped)
 
 
-def structural_basis():
-    """The fixed modal basis of the baseline wing with the structural design variables (Eq. 25-26):
-    ``(ModalBasis, p0, lower, upper)``; the basis carries the structural mass (mass0, dmass)."""
+P0 = np.array([1.0] * ZONES + [0.0])  # the baseline: every gauge 1, no balance mass
+P_LOWER, P_UPPER = np.array([0.5] * ZONES + [0.0]), np.array([2.0] * ZONES + [1.0])
+N_BASIS = 20  # vectors of the multi-design basis (docs/structure.md: the measurements behind the choice)
+
+
+def design_basis(n_basis: int = N_BASIS):
+    """The multi-design modal basis (``omase.structure.basis``): the lowest N_MODES modes of the baseline, of each
+    structural variable at its bounds and of all at their bounds, ``n_basis`` vectors of their span."""
+    from omase.structure.basis import multi_design_basis, sample_designs
+
+    designs = sample_designs(P0, P_LOWER, P_UPPER)
+    K, M, _ = assemble(beam())
+    sets = [modal_analysis(fe_beam(p), N_MODES).phi for p in designs]
+    return multi_design_basis(sets, K, M, n_basis, designs)
+
+
+def structural_basis(phi: np.ndarray | None = None):
+    """The structural design variables (Eq. 25-26) in the fixed basis ``phi`` (default: the baseline wing's
+    N_MODES modes): ``(ModalBasis, p0, lower, upper)``; the basis carries the structural mass (mass0, dmass)."""
     from omase.structure.modification import ModalBasis
 
     bm = beam()
     K, M, parts = assemble(bm)
-    phi = modal_analysis(bm, N_MODES, K, M).phi
+    phi = modal_analysis(bm, N_MODES, K, M).phi if phi is None else phi
     dK, dM, dmass = [], [], []
     for z in range(ZONES):
         els = [e for e in range(N_EL) if zone_of(e) == z]
@@ -143,9 +163,8 @@ def structural_basis():
     dM.append(assemble(lb)[2]["mass"][0])
     dmass.append(BALANCE_MAX * wing_mass(bm))
     names = [f"gauge_zone_{z + 1}" for z in range(ZONES)] + ["balance_mass"]
-    p0 = np.array([1.0] * ZONES + [0.0])
-    K0 = K - sum(p * d for p, d in zip(p0, dK))
-    M0 = M - sum(p * d for p, d in zip(p0, dM))
+    K0 = K - sum(p * d for p, d in zip(P0, dK))
+    M0 = M - sum(p * d for p, d in zip(P0, dM))
     basis = ModalBasis.from_fe(
         phi,
         K0,
@@ -154,52 +173,84 @@ def structural_basis():
         dM,
         names,
         Psi_c=np.zeros((K.shape[0], len(SURFACES))),
-        mass0=wing_mass(bm) - float(p0 @ np.array(dmass)),
+        mass0=wing_mass(bm) - float(P0 @ np.array(dmass)),
         dmass=np.array(dmass),
     )
     for A in (basis.Ks0, *basis.dKs):  # the rigid roll mode carries no strain energy: exact zeros
         A[0, :] = 0.0
         A[:, 0] = 0.0
-    return basis, p0, np.array([0.5] * ZONES + [0.0]), np.array([2.0] * ZONES + [1.0])
+    return basis, P0.copy(), P_LOWER.copy(), P_UPPER.copy()
 
 
-def afw_like(cache_dir: Path | None = HERE / ".dlm-cache", bm: Beam | None = None) -> Case:
-    """The case (baseline wing, or the FE beam ``bm`` of a modified design: fresh modes and aerodynamics)."""
+def afw_like(
+    cache_dir: Path | None = HERE / ".dlm-cache", bm: Beam | None = None, n_modes: int = N_MODES, basis=None
+) -> Case:
+    """The case: the baseline wing's ``n_modes`` modes, or the FE beam ``bm`` of a modified design (fresh modes
+    and aerodynamics; more than N_MODES modes are tabulated to k = 5, K_TABLE_HIGH); with ``basis`` (a
+    DesignBasis) the multi-design basis of the baseline wing, whose structural design variables are the zone
+    gauges and the balance mass (``structure.design`` with their design point, bounds and mass)."""
     bm = beam() if bm is None else bm
     K, M, parts = assemble(bm)
-    md = modal_analysis(bm, N_MODES, K, M)
-    phi = md.phi
+    if basis is None:
+        md = modal_analysis(bm, n_modes, K, M)
+        phi, omega = md.phi, md.omega
+    else:
+        phi, omega = basis.Psi, basis.omega
+    n = phi.shape[1]
+    k_table = K_TABLE if n <= N_MODES else K_TABLE_HIGH
     grid = trapezoid_grid(SPAN, C_ROOT, C_TIP, X_LE_TIP, 8, 20, hinges=[0.15, 0.75])
-    Q = dlm_gaf(grid, mode_function(bm, phi), K_TABLE, B, MACH, symmetric=False, cache_dir=cache_dir)
-    n = N_MODES
-    red = [phi.T @ P @ phi for P in parts["EI"] + parts["GJ"]]
-    names = [f"EI_{e}" for e in range(N_EL)] + [f"GJ_{e}" for e in range(N_EL)]
+    Q = dlm_gaf(grid, mode_function(bm, phi), k_table, B, MACH, symmetric=False, cache_dir=cache_dir)
     Ks = phi.T @ K @ phi
     Ks[np.abs(Ks) < 1e-9 * np.abs(Ks).max()] = 0.0  # the rigid roll mode
-    design = {
-        "names": np.array(names),
-        "Ms0": phi.T @ M @ phi,
-        "Ks0": Ks - np.sum(red, axis=0),
-        "Mc0": np.zeros((n, 4)),
-        "dMs": np.zeros((len(names), n, n)),
-        "dKs": np.array(red),
-        "dMc": np.zeros((len(names), n, 4)),
-    }
+    if basis is None:
+        red = [phi.T @ P @ phi for P in parts["EI"] + parts["GJ"]]
+        names = [f"EI_{e}" for e in range(N_EL)] + [f"GJ_{e}" for e in range(N_EL)]
+        design = {
+            "names": np.array(names),
+            "Ms0": phi.T @ M @ phi,
+            "Ks0": Ks - np.sum(red, axis=0),
+            "Mc0": np.zeros((n, 4)),
+            "dMs": np.zeros((len(names), n, n)),
+            "dKs": np.array(red),
+            "dMc": np.zeros((len(names), n, 4)),
+        }
+        modes = ["roll"] + [f"elastic {i}" for i in range(1, n)]
+        name = "AFW-like wing (beam FE, DLM Mach 0.9; not the AFW data)"
+    else:
+        zb, p0, lo, hi = structural_basis(phi)
+        design = {
+            "names": np.array(zb.names),
+            "Ms0": zb.Ms0,
+            "Ks0": zb.Ks0,
+            "Mc0": zb.Mc0,
+            "dMs": zb.dMs,
+            "dKs": zb.dKs,
+            "dMc": zb.dMc,
+            "p0": p0,
+            "lower": lo,
+            "upper": hi,
+            "mass0": np.array(zb.mass0),
+            "dmass": zb.dmass,
+            "zeta": np.array(ZETA),  # the damping follows the structure: modal damping of the current modes
+        }
+        Ks = zb.Ks0 + np.tensordot(p0, zb.dKs, axes=1)  # the rigid roll mode's exact zeros kept
+        modes = ["roll"] + [f"elastic {i}" for i in range(1, N_MODES)] + [f"basis {i}" for i in range(N_MODES, n)]
+        name = f"AFW-like wing, multi-design basis of {n} vectors (beam FE, DLM Mach 0.9; not the AFW data)"
     gyro = interpolate(bm, phi, SENSOR_Y)  # the roll-rate gyro reads the bending slope where it sits
     roll_slope, dslope = gyro["slope"], gyro["dslope_dy"]
     return Case(
-        name="AFW-like wing (beam FE, DLM Mach 0.9; not the AFW data)",
+        name=name,
         units="in-lb-s",
         b=B,
         V=V,
         Ms=phi.T @ M @ phi,
         Ks=Ks,
-        Bs=np.diag(2 * ZETA * md.omega),
+        Bs=np.diag(2 * ZETA * omega),
         Mc=np.zeros((n, 4)),
-        k=K_TABLE.copy(),
+        k=k_table.copy(),
         Qs=Q[:, :n, :n],
         Qc=Q[:, :n, n:],
-        modes=["roll"] + [f"elastic {i}" for i in range(1, n)],
+        modes=modes,
         rfa={"method": "minimum-state", "auto": True},
         surfaces=[s[0] for s in SURFACES],
         actuators=[Actuator(s[0], **ACTUATOR) for s in SURFACES],
@@ -249,6 +300,14 @@ def main(argv: list[str]) -> int:
     rfa = fit_case(case)
     fit = save_fit(case, rfa)
     print(f"wrote {path} and its RFA fit {fit.name}")
+    db = design_basis()
+    spath = save_case(afw_like(basis=db), out / "afw_like_structure.yaml")
+    scase = load_case(spath)
+    sfit = save_fit(scase, fit_case(scase))
+    print(
+        f"wrote {spath} and its RFA fit {sfit.name}: {db.n} vectors spanning the lowest {N_MODES} modes of "
+        f"{len(db.designs)} designs (largest singular value left out {db.dropped:.2e})"
+    )
     freqs = modal_analysis(beam(), N_MODES).omega / (2 * np.pi)
     print("modes [Hz]: roll " + ", ".join(f"{f:.3g}" for f in freqs[1:]))
     rows = table1(case, rfa)
@@ -267,4 +326,7 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main(sys.argv[1:]))
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1):  # the fits' small least-squares solves: 10 x faster on one BLAS thread than on two
+        raise SystemExit(main(sys.argv[1:]))

@@ -5,12 +5,13 @@
 Design variables: the roll-law gains G2 and G4 (G1 = G3 = 0, the paper's case 2; G2 held to the roll
 requirement by an equality constraint, with the elastic L_delta of the current structure, Eq. 40), the
 skin gauge of four spanwise zones (scaling bending and torsion stiffness and 30 % of the zone's mass) and
-a tip balance mass at the leading edge (up to 5 % of the wing mass), all in the fixed modal basis of the
-baseline wing (Eq. 25-26). SLSQP minimises ``J + w (m - m0)/m0`` (J of Eq. 42, m the structural mass)
-subject to FM >= 0.44, GM >= 6 dB and |PM| >= 60 deg on both loops. The control-only problem (structure
-fixed) is tried first with the same constraints. The final design is checked by a fresh modal analysis of
-the modified FE model (new modes, new doublet-lattice aerodynamics, new fit) against the fixed-basis
-prediction, as the paper recommends.
+a tip balance mass at the leading edge (up to 5 % of the wing mass), in the multi-design modal basis of
+``afw_like_structure.yaml`` (``omase.structure.basis``: 20 vectors spanning the lowest modes of the baseline
+and of designs at the bounds; Eq. 25-26 in that fixed basis, one set of doublet-lattice GAFs). SLSQP minimises
+``J + w (m - m0)/m0`` (J of Eq. 42, m the structural mass) subject to FM >= 0.44, GM >= 6 dB and |PM| >= 60 deg
+on both loops. The control-only problem (structure fixed) is tried first with the same constraints. Every
+final structural design is checked by a fresh modal analysis of the modified FE model (new modes, new
+doublet-lattice aerodynamics) beside the prediction of the baseline's six modes, as the paper recommends.
 """
 
 from __future__ import annotations
@@ -21,18 +22,25 @@ from pathlib import Path
 
 import numpy as np
 
-from omase.fits import fit_case
+from omase.case import load_case
+from omase.fits import fit_case, load_or_fit
 from omase.om.verified import design_record
 from omase.stability.flutter import flutter
+from omase.stability.frequency_domain import FDSystem, exact_flutter, exact_margins
 from omase.stability.margins import margins
 from omase.statespace import ASEModel
-from omase.structure.beam import modal_analysis
+from omase.structure.modification import modified_matrices
 from omase.verification import tolerance_of, verify
 
 if str(Path(__file__).resolve().parent) not in sys.path:
     sys.path.append(str(Path(__file__).resolve().parent))  # study_frame.py, beside this script
 import study_frame as frame  # noqa: E402
 
+STRUCTURE_CASE = frame.HERE / "afw_like_structure.yaml"  # the multi-design basis (generate.py)
+LOOPS = [(1, 0), (3, 0)]  # TE_in and TE_out on the roll rate
+# Agreement with the fresh modal analysis that the issue asks of every final design (q_f, omega_f within 1 %,
+# gain margins within 0.5 dB, phase margins within 2 deg): the exact check's own tolerances.
+AGREE = {"q": 0.01, "omega": 0.01, "gm": 0.5, "pm": 2.0}
 OUT_KEYS = ("G_closed", "q_f", "omega_f", "FM", "gm_pos_db", "gm_neg_db", "pm_pos_deg", "pm_neg_deg", "J")
 
 
@@ -48,21 +56,20 @@ def start_gains(case, memo: Path | None = None) -> np.ndarray:
 
 
 def design(
-    case, weight: float | None, maxiter: int, recorder: Path | None = None, G0: np.ndarray | None = None
+    scase, weight: float | None, maxiter: int, recorder: Path | None = None, G0: np.ndarray | None = None
 ) -> dict:
-    """One SLSQP run: ``weight`` None = control only (structure fixed), else the mass-penalty weight w."""
-    gen = frame.load("generate")
-    basis, p0, lo, hi = gen.structural_basis()
-    spec = gen.te_loops_spec(case) | dict(ks_rho=frame.GM_KS_RHO)
+    """One SLSQP run on the multi-design-basis case ``scase``: ``weight`` None = control only (structure fixed at
+    the baseline), else the mass-penalty weight w with the case's structural variables and bounds."""
+    d = scase.design
+    spec = frame.load("generate").te_loops_spec(scase) | dict(ks_rho=frame.GM_KS_RHO)
     if weight is not None:
-        spec |= dict(basis=basis, struct_bounds=(lo, hi), mass_penalty=float(weight))
-    G = (start_gains(case) if G0 is None else G0).copy()
-    start = {"G": G} | ({"p_struct": p0} if weight is not None else {})
+        spec |= dict(struct="case", mass_penalty=float(weight))
+    G = (start_gains(scase) if G0 is None else G0).copy()
     t0 = time.perf_counter()
     res = frame.verified_run(
-        case,
+        scase,
         maxiter,
-        start=start,
+        start={"G": G},
         recorder=recorder,
         objective="J" if weight is None else "J_mass",
         constraints=frame.REQUIREMENTS,
@@ -70,16 +77,16 @@ def design(
     )
     p = res.problem
     out = frame.values(p, OUT_KEYS) | frame.counts(res)
-    out["p"] = np.array(p.get_val("p_struct")).ravel().copy() if weight is not None else p0.copy()
-    out["mass"] = basis.mass(out["p"])
-    out["mass0"] = basis.mass(p0)
-    out["Ms"], out["Ks"] = (np.array(p.get_val(k)).copy() for k in ("Ms", "Ks"))
+    out["p"] = np.array(p.get_val("p_struct")).ravel().copy() if weight is not None else d["p0"].copy()
+    out["mass"] = float(d["mass0"] + out["p"] @ d["dmass"])
+    out["mass0"] = float(d["mass0"] + d["p0"] @ d["dmass"])
+    out["Ms"], out["Ks"], out["Bs"] = (np.array(p.get_val(k)).copy() for k in ("Ms", "Ks", "Bs"))
     label = _label(weight)
     out |= dict(
         weight=weight,
         seconds=time.perf_counter() - t0,
         success=bool(res.driver.result.success),
-        names=basis.names,
+        names=[str(x) for x in d["names"]],
         L_req=float(p.model.ase.gains.options["L_req"]),
         roll=float(p.get_val("roll_moment")[0]),
         verified=res.verified,
@@ -90,7 +97,7 @@ def design(
             label,
             res.verification,
             res.optimality,
-            added_mass=float(basis.mass(out["p"]) / basis.mass(p0) - 1),
+            added_mass=out["mass"] / out["mass0"] - 1,
         ),
         optimality=res.optimality,
         rfa=res.rfa,
@@ -100,56 +107,127 @@ def design(
     return out
 
 
-def fresh_check(case, r: dict) -> dict:
-    """Flutter and margins of the final design from a fresh modal analysis of the modified FE model (new
-    modes, doublet-lattice GAFs and minimum-state fit) beside the fixed-modal-basis prediction."""
+def _row(label: str, m, case) -> dict:
+    """Flutter and margins of a model (state space, verified) with the exact values of its own tables."""
+    f = flutter(m, case.q_max)
+    mg = margins(m, case.q_design, loops=LOOPS)
+    v = verify(m, f, mg, tolerance_of(case), q_unit="psi")
+    ex = {x["actuator"]: x for x in v.loops}
+    lp = {x.i: x for x in mg.loops}
+    w2 = np.linalg.eigvals(np.linalg.solve(m.Ms, m.Ks)).real
+    rec = frame.record("structure", label, m, f, mg, v)
+    return {
+        "record": rec,
+        "q_f": f.q_f,
+        "omega_f": f.omega_f,
+        "q_f_exact": v.q_f_exact,
+        "omega_f_exact": v.omega_f_exact,
+        "lowest_exact": rec["lowest_instability"]["q_exact"],
+        "verified": v.ok,
+        "freq_hz": np.sqrt(np.sort(np.abs(w2)))[1:6] / (2 * np.pi),
+        "gm2": lp[1].gm_pos.value,
+        "gm4": lp[3].gm_pos.value,
+        "pm2": lp[1].pm_pos.value,
+        "pm4": lp[3].pm_neg.value,
+        "gm2_exact": ex.get("TE_in", {}).get("gm_pos_db_exact"),
+        "gm4_exact": ex.get("TE_out", {}).get("gm_pos_db_exact"),
+        "pm2_exact": ex.get("TE_in", {}).get("pm_pos_deg_exact"),
+        "pm4_exact": ex.get("TE_out", {}).get("pm_neg_deg_exact"),
+    }
+
+
+def _exact_row(fresh) -> dict:
+    """The exact frequency-domain answer of a fresh case (its own DLM tables, no fit): the reference."""
+    sysx = FDSystem.from_case(fresh)
+    ex = exact_flutter(sysx, fresh.q_max)
+    lowest = min((q for q in (ex.q_f, ex.divergence_q) if q is not None), default=None)
+    row = {"q_f_exact": ex.q_f, "omega_f_exact": ex.omega_f, "lowest_exact": lowest, "kind": None}
+    if lowest is not None:
+        row["kind"] = "flutter" if lowest == ex.q_f else "divergence"
+    mg = {}
+    if lowest is None or lowest > fresh.q_design:  # margins are those of a loop stable at q_d
+        mg = {ij: exact_margins(sysx, fresh.q_design, *ij) for ij in LOOPS}
+    first = {"gm": "gm_pos", "pm2": "pm_pos", "pm4": "pm_neg"}
+    for name, (loop, key) in {
+        "gm2": (LOOPS[0], first["gm"]),
+        "gm4": (LOOPS[1], first["gm"]),
+        "pm2": (LOOPS[0], first["pm2"]),
+        "pm4": (LOOPS[1], first["pm4"]),
+    }.items():
+        e = mg.get(loop, {}).get(key)
+        row[f"{name}_exact"] = None if e is None else e[0]
+    w2 = np.linalg.eigvals(np.linalg.solve(fresh.Ms, fresh.Ks)).real
+    row["freq_hz"] = np.sqrt(np.sort(np.abs(w2)))[1:6] / (2 * np.pi)
+    return row
+
+
+def _close(a, b, tol: float) -> bool:
+    return (a is None) == (b is None) and (a is None or abs(a - b) <= tol)
+
+
+def agreement(path: dict, ref: dict) -> list[str]:
+    """What of the design path (exact values of its tables and its verified state-space values) is off the fresh
+    analysis's exact answer beyond AGREE; empty when it agrees."""
+    off = []
+    for src in ("exact", "state space"):
+        sfx = "_exact" if src == "exact" else ""
+        for name, key, tol in (
+            ("lowest instability", "lowest", AGREE["q"]),
+            ("q_f", "q_f", AGREE["q"]),
+            ("omega_f", "omega_f", AGREE["omega"]),
+        ):
+            a = path["lowest_exact"] if key == "lowest" else path[f"{key}{sfx}"]
+            if key == "lowest" and src == "state space":
+                a = path["record"]["lowest_instability"]["q"]
+            b = ref["lowest_exact"] if key == "lowest" else ref[f"{key}_exact"]
+            rel = None if a is None or b is None else a / b - 1
+            if (a is None) != (b is None) or (rel is not None and abs(rel) > tol):
+                off.append(f"{name} ({src}) {frame.none_or(a, '.4g')} vs {frame.none_or(b, '.4g')}")
+        for name in ("gm2", "gm4", "pm2", "pm4"):
+            tol = AGREE["gm"] if name.startswith("gm") else AGREE["pm"]
+            a, b = path[f"{name}{sfx}"], ref[f"{name}_exact"]
+            if not _close(a, b, tol):
+                off.append(f"{name.upper()} ({src}) {frame.none_or(a, '.2f')} vs {frame.none_or(b, '.2f')}")
+    return off
+
+
+def fresh_check(case, scase, r: dict) -> dict:
+    """A final design four ways: the design path (the multi-design basis, what the optimiser saw), the baseline's
+    six modes with the same Eq. 25-26 (the fixed basis of before), a fresh modal analysis with six modes (new
+    modes, DLM GAFs and an automatic fit) and the reference: a fresh modal analysis with as many modes as the
+    basis has vectors, exact on its own DLM tables."""
     gen = frame.load("generate")
     bm = gen.fe_beam(r["p"])
-    fresh = gen.afw_like(bm=bm)
-    fresh.G = r["G_closed"].reshape(case.G.shape)
-    fresh.q_design, fresh.q_max = case.q_design, case.q_max
-    m_new = ASEModel.from_case(fresh, fit_case(fresh))  # the automatic fit, verified at the fresh design's gains
-    m_old = ASEModel.from_case(case, r["rfa"]).with_(Ms=r["Ms"], Ks=r["Ks"], G=fresh.G)
-    res = {}
-    for label, m in (("fixed basis", m_old), ("fresh modes", m_new)):
-        f = flutter(m, case.q_max)
-        mg = margins(m, case.q_design, loops=[(1, 0), (3, 0)])
-        v = verify(m, f, mg, tolerance_of(case), q_unit="psi")
-        ex = {(x["actuator"]): x for x in v.loops}
-        lp = {x.i: x for x in mg.loops}
-        w2 = np.linalg.eigvals(np.linalg.solve(m.Ms, m.Ks)).real
-        rec = frame.record("structure", label, m, f, mg, v)
-        res[label] = {
-            "record": rec,
-            "q_f": f.q_f,
-            "omega_f": f.omega_f,
-            "q_f_exact": v.q_f_exact,
-            "omega_f_exact": v.omega_f_exact,
-            "verified": v.ok,
-            "freq_hz": np.sqrt(np.sort(np.abs(w2)))[1:] / (2 * np.pi),
-            "gm2": lp[1].gm_pos.value,
-            "gm4": lp[3].gm_pos.value,
-            "pm2": lp[1].pm_pos.value,
-            "pm4": lp[3].pm_neg.value,
-            "gm2_exact": ex.get("TE_in", {}).get("gm_pos_db_exact"),
-            "gm4_exact": ex.get("TE_out", {}).get("gm_pos_db_exact"),
-            "pm2_exact": ex.get("TE_in", {}).get("pm_pos_deg_exact"),
-            "pm4_exact": ex.get("TE_out", {}).get("pm_neg_deg_exact"),
-        }
-    res["fe_hz"] = modal_analysis(bm, gen.N_MODES).omega[1:] / (2 * np.pi)
-    return res
+    G = r["G_closed"].reshape(case.G.shape)
+    six, _, _, _ = gen.structural_basis()
+    Ms6, Ks6, Mc6 = modified_matrices(six, r["p"])
+    rows = {
+        "path": _row(
+            "design path", ASEModel.from_case(scase, r["rfa"]).with_(Ms=r["Ms"], Ks=r["Ks"], Bs=r["Bs"], G=G), scase
+        ),
+        "six": _row("baseline modes", ASEModel.from_case(case, load_or_fit(case)).with_(Ms=Ms6, Ks=Ks6, G=G), case),
+    }
+    fresh6 = gen.afw_like(bm=bm)
+    fresh6.G, fresh6.q_design, fresh6.q_max = G, case.q_design, case.q_max
+    rows["fresh6"] = _row("fresh six modes", ASEModel.from_case(fresh6, fit_case(fresh6)), fresh6)
+    fresh = gen.afw_like(bm=bm, n_modes=scase.n)
+    fresh.G, fresh.q_design, fresh.q_max = G, case.q_design, case.q_max
+    rows["fresh"] = _exact_row(fresh)
+    rows["off"] = agreement(rows["path"], rows["fresh"])
+    rows["off_six"] = agreement(rows["six"], rows["fresh"])
+    return rows
 
 
 def main(argv=None) -> int:
     ap = frame.parser(path_memo=True)
     ap.add_argument("--weights", type=float, nargs="*", default=[4.0, 0.25], help="mass-penalty weights w")
     args, case, out = frame.start(ap, argv, histories=True)
+    scase = load_case(STRUCTURE_CASE)
     G0 = start_gains(case, args.path_memo)
-    runs = [design(case, None, args.maxiter, out / "histories" / "structure_control_only.sql", G0)]
+    runs = [design(scase, None, args.maxiter, out / "histories" / "structure_control_only.sql", G0)]
     for w in args.weights:
-        runs.append(design(case, w, args.maxiter, out / "histories" / f"structure_w{w:g}.sql", G0))
-    best = min((r for r in runs[1:] if r["cleared"]), key=lambda r: r["J"][0], default=runs[-1])
-    chk = fresh_check(case, best)
+        runs.append(design(scase, w, args.maxiter, out / "histories" / f"structure_w{w:g}.sql", G0))
+    checks = [(r, fresh_check(case, scase, r)) for r in runs[1:]]
 
     # One colour per design in every panel (the legend of the first names them); o cleared, x not cleared.
     fig, (a1, a2, a3) = frame.subplots(1, 3, figsize=(14, 4.2))
@@ -180,7 +258,9 @@ def main(argv=None) -> int:
         "Written by `python cases/afw_like/study_structure.py`. G1 = G3 = 0; G2 and G4 designed with the roll",
         "requirement as an equality constraint (elastic L_delta of the current structure); skin gauges of four",
         "spanwise zones (EI, GJ and 30 % of the mass scale with the gauge, 0.5..2) and a leading-edge tip balance",
-        "mass (0..5 % of the wing mass) in the fixed modal basis of the baseline wing (Eq. 25-26). SLSQP",
+        "mass (0..5 % of the wing mass) in the multi-design modal basis of `afw_like_structure.yaml`",
+        f"({scase.n} vectors spanning the modes of the baseline and of designs at the bounds, Eq. 25-26 in it;",
+        "docs/structure.md). SLSQP",
         "minimises J + w (m - m0)/m0 subject to FM >= 0.44 (FM from the lowest instability of any kind, Eq. 10),",
         "GM >= 6 dB and |PM| >= 60 deg on loops 2 and 4 (GM_m in J the KS lower bound of the two gain margins,",
         "rho = 10/dB), each run an optimise - verify - refit loop (`omase.om.optimise_verified`). A design is",
@@ -211,7 +291,6 @@ def main(argv=None) -> int:
             f"{frame.verdict_cell(rec)} | {frame.optimality_cell(r['optimality'])} | "
             f"{r['iterations']} / {r['n_eval']} / {r['n_grad']} |"
         )
-    fb, fr = chk["fixed basis"], chk["fresh modes"]
     control_only = runs[0]
     structural = [r for r in runs[1:] if r["cleared"]]
     qr = frame.load("study_min_j").reversal_pressures(case)
@@ -246,33 +325,64 @@ def main(argv=None) -> int:
         "",
         "## Check by a fresh modal analysis (the paper's recommendation)",
         "",
-        f"The final design ({'the lowest-J run meeting every requirement' if structural else 'the last run'}: "
-        f"w = {best['weight']:g}): its FE model (gauges and balance mass applied to the beam), new vibration modes,",
-        "new doublet-lattice GAFs and a new automatic fit, at the same gains, beside the fixed-modal-basis prediction",
-        "used by the optimiser (each with its exact frequency-domain value [in brackets]):",
+        "Every final structural design four ways, at its gains: the design path (the multi-design basis the",
+        f"optimiser used: {scase.n} vectors, Eq. 25-26, the case's fit), the baseline's six modes with the same",
+        "Eq. 25-26 (the fixed basis of before, its own fit), a fresh modal analysis with six modes (the FE model",
+        "at the design, new modes, new doublet-lattice GAFs, a new automatic fit) and the reference: a fresh modal",
+        f"analysis with {scase.n} modes, exact on its own DLM tables (no fit). State-space values with the exact",
+        "ones of each row's own tables [in brackets]; the agreement column compares a row (its exact and its",
+        "state-space values) with the reference: lowest instability, q_f and omega_f within 1 %, gain margins",
+        "within 0.5 dB, phase margins within 2 deg.",
         "",
-        "| | elastic frequencies [Hz] | q_f [psi] | omega_f [rad/s] | lowest instability [psi] | GM_2 [dB] | "
-        "GM_4 [dB] | PM+_2 | PM-_4 | verified | cleared |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| design | model | elastic frequencies [Hz] | lowest instability [psi] | q_f [psi] | omega_f [rad/s] | "
+        "GM_2 [dB] | GM_4 [dB] | PM+_2 | PM-_4 | verified | agrees with the reference |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for label, v in (("fixed basis (optimiser)", fb), ("fresh modes (FE, DLM, fit)", fr)):
-        lines.append(
-            f"| {label} | {', '.join(f'{x:.2f}' for x in v['freq_hz'])} | "
-            f"{frame.pair(v['q_f'], v['q_f_exact'], '.3f')} | "
-            f"{frame.pair(v['omega_f'], v['omega_f_exact'], '.1f')} | "
-            f"{frame.instability_cell(v['record'])} | {frame.pair(v['gm2'], v['gm2_exact'], '.2f')} | "
-            f"{frame.pair(v['gm4'], v['gm4_exact'], '.2f')} | {frame.pair(v['pm2'], v['pm2_exact'], '.1f')} | "
-            f"{frame.pair(v['pm4'], v['pm4_exact'], '.1f')} | "
-            f"{'yes' if v['verified'] else 'NO: ' + '; '.join(v['record']['problems'][:2])} | "
-            f"{frame.verdict_cell(v['record'])} |"
-        )
+    for r, chk in checks:
+        for key, label in (
+            ("path", f"design path ({scase.n}-vector basis)"),
+            ("six", "baseline modes (6, Eq. 25-26)"),
+            ("fresh6", "fresh modes (6: FE, DLM, fit)"),
+            ("fresh", f"reference: fresh modes ({scase.n}, exact)"),
+        ):
+            v = chk[key]
+            hz = ", ".join(f"{x:.2f}" for x in v["freq_hz"])
+            if key == "fresh":
+                lowest = "none" if v["lowest_exact"] is None else f"[{v['lowest_exact']:.3f}] ({v['kind']})"
+                cells = [
+                    lowest,
+                    f"[{frame.none_or(v['q_f_exact'], '.3f')}]",
+                    f"[{frame.none_or(v['omega_f_exact'], '.1f')}]",
+                ]
+                cells += [
+                    f"[{frame.none_or(v[f'{n}_exact'], '.2f' if 'gm' in n else '.1f')}]"
+                    for n in ("gm2", "gm4", "pm2", "pm4")
+                ]
+                tail = ["(exact)", "-"]
+            else:
+                cells = [
+                    frame.instability_cell(v["record"]),
+                    frame.pair(v["q_f"], v["q_f_exact"], ".3f"),
+                    frame.pair(v["omega_f"], v["omega_f_exact"], ".1f"),
+                ]
+                cells += [
+                    frame.pair(v[n], v[f"{n}_exact"], ".2f" if "gm" in n else ".1f")
+                    for n in ("gm2", "gm4", "pm2", "pm4")
+                ]
+                off = chk["off"] if key == "path" else chk["off_six"] if key == "six" else agreement(v, chk["fresh"])
+                tail = [
+                    "yes" if v["verified"] else "NO: " + "; ".join(v["record"]["problems"][:1]),
+                    "yes" if not off else "NO: " + "; ".join(off[:3]),
+                ]
+            lines.append(f"| {_label(r['weight'])} | {label} | {hz} | " + " | ".join(cells + tail) + " |")
+    agreed = sum(1 for _, chk in checks if not chk["off"])
     lines += [
-        f"| FE modal analysis | {', '.join(f'{x:.2f}' for x in chk['fe_hz'])} | | | | | | | | | |",
         "",
-        "Six modes span the baseline wing's deformations well but not every modified one: the differences between",
-        "the two rows are the fixed-basis error the paper warns about (the exact values in brackets are the same",
-        "check for each row on its own aerodynamics), and the reason to close a design loop with a fresh modal",
-        "analysis (and to restart the optimiser from it when they matter).",
+        f"The design path agrees with the reference at {agreed} of {len(checks)} final designs; the baseline's six",
+        f"modes at {sum(1 for _, chk in checks if not chk['off_six'])} of {len(checks)}. The multi-design basis spans",
+        "the modes of designs at the bounds of the structural variables, so Eq. 25-26 stay a Rayleigh-Ritz",
+        "reduction of the FE model that follows the structure across the design box (docs/structure.md: the method,",
+        "its cost and where it stops being valid); a fresh six-mode analysis carries its own modal truncation.",
         "",
     ]
     return frame.finish(out, "structure", [r["record"] for r in runs], lines, slice(9, None))
