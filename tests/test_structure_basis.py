@@ -81,3 +81,18 @@ def test_refuses_a_basis_larger_than_the_sample_modes():
     K, M, _ = assemble(_beam(P0))
     with pytest.raises(ValueError, match="n_basis"):
         multi_design_basis([modal_analysis(_beam(P0), N_MODES).phi], K, M, N_MODES + 1)
+
+
+def test_modal_analysis_keeps_the_first_bending_mode_of_a_soft_root_zone():
+    """A cantilever whose first bending mode is 4e-10 of the 40-element mesh's largest eigenvalue (the Goland wing
+    with its root zone at half EI and the rest at twice: a zone design of the structure study's box) is a mode,
+    not a rigid-body one: its frequency is scipy's eigen-solution, not zero."""
+    base = Beam.uniform(6.096, 40, 9.77e6, 0.99e6, 35.71, 0.1829, 8.64)
+    bm = Beam(base.y, base.EI * np.repeat([0.5, 2, 2, 2], 10), base.GJ, base.m, base.x_cg, base.I_alpha, base.bc)
+    K, M, _ = assemble(bm)
+    f = bm.free_dofs()
+    w2 = sla.eigh(K[np.ix_(f, f)], M[np.ix_(f, f)], eigvals_only=True)
+    assert w2[0] / w2.max() < 1e-9  # below the fixed fraction that used to zero it
+    # The smallest eigenvalue carries eps times the largest: 2e-16 / 4e-10 = 5e-7 of itself, 2.5e-7 of omega (seen
+    # 1.6e-8 between two LAPACK drivers).
+    assert modal_analysis(bm, 3).omega == pytest.approx(np.sqrt(w2[:3]), rel=1e-6)

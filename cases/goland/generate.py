@@ -80,6 +80,32 @@ def goland() -> Case:
     )
 
 
+# Zone design (issue: structure beyond the fixed basis): the EI and GJ scale of ZONES spanwise zones (0.5..2), in
+# the multi-design modal basis of N_BASIS vectors (omase.structure.basis; docs/structure.md). Its higher vectors
+# reach 9000 rad/s (k = 59 at 140 m/s): strip theory is tabulated to k = 60 for them (K_TABLE_HIGH).
+ZONES, N_BASIS = 4, 20
+K_TABLE_HIGH = np.r_[K_TABLE, 7.0, 10.0, 15.0, 20.0, 30.0, 45.0, 60.0]
+
+
+def zone_beam(p: np.ndarray) -> Beam:
+    """The FE beam at zone design variables ``p = (EI scale of zones 1..ZONES, GJ scale of zones 1..ZONES)``."""
+    bm = beam()
+    z = np.arange(N_EL) * ZONES // N_EL
+    p = np.asarray(p, float)
+    return Beam(bm.y, bm.EI * p[:ZONES][z], bm.GJ * p[ZONES:][z], bm.m, bm.x_cg, bm.I_alpha, bm.bc)
+
+
+def design_basis(n_basis: int = N_BASIS):
+    """The multi-design basis of the zone variables: the lowest N_MODES modes of the baseline, of each zone's EI
+    and GJ at 0.5 and 2 and of all at 0.5 and at 2 (19 designs)."""
+    from omase.structure.basis import multi_design_basis, sample_designs
+
+    p0 = np.ones(2 * ZONES)
+    designs = sample_designs(p0, 0.5 * p0, 2.0 * p0)
+    K, M, _ = assemble(beam())
+    return multi_design_basis([modal_analysis(zone_beam(p), N_MODES).phi for p in designs], K, M, n_basis, designs)
+
+
 DLM_MESH = (8, 24)  # chordwise x spanwise panels on the half wing
 
 

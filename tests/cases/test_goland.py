@@ -101,3 +101,34 @@ def test_lumped_mass_design_variable_is_linear():
     assert dM[i, i] == 5.0 and dM[i, i + 2] == pytest.approx(-1.5) and dM[i + 2, i + 2] == pytest.approx(5 * 0.09 + 0.2)
     # A tip mass lowers the frequencies (Rayleigh).
     assert np.all(modal_analysis(bm, 3).omega < modal_analysis(bare, 3).omega)
+
+
+def test_zone_design_30_percent_away_in_the_multi_design_basis():
+    """The Goland wing's zone design (EI and GJ of four spanwise zones) 30 % away from the baseline (EI 1.3, 0.7,
+    1.3, 0.7; GJ 0.7, 1.3, 0.7, 1.3): the exact flutter dynamic pressure at 140 m/s of Eq. 25-26 in the 20-vector
+    multi-design basis against a fresh modal analysis of the modified FE model with 12 modes (converged: 6 modes move
+    it 1e-5), both on their own strip-theory tables (no fit). Seen: -0.12 % (the baseline's six modes: +1.1 %; a
+    uniform scaling would leave the modes unchanged, so a zone design is the test). Limit 0.5 %, asserted; the
+    baseline's six modes at more than 1 %."""
+    from omase.aero.strip import strip_gaf
+    from omase.gaf import GAF
+    from omase.stability.frequency_domain import FDSystem, exact_flutter
+    from omase.structure.beam import assemble
+
+    gen = goland_gen
+    kt = gen.K_TABLE_HIGH
+    p = np.r_[[1.3, 0.7, 1.3, 0.7], [0.7, 1.3, 0.7, 1.3]]
+    K, M, _ = assemble(gen.zone_beam(p))
+
+    def q_f(phi):
+        n = phi.shape[1]
+        Q = strip_gaf(gen.beam(), phi, kt, gen.B, gen.A)
+        z = np.zeros((n, 0))
+        sysx = FDSystem(
+            phi.T @ M @ phi, phi.T @ K @ phi, np.zeros((n, n)), z, GAF(kt, Q), gen.B, 140.0, [], [], [], z.T
+        )
+        return exact_flutter(sysx, 30000.0).q_f
+
+    ref = q_f(modal_analysis(gen.zone_beam(p), 12).phi)
+    assert q_f(gen.design_basis().Psi) == pytest.approx(ref, rel=5e-3)
+    assert abs(q_f(modal_analysis(gen.beam(), gen.N_MODES).phi) / ref - 1) > 1e-2
