@@ -421,6 +421,47 @@ def design_seconds(root: Path, quick: bool) -> tuple[float, dict[str, float]]:
     return dt, studies
 
 
+def structure_cost(root: Path) -> dict | None:
+    """One structural design evaluation of the AFW-like wing in its multi-design basis, with its gradients, against
+    central differences and a fresh modal analysis + doublet lattice + fit (``cases/afw_like/structure_cost.py``,
+    run as a case script: the FE model is the case's); None when the case script or PanelAero is not there."""
+    script = root / "cases" / "afw_like" / "structure_cost.py"
+    if not script.is_file():
+        return None
+    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, cwd=root)
+    if r.returncode != 0:
+        raise RuntimeError(f"{script.name} failed: {r.stderr.strip()[-300:]}")
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def _structure_rows(res: dict) -> list[str]:
+    sc = res.get("structure")
+    if not sc:
+        return ["(not measured: cases/afw_like/structure_cost.py is not in this tree)"]
+    sp = sc["fresh_split_s"]
+    one = sc["path_evaluation_with_gradients_s"]
+    return [
+        f"AFW-like wing, multi-design basis ({sc['states']} states, {sc['structural_variables']} structural "
+        "variables), at a design far from the baseline:",
+        "",
+        "| evaluation | s | ratio to the design path with gradients |",
+        "|---|---|---|",
+        f"| design path: flutter + margins | {sc['path_evaluation_s']:.3f} | {sc['path_evaluation_s'] / one:.2f} |",
+        f"| design path: flutter + margins + every gradient (structure and gains) | {one:.3f} | 1 |",
+        f"| central differences of the design path (2 x {sc['structural_variables']} evaluations) | "
+        f"{sc['central_differences_s']:.3f} | {sc['central_differences_s'] / one:.1f} |",
+        f"| fresh chain: modes {sp['modes']:.3f} s + DLM tables {sp['dlm']:.1f} s + one {sc['fresh_fit_lags']}-lag fit "
+        f"{sp['fit']:.1f} s + flutter and margins {sp['flutter_margins']:.2f} s | {sc['fresh_s']:.1f} | "
+        f"{sc['fresh_s'] / one:.0f} |",
+        f"| central differences of the fresh chain (2 x {sc['structural_variables']} fresh evaluations) | "
+        f"{2 * sc['structural_variables'] * sc['fresh_s']:.1f} | "
+        f"{2 * sc['structural_variables'] * sc['fresh_s'] / one:.0f} |",
+        "",
+        "The fresh chain has no derivatives of its own, and its fit is one candidate: the automatic, verified fit "
+        "tries several and checks each against the exact solution.",
+    ]
+
+
 def _design_rows(res: dict) -> list[str]:
     """One row per design study: its seconds and its ratio to the cost of one evaluation (the time an
     optimisation alone would take at one evaluation per iteration; the rest is verification, refits, plots)."""
@@ -469,6 +510,8 @@ def run(root: Path, quick: bool = False, progress: Callable[[str], None] | None 
     # so the large arrays built here would show in their peak RSS column.
     say("the pencil interface between components (entries and derivative cost, dense against the pattern)")
     out["interface"] = interface_cost(root, plan["sizes"])
+    say("one structural design evaluation against central differences and a fresh modal analysis")
+    out["structure"] = structure_cost(root)
     say("the AFW-like design study (omase design" + (" --quick)" if quick else ")"))
     out["design_seconds"], out["design_studies"] = design_seconds(root, quick)
     return out
@@ -645,6 +688,10 @@ def report(res: dict) -> str:
         "| study | s | evaluations' worth |",
         "|---|---|---|",
         *_design_rows(res),
+        "",
+        "## One structural design evaluation",
+        "",
+        *_structure_rows(res),
         "",
         "## Targets",
         "",

@@ -83,7 +83,19 @@ def test_report_renders_every_section():
         "disk_fd_rel_diff": 3e-6,
         "disk_ratio": 100.0,
     }
+    res["structure"] = {
+        "states": 57,
+        "structural_variables": 5,
+        "path_evaluation_s": 0.25,
+        "path_evaluation_with_gradients_s": 0.5,
+        "central_differences_s": 2.5,
+        "fresh_s": 20.0,
+        "fresh_split_s": {"modes": 0.01, "dlm": 5.0, "fit": 14.0, "flutter_margins": 0.99},
+        "fresh_fit_lags": 5,
+    }
     text = bench.report(res)
+    # One structural evaluation with every gradient (0.5 s) against central differences (5.0 x) and the fresh chain.
+    assert "| 2.500 | 5.0 |" in text and "| 20.0 | 40 |" in text and "| 200.0 | 400 |" in text
     for s in ("Eigen-solutions per flutter point", "finite differences", "Model size", "design study", "BLAS", "p-k"):
         assert s in text
     assert "A dynamic law and the disk margins" in text and "Finite differences / analytic: 100;" in text
