@@ -186,60 +186,70 @@ def _arrow_lstsq(
     s: np.ndarray,
     Lf: np.ndarray,
     lag: np.ndarray,
-    w: np.ndarray,
-    b: np.ndarray,
-    fixed: np.ndarray | None = None,
-    slope: np.ndarray | None = None,
-    lags: np.ndarray | None = None,
+    W: np.ndarray,
+    B: np.ndarray,
+    fixed: np.ndarray,
+    slope: np.ndarray,
+    lags: np.ndarray,
 ):
-    """One column of the minimum-state E-step (or D-step) by its structure.
+    """Every column of the minimum-state E-step (or D-step) at once, by the structure of its least squares.
 
-    Minimise ``sum_{l,a} |w_la (s_l A1_a + s_l^2 A2_a + Lf_a . (lag_l * e) - b_la)|^2`` over ``A1, A2`` (r,) and
-    ``e`` (L,), where the rows ``fixed`` match the slope at k = 0 exactly, ``A1_a + (Lf_a / lags) . e = slope_a``
-    (A1_a eliminated). The local unknowns of row a meet only the equations of row a (an arrow-shaped system): a
-    Householder QR of each row's local columns splits its equations into as many that hold them and the rest, which
-    hold ``e`` alone; the stacked rest is one small least-squares problem in ``e`` (L columns instead of 2 r + L),
-    then each row's local unknowns follow from its triangle. The same minimiser as the full constrained problem,
-    several times faster for twenty modes. Returns ``(A1, A2, e)``, or None when a row's unknowns are not determined
-    (then the caller solves the full problem).
-    """
-    nk, r = w.shape
+    Column j: minimise ``sum_{l,a} |W_laj (s_l A1_aj + s_l^2 A2_aj + Lf_a . (lag_l * E_j) - B_laj)|^2`` over
+    ``A1[:, j], A2[:, j]`` and ``E[:, j]`` (L,), where the rows ``fixed[:, j]`` match the slope at k = 0 exactly,
+    ``A1_aj + (Lf_a / lags) . E_j = slope_aj`` (A1 eliminated there). The local unknowns of row a meet only that
+    row's equations (an arrow-shaped system): a Householder QR of each row's local columns splits its equations
+    into as many that hold them and the rest, which hold ``E_j`` alone; the stacked rest is one small problem in
+    ``E_j`` (L columns instead of 2 r + L), solved for every column by one batched QR (the rows padded to one
+    length with zero rows, which change no least-squares solution), then each row's local unknowns follow from its
+    triangle. The same minimiser as the full constrained problem (1e-13 relative on the AFW-like structure case).
+    Returns ``(A1, A2, E)`` of shapes (r, c), (r, c), (L, c), or None where a row's unknowns are not determined
+    (then the caller solves each column in full)."""
+    nk, r, c = W.shape
     L = lag.shape[1]
-    fixed = np.zeros(r, bool) if fixed is None else np.asarray(fixed, bool)
-    ww = np.concatenate([w, w]).T  # (r, 2 nk): the real rows, then the imaginary rows
+    fx = np.asarray(fixed, bool).T  # (c, r)
+    ww = np.concatenate([W, W]).transpose(2, 1, 0)  # (c, r, 2 nk)
     cols = np.stack([np.concatenate([s.real, s.imag]), np.concatenate([(s * s).real, (s * s).imag])], axis=1)
     sh = Lf[:, None, :] * lag[None, :, :]  # (r, nk, L)
-    shr = np.concatenate([sh.real, sh.imag], axis=1) * ww[:, :, None]  # (r, 2 nk, L)
-    rhs = np.concatenate([b.real, b.imag]).T * ww  # (r, 2 nk)
-    if fixed.any():  # A1_a = slope_a - (Lf_a / lags) . e: its column moves into the shared and right-hand sides
-        g = Lf[fixed] / lags[None, :]  # (nf, L)
-        s1 = cols[:, 0][None, :] * ww[fixed]  # (nf, 2 nk)
-        shr[fixed] -= s1[:, :, None] * g[:, None, :]
-        rhs[fixed] -= s1 * slope[fixed][:, None]
-    out_e_rows, backs = [], []
-    for group, local in ((~fixed, [0, 1]), (fixed, [1])):
-        if not group.any():
+    shr = np.concatenate([sh.real, sh.imag], axis=1)[None] * ww[..., None]  # (c, r, 2 nk, L)
+    rhs = np.concatenate([B.real, B.imag]).transpose(2, 1, 0) * ww  # (c, r, 2 nk)
+    g = Lf / lags[None, :]  # (r, L): d/ds at s = 0 of the lag terms
+    sl = np.asarray(slope, float).T  # (c, r)
+    if fx.any():  # A1 = slope - g . e on the fixed rows: its column moves into the shared and right-hand sides
+        s1 = cols[:, 0][None, None, :] * ww  # (c, r, 2 nk)
+        shr -= (fx[..., None] * s1)[..., None] * g[None, :, None, :]
+        rhs -= fx[..., None] * s1 * sl[..., None]
+    m2 = 2 * nk
+    red_a = np.zeros((c, r, m2 - 1, L))
+    red_b = np.zeros((c, r, m2 - 1))
+    backs = []
+    for mask, local in ((~fx, [0, 1]), (fx, [1])):
+        if not mask.any():
             continue
-        loc = ww[group][:, :, None] * cols[None, :, local]  # (ng, 2 nk, nl)
-        q, R = np.linalg.qr(loc, mode="complete")
+        q, R = np.linalg.qr(ww[mask][:, :, None] * cols[None, :, local], mode="complete")
         m = len(local)
         d = np.abs(np.diagonal(R[:, :m, :m], axis1=1, axis2=2))
         if not np.all(d > 1e-12 * max(float(d.max()), 1e-300)):
             return None
         qt = np.swapaxes(q, 1, 2)
-        shq = qt @ shr[group]
-        rq = (qt @ rhs[group][:, :, None])[:, :, 0]
-        out_e_rows.append((shq[:, m:, :].reshape(-1, L), rq[:, m:].reshape(-1)))
-        backs.append((group, local, R[:, :m, :m], shq[:, :m, :], rq[:, :m]))
-    e = sla.lstsq(
-        np.concatenate([a for a, _ in out_e_rows]), np.concatenate([v for _, v in out_e_rows]), lapack_driver="gelsy"
-    )[0]
-    A = np.zeros((r, 2))
-    for group, local, Rm, shm, rm in backs:
-        A[np.ix_(group, local)] = np.linalg.solve(Rm, (rm - shm @ e)[:, :, None])[:, :, 0]
-    if fixed.any():
-        A[fixed, 0] = slope[fixed] - (Lf[fixed] / lags[None, :]) @ e
-    return A[:, 0], A[:, 1], e
+        shq = qt @ shr[mask]
+        rq = (qt @ rhs[mask][:, :, None])[:, :, 0]
+        red_a[mask, : m2 - m] = shq[:, m:, :]
+        red_b[mask, : m2 - m] = rq[:, m:]
+        backs.append((mask, local, R[:, :m, :m], shq[:, :m, :], rq[:, :m]))
+    Qe, Re = np.linalg.qr(red_a.reshape(c, -1, L))
+    de = np.abs(np.diagonal(Re, axis1=1, axis2=2))
+    if not np.all(de > 1e-12 * np.maximum(de.max(axis=1, keepdims=True), 1e-300)):
+        return None
+    E = np.linalg.solve(Re, (np.swapaxes(Qe, 1, 2) @ red_b.reshape(c, -1)[:, :, None]))[:, :, 0]  # (c, L)
+    A = np.zeros((c, r, 2))
+    for mask, local, Rm, shm, rm in backs:
+        e = np.broadcast_to(E[:, None, :], (c, r, L))[mask]
+        sub = A[mask]
+        sub[:, local] = np.linalg.solve(Rm, (rm - (shm @ e[:, :, None])[:, :, 0])[:, :, None])[:, :, 0]
+        A[mask] = sub
+    if fx.any():
+        A[..., 0] = np.where(fx, sl - E @ g.T, A[..., 0])
+    return A[..., 0].T, A[..., 1].T, E.T
 
 
 def _ri(M: np.ndarray) -> np.ndarray:
@@ -398,14 +408,13 @@ def fit_minimum_state(
         base = basis(s, lag)
         cbase = basis(sc, lagc_) if ex.size else None
         sbase = np.hstack([eye, np.zeros((r, r)), Lf / lags[None, :]])  # d/ds at s = 0
+        # Only slope rows as equalities and many rows: the arrow-structured solve (the full one is as fast for a
+        # few: a six-mode fit 0.09 s either way; twenty modes 6.2 s full, 1.8 s arrow, on one core).
+        if cbase is None and r >= ARROW_ROWS:
+            fast = _arrow_lstsq(s, Lf, lag, W_, dQ_, sm_, sl_, lags)
+            if fast is not None:
+                return fast
         for j in range(c):
-            # Only slope rows as equalities: the arrow-structured solve, for many rows (the full one is faster for a
-            # few: a six-mode fit 0.10 s full, 0.15 s arrow; twenty modes 7.7 s full, 2.9 s arrow).
-            if cbase is None and r >= ARROW_ROWS:
-                fast = _arrow_lstsq(s, Lf, lag, W_[:, :, j], dQ_[:, :, j], sm_[:, j], sl_[:, j], lags)
-                if fast is not None:
-                    A1[:, j], A2[:, j], Rf[:, j] = fast
-                    continue
             w = W_[:, :, j].reshape(-1)
             A = _ri(w[:, None] * base)
             b = _ri(w * dQ_[:, :, j].reshape(-1))
