@@ -82,7 +82,8 @@ def augmented_model(base: ASEModel, n_states: int, n_lags: int = 8, seed: int = 
     return replace(base, Ms=Ms, Ks=Ks, Bs=Bs, Mc=Mc, rfa=rfa, sensors=sensors, modes=None, design=None, gaf=None)
 
 
-def _median_time(fn: Callable[[], object], repeat: int) -> float:
+def median_time(fn: Callable[[], object], repeat: int) -> float:
+    """The median wall time of ``repeat`` calls of ``fn`` [s]."""
     ts = []
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -151,7 +152,7 @@ def grad_vs_fd(root: Path, Ns: list[int], repeat: int = 5, n_fd: int = 10, seed:
     rng = np.random.default_rng(seed)
     n = m.n
     f0 = flutter(m, case.q_max, G=G)
-    t_solve = _median_time(lambda: flutter(m, case.q_max, G=G), 3)
+    t_solve = median_time(lambda: flutter(m, case.q_max, G=G), 3)
     out = {"t_solve": t_solve, "q_f": f0.q_f, "N": {}}
     for N in Ns:
         a = rng.standard_normal((N, n, 2))
@@ -165,7 +166,7 @@ def grad_vs_fd(root: Path, Ns: list[int], repeat: int = 5, n_fd: int = 10, seed:
             dlam = np.einsum("ikl,kl->i", dKs, d.Ks) + np.einsum("ikl,kl->i", dMs, d.Ms)
             return -dlam.real / d.q.real  # Eq. 18
 
-        t_grad = _median_time(grad, repeat)
+        t_grad = median_time(grad, repeat)
         g = grad()
         h = 1e-6
         fd, t_fd_each = [], []
@@ -202,10 +203,10 @@ def frequency_domain_comparison(root: Path, N: int = 100, repeat: int = 3) -> di
 
     ex = exact()
     f = flutter(m, float(c.q_max), G=G)
-    t_fd_sys = _median_time(exact, repeat)
-    t_ss = _median_time(lambda: flutter(m, float(c.q_max), G=G), repeat)
+    t_fd_sys = median_time(exact, repeat)
+    t_ss = median_time(lambda: flutter(m, float(c.q_max), G=G), repeat)
     crit = f.critical
-    t_grad = _median_time(lambda: eigen_derivatives(f.pencil, f.q_f, f.G, crit.lam, crit.x, crit.y), repeat)
+    t_grad = median_time(lambda: eigen_derivatives(f.pencil, f.q_f, f.G, crit.lam, crit.x, crit.y), repeat)
     return {
         "q_f_state_space": f.q_f,
         "omega_f_state_space": f.omega_f,
@@ -226,14 +227,14 @@ def verification_cost(root: Path, repeat: int = 3) -> dict:
     out = {}
     c = load_case(root / "cases/afw_like/afw_like.yaml")
     m = model_of(c)
-    t_solve = _median_time(lambda: flutter(m, c.q_max), repeat)
+    t_solve = median_time(lambda: flutter(m, c.q_max), repeat)
     fr = flutter(m, c.q_max)
-    t_verify = _median_time(lambda: verify(m, fr), repeat)
+    t_verify = median_time(lambda: verify(m, fr), repeat)
     G = np.array([[0.0], [-0.062], [0.0], [-0.0323]])
     mg = m.with_(G=G)
-    t_margins = _median_time(lambda: margins(mg, c.q_design, loops=[(1, 0), (3, 0)]), repeat)
+    t_margins = median_time(lambda: margins(mg, c.q_design, loops=[(1, 0), (3, 0)]), repeat)
     mr = margins(mg, c.q_design, loops=[(1, 0), (3, 0)])
-    t_verify_m = _median_time(lambda: verify(mg, None, mr), repeat)
+    t_verify_m = median_time(lambda: verify(mg, None, mr), repeat)
     t0 = time.perf_counter()
     _, rep = auto_fit(c)
     t_fit = time.perf_counter() - t0
@@ -247,9 +248,9 @@ def verification_cost(root: Path, repeat: int = 3) -> dict:
     }
     b = load_case(root / "cases/bah/bah.yaml")
     mb = model_of(b)
-    t_solve_b = _median_time(lambda: matched_flutter(mb, b.density, b.q_max), repeat)
+    t_solve_b = median_time(lambda: matched_flutter(mb, b.density, b.q_max), repeat)
     fb = matched_flutter(mb, b.density, b.q_max)
-    t_verify_b = _median_time(lambda: verify(mb, fb), repeat)
+    t_verify_b = median_time(lambda: verify(mb, fb), repeat)
     t0 = time.perf_counter()
     _, rep_b = auto_fit(b)
     out["bah"] = {
@@ -289,10 +290,10 @@ def law_and_disk_cost(root: Path, repeat: int = 3, n_fd: int = 6) -> dict:
         return f.q_f
 
     out = {"n_states": m.pencil().N, "n_states_law": mf.pencil().N}
-    out["static_s"] = _median_time(lambda: solve(m), repeat)
-    out["law_s"] = _median_time(lambda: solve(mf), repeat)
-    out["disk_s"] = _median_time(lambda: disk_analysis(m, c.q_design), repeat)
-    out["disk_grad_s"] = _median_time(lambda: disk_sensitivities(m, c.q_design), repeat)
+    out["static_s"] = median_time(lambda: solve(m), repeat)
+    out["law_s"] = median_time(lambda: solve(mf), repeat)
+    out["disk_s"] = median_time(lambda: disk_analysis(m, c.q_design), repeat)
+    out["disk_grad_s"] = median_time(lambda: disk_sensitivities(m, c.q_design), repeat)
     d = disk_sensitivities(m, c.q_design)
     out["n_vars"] = len(d["disk_alpha"])
     times, diffs = [], []
@@ -401,8 +402,8 @@ def interface_cost(root: Path, sizes: list[int], repeat: int = 5) -> dict:
             "N": N,
             "dense_entries": dense,
             "pattern_entries": int(sum(v.size for v in pat.values())),
-            "dense_s": _median_time(lambda a=args: pencil_eigen_derivatives(*a), repeat),
-            "pattern_s": _median_time(lambda a=args, p=pat: pencil_eigen_derivatives(*a, at=p), repeat),
+            "dense_s": median_time(lambda a=args: pencil_eigen_derivatives(*a), repeat),
+            "pattern_s": median_time(lambda a=args, p=pat: pencil_eigen_derivatives(*a, at=p), repeat),
         }
     return out
 
@@ -424,7 +425,7 @@ def design_seconds(root: Path, quick: bool) -> tuple[float, dict[str, float]]:
 def structure_cost(root: Path) -> dict | None:
     """One structural design evaluation of the AFW-like wing in its multi-design basis, with its gradients, against
     central differences and a fresh modal analysis + doublet lattice + fit (``cases/afw_like/structure_cost.py``,
-    run as a case script: the FE model is the case's); None when the case script or PanelAero is not there."""
+    run as a case script: the FE model is the case's); None when the case script is not in the tree."""
     script = root / "cases" / "afw_like" / "structure_cost.py"
     if not script.is_file():
         return None

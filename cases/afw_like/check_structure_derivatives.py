@@ -42,6 +42,12 @@ H = 1e-3  # central-difference step in the structural variables (gauges ~1, bala
 DESIGNS = {"baseline": gen.P0, "far design": np.array([1.909, 1.110, 1.039, 0.5, 0.4])}
 
 
+def start_gains() -> np.ndarray:
+    """The flutter-only path's first gains stable at q_d (the structure study's start)."""
+    fp = study_flutter_path.shared_path(load_case(HERE / "afw_like.yaml"), None)
+    return next(pt["G"] for pt in fp["path"] if pt["stable_at_qd"] and pt["q_f"] is not None)
+
+
 def path_problem(case, G):
     prob = problem_from_case(case, struct="case", loops=LOOPS, objective=False)
     prob.set_val("G", G)
@@ -87,8 +93,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=HERE.parents[1] / "reports" / "afw_like", help="report folder")
     args = ap.parse_args(argv)
     case = load_case(HERE / "afw_like_structure.yaml")
-    fp = study_flutter_path.shared_path(load_case(HERE / "afw_like.yaml"), None)
-    G = next(pt["G"] for pt in fp["path"] if pt["stable_at_qd"] and pt["q_f"] is not None)
+    G = start_gains()
     names = [str(x) for x in case.design["names"]]
     lines = [
         "# AFW-like wing: structural derivatives of the design path against the fresh chain",

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from omase.aero.dlm import dlm_gaf, trapezoid_grid
+from omase.bench import median_time
 from omase.case import load_case
 from omase.rfa import default_lags, fit_minimum_state, normalised_weights
 from omase.stability.flutter import flutter
@@ -40,23 +40,13 @@ import generate as gen  # noqa: E402
 OUTS = ["q_inst", "q_f", "omega_f", "gm_pos_db", "pm_pos_deg", "pm_neg_deg"]
 
 
-def _median(fn, repeat: int) -> float:
-    ts = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3, help="repeats of the design-path timings (default 3)")
     args = ap.parse_args(argv)
     case = load_case(HERE / "afw_like_structure.yaml")
     p = csd.DESIGNS["far design"]
-    fp = csd.study_flutter_path.shared_path(load_case(HERE / "afw_like.yaml"), None)
-    G = next(pt["G"] for pt in fp["path"] if pt["stable_at_qd"] and pt["q_f"] is not None)
+    G = csd.start_gains()
     prob = csd.path_problem(case, G)
     step = [0.0]
 
@@ -70,25 +60,23 @@ def main(argv=None) -> int:
         prob.compute_totals(of=OUTS, wrt=["p_struct", "G"])
 
     evaluate()
-    t_eval = _median(evaluate, args.repeat)
-    t_grad = _median(with_gradients, args.repeat)
+    t_eval = median_time(evaluate, args.repeat)
+    t_grad = median_time(with_gradients, args.repeat)
     n_states = int(prob.model.ase.options["model"].pencil().N)
     prob.cleanup()
 
     bm = gen.fe_beam(p)
     t0 = time.perf_counter()
     K, M, _ = assemble(bm)
-    md = modal_analysis(bm, case.n, K, M)
+    modal_analysis(bm, case.n, K, M)
     t_modes = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    grid = trapezoid_grid(gen.SPAN, gen.C_ROOT, gen.C_TIP, gen.X_LE_TIP, 8, 20, hinges=[0.15, 0.75])
-    Q = dlm_gaf(grid, gen.mode_function(bm, md.phi), case.k, gen.B, gen.MACH, symmetric=False, cache_dir=None)
+    t0 = time.perf_counter()  # the new case: its modes again (milliseconds) and its DLM tables, not cached
+    fresh = gen.afw_like(cache_dir=None, bm=bm, n_modes=case.n)
     t_dlm = time.perf_counter() - t0
-    fresh = gen.afw_like(bm=bm, n_modes=case.n)  # the same tables, from the generator's cache-backed path
     fresh.G, fresh.q_design, fresh.q_max = G, case.q_design, case.q_max
     n_lags = int(np.load(HERE / "afw_like_structure.rfa.npz")["lags"].size)
     t0 = time.perf_counter()
-    Qf = np.concatenate([Q[:, : case.n, : case.n], Q[:, : case.n, case.n :]], axis=2)
+    Qf = np.concatenate([fresh.Qs, fresh.Qc], axis=2)
     lags = default_lags(n_lags, min(1.0, float(case.k[-1])))
     fit = fit_minimum_state(case.k, Qf, case.n, lags, normalised_weights(Qf))
     t_fit = time.perf_counter() - t0

@@ -107,6 +107,21 @@ def design(
     return out
 
 
+# The margins the fresh check compares, by table column: (loop, margin).
+MARGINS = {
+    "gm2": (LOOPS[0], "gm_pos"),
+    "gm4": (LOOPS[1], "gm_pos"),
+    "pm2": (LOOPS[0], "pm_pos"),
+    "pm4": (LOOPS[1], "pm_neg"),
+}
+
+
+def _elastic_hz(Ms: np.ndarray, Ks: np.ndarray) -> np.ndarray:
+    """The five elastic natural frequencies [Hz] (the roll mode left out)."""
+    w2 = np.linalg.eigvals(np.linalg.solve(Ms, Ks)).real
+    return np.sqrt(np.sort(np.abs(w2)))[1:6] / (2 * np.pi)
+
+
 def _row(label: str, m, case) -> dict:
     """Flutter and margins of a model (state space, verified) with the exact values of its own tables."""
     f = flutter(m, case.q_max)
@@ -114,26 +129,23 @@ def _row(label: str, m, case) -> dict:
     v = verify(m, f, mg, tolerance_of(case), q_unit="psi")
     ex = {x["actuator"]: x for x in v.loops}
     lp = {x.i: x for x in mg.loops}
-    w2 = np.linalg.eigvals(np.linalg.solve(m.Ms, m.Ks)).real
     rec = frame.record("structure", label, m, f, mg, v)
-    return {
+    row = {
         "record": rec,
         "q_f": f.q_f,
         "omega_f": f.omega_f,
         "q_f_exact": v.q_f_exact,
         "omega_f_exact": v.omega_f_exact,
+        "lowest": rec["lowest_instability"]["q"],
         "lowest_exact": rec["lowest_instability"]["q_exact"],
         "verified": v.ok,
-        "freq_hz": np.sqrt(np.sort(np.abs(w2)))[1:6] / (2 * np.pi),
-        "gm2": lp[1].gm_pos.value,
-        "gm4": lp[3].gm_pos.value,
-        "pm2": lp[1].pm_pos.value,
-        "pm4": lp[3].pm_neg.value,
-        "gm2_exact": ex.get("TE_in", {}).get("gm_pos_db_exact"),
-        "gm4_exact": ex.get("TE_out", {}).get("gm_pos_db_exact"),
-        "pm2_exact": ex.get("TE_in", {}).get("pm_pos_deg_exact"),
-        "pm4_exact": ex.get("TE_out", {}).get("pm_neg_deg_exact"),
+        "freq_hz": _elastic_hz(m.Ms, m.Ks),
     }
+    for name, ((i, _), key) in MARGINS.items():
+        unit = "db" if key.startswith("gm") else "deg"
+        row[name] = getattr(lp[i], key).value
+        row[f"{name}_exact"] = ex.get(m.actuators[i].surface, {}).get(f"{key}_{unit}_exact")
+    return row
 
 
 def _exact_row(fresh) -> dict:
@@ -147,46 +159,30 @@ def _exact_row(fresh) -> dict:
     mg = {}
     if lowest is None or lowest > fresh.q_design:  # margins are those of a loop stable at q_d
         mg = {ij: exact_margins(sysx, fresh.q_design, *ij) for ij in LOOPS}
-    first = {"gm": "gm_pos", "pm2": "pm_pos", "pm4": "pm_neg"}
-    for name, (loop, key) in {
-        "gm2": (LOOPS[0], first["gm"]),
-        "gm4": (LOOPS[1], first["gm"]),
-        "pm2": (LOOPS[0], first["pm2"]),
-        "pm4": (LOOPS[1], first["pm4"]),
-    }.items():
+    for name, (loop, key) in MARGINS.items():
         e = mg.get(loop, {}).get(key)
         row[f"{name}_exact"] = None if e is None else e[0]
-    w2 = np.linalg.eigvals(np.linalg.solve(fresh.Ms, fresh.Ks)).real
-    row["freq_hz"] = np.sqrt(np.sort(np.abs(w2)))[1:6] / (2 * np.pi)
+    row["freq_hz"] = _elastic_hz(fresh.Ms, fresh.Ks)
     return row
 
 
-def _close(a, b, tol: float) -> bool:
-    return (a is None) == (b is None) and (a is None or abs(a - b) <= tol)
-
-
-def agreement(path: dict, ref: dict) -> list[str]:
-    """What of the design path (exact values of its tables and its verified state-space values) is off the fresh
+def agreement(row: dict, ref: dict) -> list[str]:
+    """What of a row (the exact values of its tables and its verified state-space values) is off the fresh
     analysis's exact answer beyond AGREE; empty when it agrees."""
     off = []
-    for src in ("exact", "state space"):
-        sfx = "_exact" if src == "exact" else ""
+    for src, sfx in (("exact", "_exact"), ("state space", "")):
         for name, key, tol in (
             ("lowest instability", "lowest", AGREE["q"]),
             ("q_f", "q_f", AGREE["q"]),
             ("omega_f", "omega_f", AGREE["omega"]),
         ):
-            a = path["lowest_exact"] if key == "lowest" else path[f"{key}{sfx}"]
-            if key == "lowest" and src == "state space":
-                a = path["record"]["lowest_instability"]["q"]
-            b = ref["lowest_exact"] if key == "lowest" else ref[f"{key}_exact"]
-            rel = None if a is None or b is None else a / b - 1
-            if (a is None) != (b is None) or (rel is not None and abs(rel) > tol):
+            a, b = row[f"{key}{sfx}"], ref[f"{key}_exact"]
+            if (a is None) != (b is None) or (a is not None and abs(a / b - 1) > tol):
                 off.append(f"{name} ({src}) {frame.none_or(a, '.4g')} vs {frame.none_or(b, '.4g')}")
-        for name in ("gm2", "gm4", "pm2", "pm4"):
+        for name in MARGINS:
             tol = AGREE["gm"] if name.startswith("gm") else AGREE["pm"]
-            a, b = path[f"{name}{sfx}"], ref[f"{name}_exact"]
-            if not _close(a, b, tol):
+            a, b = row[f"{name}{sfx}"], ref[f"{name}_exact"]
+            if (a is None) != (b is None) or (a is not None and abs(a - b) > tol):
                 off.append(f"{name.upper()} ({src}) {frame.none_or(a, '.2f')} vs {frame.none_or(b, '.2f')}")
     return off
 
@@ -213,8 +209,7 @@ def fresh_check(case, scase, r: dict) -> dict:
     fresh = gen.afw_like(bm=bm, n_modes=scase.n)
     fresh.G, fresh.q_design, fresh.q_max = G, case.q_design, case.q_max
     rows["fresh"] = _exact_row(fresh)
-    rows["off"] = agreement(rows["path"], rows["fresh"])
-    rows["off_six"] = agreement(rows["six"], rows["fresh"])
+    rows["off"] = {key: agreement(rows[key], rows["fresh"]) for key in ("path", "six", "fresh6")}
     return rows
 
 
@@ -369,17 +364,18 @@ def main(argv=None) -> int:
                     frame.pair(v[n], v[f"{n}_exact"], ".2f" if "gm" in n else ".1f")
                     for n in ("gm2", "gm4", "pm2", "pm4")
                 ]
-                off = chk["off"] if key == "path" else chk["off_six"] if key == "six" else agreement(v, chk["fresh"])
+                off = chk["off"][key]
                 tail = [
                     "yes" if v["verified"] else "NO: " + "; ".join(v["record"]["problems"][:1]),
                     "yes" if not off else "NO: " + "; ".join(off[:3]),
                 ]
             lines.append(f"| {_label(r['weight'])} | {label} | {hz} | " + " | ".join(cells + tail) + " |")
-    agreed = sum(1 for _, chk in checks if not chk["off"])
+    agreed = sum(1 for _, chk in checks if not chk["off"]["path"])
+    agreed_six = sum(1 for _, chk in checks if not chk["off"]["six"])
     lines += [
         "",
         f"The design path agrees with the reference at {agreed} of {len(checks)} final designs; the baseline's six",
-        f"modes at {sum(1 for _, chk in checks if not chk['off_six'])} of {len(checks)}. The multi-design basis spans",
+        f"modes at {agreed_six} of {len(checks)}. The multi-design basis spans",
         "the modes of designs at the bounds of the structural variables, so Eq. 25-26 stay a Rayleigh-Ritz",
         "reduction of the FE model that follows the structure across the design box (docs/structure.md: the method,",
         "its cost and where it stops being valid); a fresh six-mode analysis carries its own modal truncation.",

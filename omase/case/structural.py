@@ -140,7 +140,7 @@ def design_point(design: dict) -> np.ndarray:
 
 
 def surface_arrays(s: dict, a: dict, nc: int, ydir: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Mc, Qc (one column per surface) and the fit weights W; the design arrays at p = 1 against Ms, Ks, Mc."""
+    """Mc, Qc (one column per surface) and the fit weights W; the design arrays at p0 against Ms, Ks, Mc (and Bs)."""
     sfile, sdata, afile, adata = s["sfile"], s["sdata"], a["afile"], a["adata"]
     n, nk = s["Ms"].shape[0], a["k"].size
     if "Mc" in sdata:

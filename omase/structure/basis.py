@@ -19,6 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
+from .beam import rigid_zeroed
+
 
 @dataclass
 class DesignBasis:
@@ -91,7 +93,7 @@ def multi_design_basis(
     for j in range(n_basis):  # the sign convention of omase.structure.beam.modal_analysis
         if Psi[np.argmax(np.abs(Psi[:, j])), j] < 0:
             Psi[:, j] *= -1
-    w2 = np.where(np.abs(w2) < 1e-9 * np.abs(w2).max(), 0.0, w2)
+    w2 = rigid_zeroed(w2)
     s = s / s[0] if s.size else s
     designs = np.asarray(designs, float) if designs is not None else np.zeros((0, 0))
     return DesignBasis(Psi, np.sqrt(np.maximum(w2, 0.0)), s, designs, m0)

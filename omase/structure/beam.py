@@ -159,16 +159,22 @@ class Modes:
     phi: np.ndarray
 
 
+def rigid_zeroed(w2: np.ndarray) -> np.ndarray:
+    """Squared natural frequencies with the rigid-body ones set to zero: those within the eigen-solver's round-off
+    of zero (a thousand times eps of the largest; the AFW-like wing's roll mode sits at 5e-18 of it). A fixed
+    fraction such as 1e-9 zeroed real bending modes of fine meshes: the Goland wing's first is 1.3e-9 of its
+    40-element mesh's largest, 4e-10 with a soft root zone."""
+    w2 = np.asarray(w2, float)
+    return np.where(np.abs(w2) < 1e3 * np.finfo(float).eps * np.abs(w2).max(), 0.0, w2)
+
+
 def modal_analysis(beam: Beam, n_modes: int, K: np.ndarray | None = None, M: np.ndarray | None = None) -> Modes:
     """Lowest ``n_modes`` natural modes (rigid-body modes first for free-roll), mass-normalised."""
     if K is None or M is None:
         K, M, _ = assemble(beam)
     f = beam.free_dofs()
     w2, v = sla.eigh(K[np.ix_(f, f)], M[np.ix_(f, f)])
-    # Rigid-body modes: eigenvalues within the solver's round-off of zero (a thousand times eps of the largest;
-    # the AFW-like wing's roll mode sits at 5e-18 of it). A fixed fraction such as 1e-9 zeroed real bending modes of
-    # fine meshes: the Goland wing's first is 1.3e-9 of its 40-element mesh's largest, 4e-10 with a soft root zone.
-    w2 = np.where(np.abs(w2) < 1e3 * np.finfo(float).eps * np.abs(w2).max(), 0.0, w2)
+    w2 = rigid_zeroed(w2)
     phi = np.zeros((beam.n_dof, n_modes))
     phi[f] = v[:, :n_modes]
     # Sign convention: the largest tip component positive, so modes are reproducible.

@@ -20,6 +20,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..errors import CaseError
+from .beam import rigid_zeroed
 
 
 @dataclass
@@ -139,13 +140,12 @@ def modified_matrices(basis: ModalBasis, p: np.ndarray) -> tuple[np.ndarray, np.
 
 def _sqrt_parts(Ms: np.ndarray, Ks: np.ndarray):
     """``L`` (Ms = L L^T), the eigen-decomposition ``A = L^-1 Ks L^-T = V diag(lam) V^T`` and ``sigma = sqrt(lam)``
-    (eigenvalues below 1e-12 of the largest, the rigid-body modes, taken as zero)."""
+    (the rigid-body modes' eigenvalues taken as zero, :func:`omase.structure.beam.rigid_zeroed`)."""
     L = np.linalg.cholesky(0.5 * (Ms + Ms.T))
     Li = sla.solve_triangular(L, np.eye(L.shape[0]), lower=True)
     A = Li @ Ks @ Li.T
     lam, V = np.linalg.eigh(0.5 * (A + A.T))
-    lam = np.where(lam < 1e-12 * max(abs(lam).max(), 1e-300), 0.0, lam)
-    return L, Li, A, V, np.sqrt(lam)
+    return L, Li, A, V, np.sqrt(np.maximum(rigid_zeroed(lam), 0.0))
 
 
 def modal_damping(Ms: np.ndarray, Ks: np.ndarray, zeta: float) -> np.ndarray:
