@@ -191,6 +191,7 @@ def _arrow_lstsq(
     fixed: np.ndarray,
     slope: np.ndarray,
     lags: np.ndarray,
+    cache: dict | None = None,
 ):
     """Every column of the minimum-state E-step (or D-step) at once, by the structure of its least squares.
 
@@ -203,7 +204,9 @@ def _arrow_lstsq(
     length with zero rows, which change no least-squares solution), then each row's local unknowns follow from its
     triangle. The same minimiser as the full constrained problem (1e-13 relative on the AFW-like structure case).
     Returns ``(A1, A2, E)`` of shapes (r, c), (r, c), (L, c), or None where a row's unknowns are not determined
-    (then the caller solves each column in full)."""
+    (then the caller solves each column in full). ``cache``: a dict kept by the caller across the iterations of one
+    step (the same ``s``, ``W``, ``B``, ``fixed`` and ``slope`` every time, only ``Lf`` changes): the local QRs and
+    their right-hand sides do not depend on ``Lf`` and are computed once (the same numbers as recomputing them)."""
     nk, r, c = W.shape
     L = lag.shape[1]
     fx = np.asarray(fixed, bool).T  # (c, r)
@@ -222,17 +225,21 @@ def _arrow_lstsq(
     red_a = np.zeros((c, r, m2 - 1, L))
     red_b = np.zeros((c, r, m2 - 1))
     backs = []
-    for mask, local in ((~fx, [0, 1]), (fx, [1])):
+    for key, mask, local in ((0, ~fx, [0, 1]), (1, fx, [1])):
         if not mask.any():
             continue
-        q, R = np.linalg.qr(ww[mask][:, :, None] * cols[None, :, local], mode="complete")
         m = len(local)
-        d = np.abs(np.diagonal(R[:, :m, :m], axis1=1, axis2=2))
-        if not np.all(d > 1e-12 * max(float(d.max()), 1e-300)):
-            return None
-        qt = np.swapaxes(q, 1, 2)
+        if cache is None or key not in cache:
+            q, R = np.linalg.qr(ww[mask][:, :, None] * cols[None, :, local], mode="complete")
+            d = np.abs(np.diagonal(R[:, :m, :m], axis1=1, axis2=2))
+            if not np.all(d > 1e-12 * max(float(d.max()), 1e-300)):
+                return None
+            qt = np.swapaxes(q, 1, 2)
+            local_qr = (qt, R, (qt @ rhs[mask][:, :, None])[:, :, 0])
+            if cache is not None:
+                cache[key] = local_qr
+        qt, R, rq = local_qr if cache is None else cache[key]
         shq = qt @ shr[mask]
-        rq = (qt @ rhs[mask][:, :, None])[:, :, 0]
         red_a[mask, : m2 - m] = shq[:, m:, :]
         red_b[mask, : m2 - m] = rq[:, m:]
         backs.append((mask, local, R[:, :m, :m], shq[:, :m, :], rq[:, :m]))
@@ -384,11 +391,11 @@ def fit_minimum_state(
     else:
         D = np.array(D0, float)
 
-    def right_factor(Lf, lag, lagc_, dQ_, dQc_, W_, sl_, sm_):
+    def right_factor(Lf, lag, lagc_, dQ_, dQc_, W_, sl_, sm_, cache):
         """With the left factor ``Lf`` (r, L) fixed, solve each column j of the data for
         ``A1[:, j], A2[:, j]`` and the right factor's column (the E-step; on transposed data,
         where D and E swap roles, it is the D-step). ``sm_[a, j]``: entry (a, j) matches the slope
-        ``sl_[a, j]`` at k = 0."""
+        ``sl_[a, j]`` at k = 0; ``cache`` the step's factorisations that do not change with ``Lf``."""
         r, c = dQ_.shape[1], dQ_.shape[2]
         A1 = np.zeros((r, c))
         A2 = np.zeros((r, c))
@@ -411,7 +418,7 @@ def fit_minimum_state(
         # Only slope rows as equalities and many rows: the arrow-structured solve (the full one is as fast for a
         # few: a six-mode fit 0.09 s either way; twenty modes 6.2 s full, 1.8 s arrow, on one core).
         if cbase is None and r >= ARROW_ROWS:
-            fast = _arrow_lstsq(s, Lf, lag, W_, dQ_, sm_, sl_, lags)
+            fast = _arrow_lstsq(s, Lf, lag, W_, dQ_, sm_, sl_, lags, cache)
             if fast is not None:
                 return fast
         for j in range(c):
@@ -430,8 +437,11 @@ def fit_minimum_state(
             A1[:, j], A2[:, j], Rf[:, j] = u[:r], u[r : 2 * r], u[2 * r :]
         return A1, A2, Rf
 
+    e_cache: dict = {}  # the E-step's and the D-step's factorisations that stay the same over the iterations
+    d_cache: dict = {}
+
     def e_step(D):
-        return right_factor(D, lagf, lagc, dQ, dQc, W, slope_t, smask)
+        return right_factor(D, lagf, lagc, dQ, dQc, W, slope_t, smask, e_cache)
 
     def d_step(E):
         T = (0, 2, 1)
@@ -444,6 +454,7 @@ def fit_minimum_state(
             W.transpose(T),
             slope_t.T,
             smask.T,
+            d_cache,
         )
         return A1t.T, A2t.T, Dt.T
 
