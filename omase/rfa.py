@@ -205,44 +205,32 @@ def _arrow_lstsq(
     triangle. The same minimiser as the full constrained problem (1e-13 relative on the AFW-like structure case).
     Returns ``(A1, A2, E)`` of shapes (r, c), (r, c), (L, c), or None where a row's unknowns are not determined
     (then the caller solves each column in full). ``cache``: a dict kept by the caller across the iterations of one
-    step (the same ``s``, ``W``, ``B``, ``fixed`` and ``slope`` every time, only ``Lf`` changes): the local QRs and
-    their right-hand sides do not depend on ``Lf`` and are computed once (the same numbers as recomputing them)."""
+    step (the same ``s``, ``W``, ``B``, ``fixed`` and ``slope`` every time, only ``Lf`` changes): the local QRs, the
+    lag columns they reflect and their right-hand sides do not depend on ``Lf`` and are computed once
+    (:func:`_arrow_local`); each iteration scales the reflected lag columns by ``Lf`` and solves the reduced problem."""
     nk, r, c = W.shape
     L = lag.shape[1]
     fx = np.asarray(fixed, bool).T  # (c, r)
-    ww = np.concatenate([W, W]).transpose(2, 1, 0)  # (c, r, 2 nk)
-    cols = np.stack([np.concatenate([s.real, s.imag]), np.concatenate([(s * s).real, (s * s).imag])], axis=1)
-    sh = Lf[:, None, :] * lag[None, :, :]  # (r, nk, L)
-    shr = np.concatenate([sh.real, sh.imag], axis=1)[None] * ww[..., None]  # (c, r, 2 nk, L)
-    rhs = np.concatenate([B.real, B.imag]).transpose(2, 1, 0) * ww  # (c, r, 2 nk)
+    cache = {} if cache is None else cache
+    if "rows" not in cache:
+        cache["rows"] = _arrow_local(s, lag, W, B, fx, slope)
+    if cache["rows"] is None:
+        return None
     g = Lf / lags[None, :]  # (r, L): d/ds at s = 0 of the lag terms
-    sl = np.asarray(slope, float).T  # (c, r)
-    if fx.any():  # A1 = slope - g . e on the fixed rows: its column moves into the shared and right-hand sides
-        s1 = cols[:, 0][None, None, :] * ww  # (c, r, 2 nk)
-        shr -= (fx[..., None] * s1)[..., None] * g[None, :, None, :]
-        rhs -= fx[..., None] * s1 * sl[..., None]
     m2 = 2 * nk
     red_a = np.zeros((c, r, m2 - 1, L))
     red_b = np.zeros((c, r, m2 - 1))
     backs = []
-    for key, mask, local in ((0, ~fx, [0, 1]), (1, fx, [1])):
-        if not mask.any():
-            continue
+    for mask, rows, local, R, P, F, rq in cache["rows"]:
+        # The shared columns of row a are W (Lf_a * lag) = (W lag) * Lf_a (Lf is real), so their reduction is the
+        # stored Q^T W lag times Lf_a; a fixed row's A1 column, eliminated, brings -s (Lf_a / lags).
+        shq = P * Lf[rows][:, None, :]
+        if F is not None:
+            shq -= F[:, :, None] * g[rows][:, None, :]
         m = len(local)
-        if cache is None or key not in cache:
-            q, R = np.linalg.qr(ww[mask][:, :, None] * cols[None, :, local], mode="complete")
-            d = np.abs(np.diagonal(R[:, :m, :m], axis1=1, axis2=2))
-            if not np.all(d > 1e-12 * max(float(d.max()), 1e-300)):
-                return None
-            qt = np.swapaxes(q, 1, 2)
-            local_qr = (qt, R, (qt @ rhs[mask][:, :, None])[:, :, 0])
-            if cache is not None:
-                cache[key] = local_qr
-        qt, R, rq = local_qr if cache is None else cache[key]
-        shq = qt @ shr[mask]
         red_a[mask, : m2 - m] = shq[:, m:, :]
         red_b[mask, : m2 - m] = rq[:, m:]
-        backs.append((mask, local, R[:, :m, :m], shq[:, :m, :], rq[:, :m]))
+        backs.append((mask, local, R, shq[:, :m, :], rq[:, :m]))
     Qe, Re = np.linalg.qr(red_a.reshape(c, -1, L))
     de = np.abs(np.diagonal(Re, axis1=1, axis2=2))
     if not np.all(de > 1e-12 * np.maximum(de.max(axis=1, keepdims=True), 1e-300)):
@@ -255,8 +243,37 @@ def _arrow_lstsq(
         sub[:, local] = np.linalg.solve(Rm, (rm - (shm @ e[:, :, None])[:, :, 0])[:, :, None])[:, :, 0]
         A[mask] = sub
     if fx.any():
-        A[..., 0] = np.where(fx, sl - E @ g.T, A[..., 0])
+        A[..., 0] = np.where(fx, np.asarray(slope, float).T - E @ g.T, A[..., 0])
     return A[..., 0].T, A[..., 1].T, E.T
+
+
+def _arrow_local(s, lag, W, B, fx, slope):
+    """The parts of :func:`_arrow_lstsq` that do not change over the iterations of one step: for the free rows
+    (local unknowns A1, A2) and the fixed rows (A2 alone), the Householder QR of each row's local columns, the
+    reflected lag columns ``Q^T W lag`` (nm, 2 nk, L), the reflected eliminated A1 column (fixed rows) and the
+    reflected right-hand side. None where a row's local unknowns are not determined."""
+    ww = np.concatenate([W, W]).transpose(2, 1, 0)  # (c, r, 2 nk)
+    cols = np.stack([np.concatenate([s.real, s.imag]), np.concatenate([(s * s).real, (s * s).imag])], axis=1)
+    lagri = np.concatenate([lag.real, lag.imag])  # (2 nk, L)
+    rhs = np.concatenate([B.real, B.imag]).transpose(2, 1, 0) * ww  # (c, r, 2 nk)
+    s1 = cols[:, 0][None, None, :] * ww  # (c, r, 2 nk): the A1 column
+    if fx.any():  # A1 = slope - g . e on the fixed rows: its column moves into the shared and right-hand sides
+        rhs -= fx[..., None] * s1 * np.asarray(slope, float).T[..., None]
+    parts = []
+    for mask, local in ((~fx, [0, 1]), (fx, [1])):
+        if not mask.any():
+            continue
+        m = len(local)
+        q, R = np.linalg.qr(ww[mask][:, :, None] * cols[None, :, local], mode="complete")
+        d = np.abs(np.diagonal(R[:, :m, :m], axis1=1, axis2=2))
+        if not np.all(d > 1e-12 * max(float(d.max()), 1e-300)):
+            return None
+        qt = np.swapaxes(q, 1, 2)
+        P = qt @ (ww[mask][:, :, None] * lagri[None])
+        F = (qt @ s1[mask][:, :, None])[:, :, 0] if m == 1 else None
+        rq = (qt @ rhs[mask][:, :, None])[:, :, 0]
+        parts.append((mask, np.nonzero(mask)[1], local, R[:, :m, :m], P, F, rq))
+    return parts
 
 
 def _ri(M: np.ndarray) -> np.ndarray:
