@@ -194,3 +194,40 @@ def test_sweep_is_consistent_when_refinement_rounds_run_out(ase_model):
 
     sw = sweep(QFamily(ase_model.pencil(), np.array([[0.04]])), np.linspace(300.0, 3e5, 4), max_rounds=0)
     assert sw.lam.shape[0] == sw.t.size == len(sw.points)
+
+
+class _OriginCrossing:
+    """A real family with a neutral root at the origin for every t (a rigid-body displacement) and a real root
+    crossing it at ``t_star`` with slope ``a``, in a random non-orthogonal basis: where the two meet they are a
+    semi-simple double root, and the computed eigenvectors there are any mix of the two."""
+
+    real = True
+
+    def __init__(self, S: np.ndarray, a: float, t_star: float, rest: list[float]):
+        self.S, self.Si, self.a, self.t_star, self.rest = S, np.linalg.inv(S), a, t_star, rest
+
+    def matrices(self, t):
+        D = np.diag([0.0, self.a * (t - self.t_star), *self.rest])
+        return self.S @ D @ self.Si, np.eye(D.shape[0])
+
+    def dmatrices(self, t):
+        D = np.diag([0.0, self.a, *[0.0] * len(self.rest)])
+        return self.S @ D @ self.Si, np.zeros((D.shape[0],) * 2)
+
+
+def test_real_crossing_beside_a_neutral_root_at_the_origin_is_refined_to_the_crossing():
+    """A divergence beside a rigid-body root: the refinement picked a root per iterate by value and eigenvector
+    and, at the double root, followed the neutral one to the end of its bracket (every one of these 100 families:
+    a crossing reported up to 0.1 away with dlambda/dt = 0). The exact crossing is t_star, slope a."""
+    from omase.stability.eigen import find_crossings, sweep
+
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        fam = _OriginCrossing(
+            np.eye(6) + 0.5 * rng.standard_normal((6, 6)), 40.0, rng.uniform(1.2, 1.8), [-30.0, -45.0, -60.0, -80.0]
+        )
+        crossings = [c for c in find_crossings(fam, sweep(fam, np.linspace(0.0, 3.0, 31))) if c.direction == "unstable"]
+        assert len(crossings) == 1
+        c = crossings[0]
+        # rtol 1e-10 of the refinement; the slope from the branch's own vectors (not a mix with the neutral root's)
+        assert c.t == pytest.approx(fam.t_star, rel=1e-9) and c.dlam == pytest.approx(40.0, rel=1e-9)

@@ -442,6 +442,76 @@ def _find_crossings(family: Family, sw: Sweep, first_unstable_only: bool = False
     return out
 
 
+def _refine_beside_origin(
+    family: Family, pa: EigenPoint, pb: EigenPoint, r: int, direction: str, rtol: float, n0: int, max_iter: int = 60
+) -> Crossing | None:
+    """A real root crossing the origin beside neutral roots there (rigid-body displacements: zero for every t), or
+    None when the bracket is not that case.
+
+    Where the branch crosses, it and the neutral roots are numerically a multiple root at zero: value and
+    eigenvector no longer tell them apart, and a refinement that picks a root per iterate can follow a neutral one
+    to the end of its bracket (a divergence reported at a sweep point). The sum of the roots of the cluster near the
+    origin (the branch and the neutral roots: a smooth function of t even where they meet) is refined instead, by
+    the Illinois variant of regula falsi on the bracket. At the crossing the branch's eigenvectors are resolved
+    within the cluster's (a semi-simple multiple root: the computed vectors of the roots there are any mix of the
+    branch's and the neutral ones'), so that Eq. 18 gets the branch's own."""
+    la, lb = pa.lam, pb.lam
+    if abs(la[r].imag) > 1e-12 * max(abs(la[r]), 1e-300) or abs(lb[r].imag) > 1e-12 * max(abs(lb[r]), 1e-300):
+        return None
+    neutral = (np.abs(la) < 1e-8 * np.max(np.abs(la))) & (np.abs(lb) < 1e-8 * np.max(np.abs(lb)))
+    neutral[r] = False
+    if not neutral.any():
+        return None
+    rest = np.ones(la.size, bool)
+    rest[r] = False
+    rest &= ~neutral
+    # The cluster: every root within rho of the origin; rho halfway to the nearest other root at either end.
+    rho = 0.5 * min(np.min(np.abs(la[rest]), initial=np.inf), np.min(np.abs(lb[rest]), initial=np.inf))
+    if not rho > 2.0 * max(abs(la[r]), abs(lb[r])):
+        return None
+    size = int(neutral.sum()) + 1
+
+    def cluster(t):
+        F, E = family.matrices(t)
+        lam, X, Y = eig_lr(F, E)
+        inside = np.flatnonzero(np.abs(lam) < rho)
+        return (float(np.sum(lam[inside]).real), lam, X, Y, inside, E) if inside.size == size else None
+
+    ta, tb = pa.t, pb.t
+    ga, gb = float(np.sum(la[neutral]).real + la[r].real), float(np.sum(lb[neutral]).real + lb[r].real)
+    if ga * gb >= 0:
+        return None
+    side = 0
+    for _ in range(max_iter):
+        t = (ta * gb - tb * ga) / (gb - ga)
+        got = cluster(t)
+        if got is None:  # another root came near the origin: the general refinement decides
+            return None
+        g, lam, X, Y, inside, E = got
+        if abs(tb - ta) <= rtol * max(abs(t), 1.0) or g == 0.0:
+            # At the crossing the root is at the origin (the cluster's sum is zero to rtol), a semi-simple multiple
+            # root: the vectors of the branch are the combinations of the cluster's that diagonalise d/dt of the
+            # pencil there, the branch the one that moves (the neutral roots' derivative is zero).
+            dF, _ = family.dmatrices(t)
+            X2, Y2 = X[:, inside], Y[:, inside]
+            mu, wl, vr = sla.eig(Y2.conj().T @ dF @ X2, Y2.conj().T @ E @ X2, left=True, right=True)
+            k = int(np.argmax(np.abs(mu)))
+            x, y = X2 @ vr[:, k], Y2 @ wl[:, k]
+            dl = (y.conj() @ (dF @ x)) / (y.conj() @ (E @ x))
+            return Crossing(t, 0j, x, y, complex(dl), direction, r, EIG_COUNT.n - n0)
+        if g * ga > 0:
+            ta, ga = t, g
+            if side == -1:
+                gb *= 0.5
+            side = -1
+        else:
+            tb, gb = t, g
+            if side == 1:
+                ga *= 0.5
+            side = 1
+    return None
+
+
 def refine_crossing(
     family: Family, pa: EigenPoint, pb: EigenPoint, r: int, rtol: float = 1e-10, max_iter: int = 40
 ) -> Crossing:
@@ -455,6 +525,10 @@ def refine_crossing(
     ta, tb = pa.t, pb.t
     ga, gb = pa.lam[r].real, pb.lam[r].real
     direction = "unstable" if (gb > ga) else "stable"
+    if family.real:
+        c = _refine_beside_origin(family, pa, pb, r, direction, rtol, n0)
+        if c is not None:
+            return c
     ref = pa if abs(ga) < abs(gb) else pb
     t_ref, lam_ref, x_ref, dl_ref = ref.t, ref.lam[r], ref.X[:, r], ref.dlam[r]
     # First guess: Newton from the end nearer the axis, kept inside the bracket.
