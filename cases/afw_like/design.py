@@ -36,7 +36,9 @@ ROOT = HERE.parents[1]
 # (study, arguments, arguments with --quick), the longest first so that two workers finish together: on a 2-core AMD
 # EPYC 9005 (Zen 5), pinned kernels, filter 43 s, KS 38 s, minimum J 38 s, flutter path 3 s with the structure study
 # on the six-mode basis (10 s), 82 s wall; with the structure study on the 20-vector multi-design basis (57 states,
-# docs/structure.md) the same machine ran structure 131 s, filter 68 s, minimum J 64 s, KS 63 s, 201 s wall. The
+# docs/structure.md) the same machine ran structure 131 s, filter 68 s, minimum J 64 s, KS 63 s, 201 s wall; with the
+# faster 20-mode fits structure 56 s (100 s wall), and since the divergence refinement's correction structure 92 s,
+# minimum J 85 s (four refit rounds), filter 46 s, KS 38 s: each worker's own times add up to about 132 s. The
 # minimum-J study starts at once and computes the flutter-only path itself (3 s) when the path study on the other
 # worker has not yet written it to the run's memo (PATH_STUDIES; the path is deterministic: the same either way).
 # Unpinned (--native-simd) the minimum-J run took 89-95 s there (four refit rounds instead of two).
