@@ -79,6 +79,13 @@ def design(maxiter: int, machs, L_req: float, log, G0: np.ndarray) -> dict:
     drv = p.driver
     out = dict(label=label, G=G, rounds=res.rounds, verified=res.verified, optimality=res.optimality, record=rec)
     out["counts"] = (int(drv._scipy_optimize_result.nit), drv.result.model_evals, drv.result.deriv_evals)
+    out["jump"] = None
+    if res.optimality is not None and not res.optimality.converged:  # why not: a root that J jumps at, if any
+        for m in machs:
+            out["jump"] = frame.jump_along_descent(p, prefix=f"conditions.{conditions((m,))[0].name}.")
+            if out["jump"]:
+                out["jump"] = f"at Mach {m:g}, {out['jump']}"
+                break
     p.cleanup()
     return out
 
@@ -179,6 +186,12 @@ def main(argv=None) -> int:
         f"together at Mach {machs(roll_short['Mach 0.7, 0.8, 0.9 together'])}. J_worst (KS of the three J): "
         + ", ".join(f"{rec['design']} {rec['J_worst']:.3f}" for rec in records)
         + ".",
+        *[
+            x
+            for r in (single, both)
+            if r["jump"]
+            for x in ("", f"Why {r['label']} is not a first-order optimum: {r['jump']}.")
+        ],
         "",
         "Verification rounds (optimise - verify - refit over every condition):",
         "",

@@ -233,12 +233,13 @@ REQUIREMENTS = {
 }
 
 
-def jump_along_descent(prob, step: float = 1e-3, unit: str = "psi") -> str | None:
+def jump_along_descent(prob, step: float = 1e-3, unit: str = "psi", prefix: str = "") -> str | None:
     """Why no first-order condition can hold where a driver stopped: the lowest instability a tiny step along the
     descent direction away (``step`` in the driver's scaled design variables, the objective's negative gradient with
     the equality constraints' directions removed), when it is lower than here by more than a smooth function could
     move (a lightly damped mode touching the imaginary axis below the current instability makes FM, and J with it,
-    jump). None when nothing jumps. The problem is left at its design."""
+    jump). None when nothing jumps. The problem is left at its design. ``prefix``: the flight condition's group in a
+    multi-condition problem (``conditions.<name>.``), whose lowest instability is watched."""
     import numpy as np
 
     dvs = prob.model.get_design_vars(recurse=True, get_sizes=True)
@@ -255,7 +256,7 @@ def jump_along_descent(prob, step: float = 1e-3, unit: str = "psi") -> str | Non
         return None
     d = -g / np.linalg.norm(g)
     here = {n: np.array(prob.get_val(n), float) for n in dvs}  # G, p_struct, law: promoted names
-    q0, kind0 = _lowest(prob)
+    q0, kind0 = _lowest(prob, prefix)
     i = 0
     for n, m in dvs.items():
         v = here[n].copy()
@@ -266,7 +267,7 @@ def jump_along_descent(prob, step: float = 1e-3, unit: str = "psi") -> str | Non
         i += idx.size
         prob.set_val(n, v)
     prob.run_model()
-    q1, kind1 = _lowest(prob)
+    q1, kind1 = _lowest(prob, prefix)
     for n, v in here.items():
         prob.set_val(n, v)
     prob.run_model()
@@ -281,10 +282,10 @@ def jump_along_descent(prob, step: float = 1e-3, unit: str = "psi") -> str | Non
     )
 
 
-def _lowest(prob) -> tuple[float, str]:
+def _lowest(prob, prefix: str = "") -> tuple[float, str]:
     """The problem's lowest instability (q_inst) and its kind, as a report names it."""
-    q, q_f = float(prob.get_val("q_inst")[0]), float(prob.get_val("q_f")[0])
-    return q, ("divergence" if q < q_f else f"flutter at {float(prob.get_val('omega_f')[0]):.1f} rad/s")
+    q, q_f = float(prob.get_val(prefix + "q_inst")[0]), float(prob.get_val(prefix + "q_f")[0])
+    return q, ("divergence" if q < q_f else f"flutter at {float(prob.get_val(prefix + 'omega_f')[0]):.1f} rad/s")
 
 
 def verified_run(case, maxiter_or_driver, **kw):

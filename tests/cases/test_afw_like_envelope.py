@@ -44,3 +44,38 @@ def test_envelope_cases_fits_are_verified(mach, capsys):
     assert main(["flutter", str(MACHS[mach]), "--json"]) == 0
     v = json.loads(capsys.readouterr().out)["verification"]
     assert v["ok"], v["problems"]
+
+
+def test_the_committed_envelope_design_is_cleared_at_every_mach_on_the_exact_solution():
+    """reports/afw_like/envelope.json's design for the three Mach numbers together claims to be cleared at each: its
+    gains on each condition's own tables (the exact frequency-domain solution, no fit) keep the lowest instability
+    of any kind at or above (1 + 0.44) q_d and every margin of both roll-rate loops outside 6 dB / 60 deg, and the
+    record's exact numbers are these (to 1e-6: the exact solver converges to 1e-9 and better)."""
+    from omase.stability.frequency_domain import FDSystem, exact_flutter, exact_margins
+
+    records = json.loads((ROOT / "reports" / "afw_like" / "envelope.json").read_text())
+    together = next(r for r in records if r["design"] == "Mach 0.7, 0.8, 0.9 together")
+    assert together["verified"] and together["cleared"]
+    G = np.array(together["G"], float)
+    assert {c["mach"] for c in together["conditions"]} == set(MACHS)
+    for c in together["conditions"]:
+        case = load_case(MACHS[c["mach"]])
+        sysx = FDSystem.from_case(case, G)
+        ex = exact_flutter(sysx, case.q_max)
+        q_inst = min(q for q in (ex.q_f, ex.divergence_q) if q is not None)
+        assert q_inst >= 1.44 * case.q_design, (c["mach"], q_inst)
+        assert c["record"]["lowest_instability"]["q_exact"] == pytest.approx(q_inst, rel=1e-6)
+        for i, name in ((1, "TE_in"), (3, "TE_out")):
+            m = exact_margins(sysx, case.q_design, i, 0)
+            rec = next(x for x in c["record"]["margins"] if x["actuator"] == name)
+            for key, unit, ok in (
+                ("gm_pos", "db", lambda v: v >= 6.0),
+                ("gm_neg", "db", lambda v: v <= -6.0),
+                ("pm_pos", "deg", lambda v: v >= 60.0),
+                ("pm_neg", "deg", lambda v: v <= -60.0),
+            ):
+                v = None if m.get(key) is None else m[key][0]
+                assert (v is None) == (rec[f"{key}_{unit}_exact"] is None), (c["mach"], name, key)
+                if v is not None:
+                    assert ok(v), (c["mach"], name, key, v)
+                    assert rec[f"{key}_{unit}_exact"] == pytest.approx(v, rel=1e-6), (c["mach"], name, key)
