@@ -231,3 +231,32 @@ def test_real_crossing_beside_a_neutral_root_at_the_origin_is_refined_to_the_cro
         c = crossings[0]
         # rtol 1e-10 of the refinement; the slope from the branch's own vectors (not a mix with the neutral root's)
         assert c.t == pytest.approx(fam.t_star, rel=1e-9) and c.dlam == pytest.approx(40.0, rel=1e-9)
+
+
+class _FromTheOrigin:
+    """A real root at the origin at the start (5e-10: a rigid-body displacement, to round-off) that moves into the
+    left half-plane as t grows, beside stable roots, in a random basis."""
+
+    real = True
+
+    def __init__(self, S: np.ndarray):
+        self.S, self.Si = S, np.linalg.inv(S)
+
+    def matrices(self, t):
+        return self.S @ np.diag([5e-10 - 10.0 * t, -30.0, -45.0, -60.0]) @ self.Si, np.eye(4)
+
+    def dmatrices(self, t):
+        return self.S @ np.diag([-10.0, 0.0, 0.0, 0.0]) @ self.Si, np.zeros((4, 4))
+
+
+def test_a_root_at_the_origin_at_the_start_is_not_unstable_there():
+    """A root at the origin to round-off at the first sweep point has no sign: counted unstable at the start it made
+    a design "never cleared" (the AFW-like roll angle, whose branch swapped with the roll-subsidence root where that
+    crosses the origin, so that the branch was not neutral over the sweep; envelope study, Mach 0.8 design at Mach
+    0.7). No root here is ever in the right half-plane."""
+    from omase.stability.eigen import sweep
+
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        fam = _FromTheOrigin(np.eye(4) + 0.3 * rng.standard_normal((4, 4)))
+        assert sweep(fam, np.linspace(0.0, 3.0, 31)).unstable_at_start == []

@@ -6,13 +6,13 @@ Three flight conditions, each a case with its Mach number's doublet-lattice tabl
 (``afw_like_mach0.7.yaml``, ``afw_like_mach0.8.yaml``, ``afw_like.yaml``; ``python cases/afw_like/generate.py
 --envelope``) at its own speed (V = M a, one speed of sound), all at q_d = 1.5 psi, flutter over q at that V (a
 density sweep at that Mach, as in the wind tunnel). Design variables: the four roll-rate gains G1 .. G4 (the
-minimum-J study's full law for SLSQP), shared by every condition; the single-point design (Mach 0.9 alone) from the
-flutter-only path's first point stable at q_d, as the minimum-J study starts, and the design for the three from the
-single-point one. SLSQP minimises the worst condition's J (``J_worst``, a KS upper bound of the conditions' J,
+minimum-J study's full law for SLSQP), shared by every condition; the single-point designs (each Mach number alone) from
+the flutter-only path's first point stable at q_d, as the minimum-J study starts, and the design for the three from
+the Mach 0.9 one. SLSQP minimises the worst condition's J (``J_worst``, a KS upper bound of the conditions' J,
 :mod:`omase.om.multipoint`) subject to FM >= 0.44, GM >= 6 dB and |PM| >= 60 deg on both loops and a roll moment at
 least the requirement (the Mach 0.9 start law's, -1120 lb in s/rad) at every condition; each run is an optimise -
-verify - refit loop over every condition (:func:`omase.om.optimise_verified_conditions`). The same problem at Mach
-0.9 alone gives the single-point design, then evaluated (and checked exactly) at the other two Mach numbers.
+verify - refit loop over every condition (:func:`omase.om.optimise_verified_conditions`). The same problem at
+each Mach number alone gives its single-point design, then evaluated (and checked exactly) at the other two.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ import study_frame as frame  # noqa: E402
 MACHS = (0.7, 0.8, 0.9)
 FILES = {0.7: "afw_like_mach0.7.yaml", 0.8: "afw_like_mach0.8.yaml", 0.9: "afw_like.yaml"}
 KS_RHO = 50.0  # the worst-case J: within ln(3)/50 = 0.022 of the largest J
+TOGETHER = "Mach 0.7, 0.8, 0.9 together"
 
 
 def conditions(machs=MACHS) -> list[FlightCondition]:
@@ -74,7 +75,7 @@ def design(maxiter: int, machs, L_req: float, log, G0: np.ndarray) -> dict:
     )
     p = res.problem
     G = np.array(p.get_val("G"), float)
-    label = "Mach 0.9 alone" if tuple(machs) == (0.9,) else "Mach 0.7, 0.8, 0.9 together"
+    label = f"Mach {machs[0]:g} alone" if len(machs) == 1 else TOGETHER
     rec = conditions_record(p, "envelope", label, res.verifications, res.optimality)
     drv = p.driver
     out = dict(label=label, G=G, rounds=res.rounds, verified=res.verified, optimality=res.optimality, record=rec)
@@ -133,14 +134,20 @@ def main(argv=None) -> int:
     G0 = start_gains(case, args.path_memo)
     L_req = roll_requirement(case)
     lines_log: list[str] = []
-    single = design(args.maxiter, (0.9,), L_req, lambda m: lines_log.append(f"Mach 0.9 alone, {m}"), G0)
-    # The envelope starts from the single-point design: the conditions' constraints added to a design that meets
+    # Each Mach number alone, from the same start, then evaluated (and checked exactly) at the other two.
+    singles = [
+        design(args.maxiter, (m,), L_req, lambda x, m=m: lines_log.append(f"Mach {m:g} alone, {x}"), G0) for m in MACHS
+    ]
+    # The envelope starts from the Mach 0.9 design: the other conditions' constraints added to a design that meets
     # Mach 0.9's (fewer iterations than from the flutter path's start).
-    both = design(args.maxiter, MACHS, L_req, lambda m: lines_log.append(f"together, {m}"), single["G"])
-    single_all = evaluate_everywhere(
-        single["G"], L_req, "Mach 0.9 alone", lambda m: lines_log.append(f"Mach 0.9 design everywhere, {m}")
-    )
-    records = [single_all | {"optimality": single["record"].get("optimality")}, both["record"]]
+    both = design(args.maxiter, MACHS, L_req, lambda m: lines_log.append(f"together, {m}"), singles[-1]["G"])
+    records = [
+        evaluate_everywhere(
+            s["G"], L_req, s["label"], lambda x, s=s: lines_log.append(f"{s['label']}: the design everywhere, {x}")
+        )
+        | {"optimality": s["record"].get("optimality")}
+        for s in singles
+    ] + [both["record"]]
     head = (
         "| design | Mach | lowest instability [psi] | q_f [psi] | GM_2 [dB] | GM_4 [dB] | PM+_2 [deg] | PM-_4 [deg] | "
         "J | roll moment [lb in s/rad] | verified | cleared |"
@@ -156,7 +163,7 @@ def main(argv=None) -> int:
             f"{r['label']}: G = ({', '.join(f'{g:.4f}' for g in r['G'][:, 0])}) "
             f"(SLSQP {r['counts'][0]} it. / {r['counts'][1]} f / {r['counts'][2]} grad; "
             f"converged: {frame.optimality_cell(r['optimality'])})"
-            for r in (single, both)
+            for r in (*singles, both)
         ),
         "",
         "Every condition's values at each final design, state space with the exact frequency-domain ones of its own",
@@ -179,16 +186,16 @@ def main(argv=None) -> int:
 
     lines += [
         "",
-        f"Cleared (FM, GM, PM by the rule of `omase analyse`): the Mach 0.9 design at Mach "
-        f"{machs(cleared['Mach 0.9 alone'])}, the design for the three together at Mach "
-        f"{machs(cleared['Mach 0.7, 0.8, 0.9 together'])}. Roll requirement (L <= L_req = {L_req:.1f} lb in s/rad) "
-        f"missed: the Mach 0.9 design at Mach {machs(roll_short['Mach 0.9 alone'])}, the design for the three "
-        f"together at Mach {machs(roll_short['Mach 0.7, 0.8, 0.9 together'])}. J_worst (KS of the three J): "
+        "Cleared (FM, GM, PM by the rule of `omase analyse`): "
+        + "; ".join(f"{d} at Mach {machs(ms)}" for d, ms in cleared.items())
+        + f". Roll requirement (L <= L_req = {L_req:.1f} lb in s/rad) missed: "
+        + "; ".join(f"{d} at Mach {machs(ms)}" for d, ms in roll_short.items())
+        + ". J_worst (KS of the three J): "
         + ", ".join(f"{rec['design']} {rec['J_worst']:.3f}" for rec in records)
         + ".",
         *[
             x
-            for r in (single, both)
+            for r in (*singles, both)
             if r["jump"]
             for x in ("", f"Why {r['label']} is not a first-order optimum: {r['jump']}.")
         ],

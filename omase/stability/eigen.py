@@ -372,7 +372,11 @@ def _sweep(
             break
         ts = sorted(set(ts) | set(new), reverse=bool(sgn < 0))
     result = Sweep(np.array([p.t for p in pts]), lam, dlam, pts, neutral)
-    result.unstable_at_start = [int(r) for r in np.flatnonzero(~neutral & (_sign(lam[0]) > 0))]
+    # A root at the origin to round-off at the start (|lambda| below 1e-8 of the spectrum, as _neutral and
+    # verification.unstable_count take it) has no sign: a rigid-body displacement whose branch is not neutral over
+    # the whole sweep (its branch and a real root that crosses the origin beside it swap there) is not unstable.
+    at_origin = np.abs(lam[0]) < 1e-8 * max(np.max(np.abs(lam)), 1e-300)
+    result.unstable_at_start = [int(r) for r in np.flatnonzero(~neutral & ~at_origin & (_sign(lam[0]) > 0))]
     return result
 
 
