@@ -138,6 +138,43 @@ def axis_parameters(fam: GainFamily, t_end: float) -> np.ndarray | None:
     ``g(s) + g(-s) + 1``: eigenvalues of one pencil of size 2N + 1 instead of a sweep of N x N eigen-solutions
     (the same crossings, each then refined on the family itself by :func:`_first_unstable`).
     """
+    memo = getattr(fam, "axis_memo", None)
+    if memo is not None and fam.kind in memo:  # the other direction of the same family: the same zeros
+        found = memo[fam.kind]
+    else:
+        found = _axis_roots(fam)
+        if memo is not None:
+            memo[fam.kind] = found
+    if found is None:
+        return None
+    roots, top = found
+    out = []
+    for w, g in roots:
+        if g == 0 or not np.isfinite(g):
+            continue
+        kappa = 1.0 + 1.0 / g
+        if fam.kind == "gain":
+            if kappa.real <= 0 or w < 0:
+                continue
+            t = float(np.log(kappa.real))
+        else:
+            if w <= 1e-10 * top:  # a phase crossing is read in the upper half-plane
+                continue
+            t = float(np.angle(kappa))
+        if 0.0 < t * np.sign(t_end) <= abs(t_end) * (1 + 1e-12):
+            out.append(t)
+    out.sort(key=abs)
+    # One candidate per crossing: the zeros of a multiple root (a conjugate pair of the real family, a root at the
+    # origin) give the same t to round-off.
+    keep = [t for i, t in enumerate(out) if i == 0 or abs(t - out[i - 1]) > BRACKET * max(abs(t_end), 1.0)]
+    return np.array(keep)
+
+
+def _axis_roots(fam: GainFamily):
+    """The imaginary-axis zeros of the family's return-ratio equation, each refined, with ``g`` there:
+    ``([(omega, g), ...], largest |zero|)``, or None when the return ratio cannot be formed. They depend on the
+    family's kind, not on the direction of ``t``: :func:`margins` keeps them for the family's other direction
+    (``GainFamily.axis_memo``)."""
     F, E = fam.pencil.closed(fam.q, fam.G0)
     try:
         A = np.linalg.solve(E, F)
@@ -161,14 +198,13 @@ def axis_parameters(fam: GainFamily, t_end: float) -> np.ndarray | None:
     z = sla.eigvals(M, Id, check_finite=False)
     z = z[np.isfinite(z)]
     if not z.size:
-        return np.zeros(0)
+        return [], 0.0
     top = float(np.max(np.abs(z)))
     # Near the axis: the zeros of a badly scaled pencil (filter states beside structural ones) are resolved to a
     # part in 1e4 only, so a wide net, each zero then refined on the scalar equation itself; a candidate that is
     # not a crossing is dropped by the check on the family.
     near = z[np.abs(z.real) <= 1e-2 * np.abs(z)]
     omega = np.unique(np.abs(near.imag))
-    out = []
     eye = np.eye(N)
     # A real root through the origin (gain only): Im g(0) = 0 always, so s = 0 is a zero of g(s) - g(-s) whatever
     # kappa, and its kappa is 1 + 1/g(0). g(0) is read just off the origin: a neutral root there (a rigid-body
@@ -178,25 +214,7 @@ def axis_parameters(fam: GainFamily, t_end: float) -> np.ndarray | None:
         eps = 1e-6 * max(1.0, float(np.median(np.abs(z))))
         with np.errstate(all="ignore"):
             origin = [(eps, complex(gn * (C @ np.linalg.solve(1j * eps * eye - A, b) + d)).real + 0j)]
-    for w, g in origin + [_refined_axis_root(A, b, C, d, gn, fam.kind, float(w), eye) for w in omega]:
-        if g == 0 or not np.isfinite(g):
-            continue
-        kappa = 1.0 + 1.0 / g
-        if fam.kind == "gain":
-            if kappa.real <= 0 or w < 0:
-                continue
-            t = float(np.log(kappa.real))
-        else:
-            if w <= 1e-10 * top:  # a phase crossing is read in the upper half-plane
-                continue
-            t = float(np.angle(kappa))
-        if 0.0 < t * np.sign(t_end) <= abs(t_end) * (1 + 1e-12):
-            out.append(t)
-    out.sort(key=abs)
-    # One candidate per crossing: the zeros of a multiple root (a conjugate pair of the real family, a root at the
-    # origin) give the same t to round-off.
-    keep = [t for i, t in enumerate(out) if i == 0 or abs(t - out[i - 1]) > BRACKET * max(abs(t_end), 1.0)]
-    return np.array(keep)
+    return origin + [_refined_axis_root(A, b, C, d, gn, fam.kind, float(w), eye) for w in omega], top
 
 
 def _refined_axis_root(A, b, C, d, gn, kind, w, eye) -> tuple[float, complex]:
@@ -362,9 +380,11 @@ def margins(
         loops.append(lp)
         if not stable and not restoring:
             continue
+        axis_memo: dict = {}  # the return ratio's axis zeros, the same for both directions of a kind
         for key, kind, t_end, npts in SEARCHES:
             fam = GainFamily(pencil, q_design, G, int(i), int(j), kind)
             sfam = fam if search is pencil else GainFamily(search, q_design, G, i, j, kind)
+            sfam.axis_memo = axis_memo
             c = _first_unstable(sfam, t_end, npts) if stable else _restoring(sfam, -t_end, npts)
             if c is None:
                 continue
