@@ -52,6 +52,9 @@ STUDIES = [
     ("analyse", [], []),
 ]
 PATH_STUDIES = {"study_flutter_path", "study_structure", "study_min_j", "study_filter"}
+# With --quick the structure study is the longest by far (24 s against 18 s for all the others together on that
+# machine: its 20-mode refits do not shorten with the iterations), so it starts first there: 33 -> 27 s wall.
+QUICK_FIRST = "study_structure"
 REPORTS = [
     ("The case", "afw_like.md"),
     ("1. Start point: Table 2 and the root loci (Fig. 2)", "start.md"),
@@ -243,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
     ):
         futs = [
             pool.submit(_run, n, [*(q if args.quick else a), *(memo if n in PATH_STUDIES else [])], out, args.quiet)
-            for n, a, q in STUDIES
+            for n, a, q in (sorted(STUDIES, key=lambda st: st[0] != QUICK_FIRST) if args.quick else STUDIES)
         ]
         for k, f in enumerate(as_completed(futs), 1):
             name, dt, rc = f.result()
