@@ -214,7 +214,9 @@ def fresh_check(case, scase, r: dict) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = frame.parser(path_memo=True)
+    # 80 SLSQP iterations per round: the w = 0.25 run needs 76 to converge (at 30 it stopped on the limit with
+    # KKT 4e-2 and PM-_4 -58.96 deg exact, not cleared); the others end before either way.
+    ap = frame.parser(maxiter=80, path_memo=True)
     ap.add_argument("--weights", type=float, nargs="*", default=[4.0, 0.25], help="mass-penalty weights w")
     args, case, out = frame.start(ap, argv, histories=True)
     scase = load_case(STRUCTURE_CASE)
