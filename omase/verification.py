@@ -29,7 +29,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .stability.disk import disk_geometry
-from .stability.eigen import NOISE, eig_lr
+from .stability.eigen import NOISE, at_origin, eig_lr
 from .stability.frequency_domain import (
     ExactFlutter,
     ExactSolveError,
@@ -448,8 +448,7 @@ def unstable_count(pencil, q: float, G: np.ndarray) -> int:
     """Closed-loop roots in the right half-plane at q, one per conjugate pair (neutral roots at the origin and
     round-off on the axis left out, as the sweeps count them)."""
     lam = eig_lr(*pencil.closed(q, G))[0]
-    scale = max(np.max(np.abs(lam)), 1e-300)
-    live = (np.abs(lam) >= 1e-8 * scale) & (lam.imag >= 0)
+    live = ~at_origin(lam) & (lam.imag >= 0)
     return int(np.sum(live & (lam.real > NOISE * np.abs(lam))))
 
 

@@ -25,7 +25,7 @@ import numpy as np
 from scipy.linalg import eigh
 
 from ..statespace import PENCIL_ARRAYS, Pencil, pencil_eigen_derivatives
-from .eigen import eig_lr
+from .eigen import at_origin, eig_lr
 
 RHO = 1000.0  # KS sharpness: overestimates the max by at most ln(n_roots n_q)/rho (0.006 for 400 roots)
 N_Q = 24
@@ -80,10 +80,9 @@ def damping_ks(
     vecs = []
     for k, qk in enumerate(q):
         lam, X, Y = eig_lr(*pencil.closed(qk, G))
-        scale = max(np.max(np.abs(lam)), 1e-300)
         # Every root of the upper half-plane or the real axis (a real pencil gives exact conjugates), real
         # roots included (divergence, the roll-subsidence root through a reversing surface): Eq. 10.
-        keep = (lam.imag >= 0) & (np.abs(lam) >= 1e-8 * scale)
+        keep = (lam.imag >= 0) & ~at_origin(lam)
         sigma[k, keep] = lam[keep].real / np.sqrt(np.abs(lam[keep]) ** 2 + omega_ref**2)
         lams[k] = lam
         vecs.append((X, Y))
@@ -232,8 +231,7 @@ def margin_damping_ks(
             i, j = loops[ell]
             Gp[i, j] *= f
         lam, X, Y = eig_lr(*pencil.closed(q_design, Gp if ell >= 0 and f.imag != 0 else Gp.real))
-        scale = max(np.max(np.abs(lam)), 1e-300)
-        keep = np.abs(lam) >= 1e-8 * scale
+        keep = ~at_origin(lam)
         sigma[p, keep] = lam[keep].real / np.sqrt(np.abs(lam[keep]) ** 2 + omega_ref**2)
         lams[p] = lam
         vecs.append((X, Y))

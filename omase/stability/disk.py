@@ -35,7 +35,7 @@ import numpy as np
 from ..errors import CaseError
 from ..statespace import Pencil, pencil_eigen_derivatives
 from .damping import damping_indicator
-from .eigen import eig_lr
+from .eigen import at_origin, eig_lr
 from .margins import roots_stable
 from .peaks import mu_upper, peak, perron_bound
 
@@ -226,8 +226,7 @@ def disk_continuation(
     is continuous there and its gradient points back to stability. Neutral roots at the origin are left out.
     ``eig``: the closed-loop ``(lam, X, Y)`` at q, if the caller has them."""
     lam, X, Y = eig_lr(*pencil.closed(q, G)) if eig is None else eig
-    scale = max(float(np.max(np.abs(lam))), 1e-300)
-    keep = np.flatnonzero(np.abs(lam) >= 1e-8 * scale)
+    keep = np.flatnonzero(~at_origin(lam))
     k = int(max(keep, key=lambda j: damping_indicator(lam[j], omega_ref)[0]))
     sigma, c = damping_indicator(complex(lam[k]), omega_ref)
     d = pencil_eigen_derivatives(pencil, float(q), G, complex(lam[k]), X[:, k], Y[:, k])

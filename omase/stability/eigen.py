@@ -372,12 +372,26 @@ def _sweep(
             break
         ts = sorted(set(ts) | set(new), reverse=bool(sgn < 0))
     result = Sweep(np.array([p.t for p in pts]), lam, dlam, pts, neutral)
-    # A root at the origin to round-off at the start (|lambda| below 1e-8 of the spectrum, as _neutral and
-    # verification.unstable_count take it) has no sign: a rigid-body displacement whose branch is not neutral over
-    # the whole sweep (its branch and a real root that crosses the origin beside it swap there) is not unstable.
-    at_origin = np.abs(lam[0]) < 1e-8 * max(np.max(np.abs(lam)), 1e-300)
-    result.unstable_at_start = [int(r) for r in np.flatnonzero(~neutral & ~at_origin & (_sign(lam[0]) > 0))]
+    # A root at the origin to round-off at the start has no sign: a rigid-body displacement whose branch is not
+    # neutral over the whole sweep (its branch and a real root that crosses the origin beside it swap there) is not
+    # unstable.
+    start = ~neutral & ~at_origin(lam[0], np.max(np.abs(lam))) & (_sign(lam[0]) > 0)
+    result.unstable_at_start = [int(r) for r in np.flatnonzero(start)]
     return result
+
+
+# A root whose modulus is below this fraction of the spectrum's largest is at the origin to round-off (a rigid-body
+# displacement, a neutral integrator): it has no sign, no damping and no crossing of its own.
+ORIGIN = 1e-8
+
+
+def at_origin(lam: np.ndarray, scale: float | None = None) -> np.ndarray:
+    """Which roots are at the origin to round-off: ``|lambda| < ORIGIN * scale``, ``scale`` the largest
+    ``|lambda|`` of ``lam`` unless given."""
+    lam = np.asarray(lam)
+    if scale is None:
+        scale = float(np.max(np.abs(lam))) if lam.size else 0.0
+    return np.abs(lam) < ORIGIN * max(scale, 1e-300)
 
 
 # Relative damping below this is round-off: a root that never leaves the axis by more (a mode the
@@ -392,10 +406,9 @@ def _sign(lam: np.ndarray) -> np.ndarray:
 
 def _neutral(lam: np.ndarray) -> np.ndarray:
     """Branches at the origin for every t, or on the imaginary axis (to round-off) for every t."""
-    scale = max(np.max(np.abs(lam)), 1e-300)
-    at_origin = np.max(np.abs(lam), axis=0) < 1e-8 * scale
+    origin = np.all(at_origin(lam), axis=0)
     on_axis = np.all(_sign(lam) == 0, axis=0)
-    return at_origin | on_axis
+    return origin | on_axis
 
 
 def find_crossings(family: Family, sw: Sweep, first_unstable_only: bool = False) -> list[Crossing]:
@@ -462,7 +475,7 @@ def _refine_beside_origin(
     la, lb = pa.lam, pb.lam
     if abs(la[r].imag) > 1e-12 * max(abs(la[r]), 1e-300) or abs(lb[r].imag) > 1e-12 * max(abs(lb[r]), 1e-300):
         return None
-    neutral = (np.abs(la) < 1e-8 * np.max(np.abs(la))) & (np.abs(lb) < 1e-8 * np.max(np.abs(lb)))
+    neutral = at_origin(la) & at_origin(lb)
     neutral[r] = False
     if not neutral.any():
         return None

@@ -18,7 +18,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..statespace import ASEModel, Pencil, eigen_derivatives, pencil_eigen_derivatives
-from .eigen import Crossing, eig_lr, find_crossings, sweep
+from .eigen import Crossing, at_origin, eig_lr, find_crossings, sweep
 from .sensitivity import Derivatives, map_derivatives
 
 DB = 20.0 / np.log(10.0)
@@ -30,10 +30,12 @@ N_PHASE = 73
 
 class GainFamily:
     """Closed loop at fixed q with ``G_ij`` scaled by ``e^t`` (``kind='gain'``) or rotated by
-    ``e^{i t}`` (``kind='phase'``)."""
+    ``e^{i t}`` (``kind='phase'``). ``axis_memo``: a dict shared by the families of one loop, where
+    :func:`axis_parameters` keeps the return ratio's axis zeros of each kind (the same for both directions of t)."""
 
-    def __init__(self, pencil: Pencil, q: float, G: np.ndarray, i: int, j: int, kind: str):
+    def __init__(self, pencil: Pencil, q: float, G: np.ndarray, i: int, j: int, kind: str, axis_memo=None):
         self.pencil, self.q, self.G0, self.i, self.j, self.kind = pencil, q, G, i, j, kind
+        self.axis_memo: dict | None = axis_memo
         self.real = kind == "gain"
         self.Gn = G[i, j]
         self.Bi = pencil.B[:, i]
@@ -138,7 +140,7 @@ def axis_parameters(fam: GainFamily, t_end: float) -> np.ndarray | None:
     ``g(s) + g(-s) + 1``: eigenvalues of one pencil of size 2N + 1 instead of a sweep of N x N eigen-solutions
     (the same crossings, each then refined on the family itself by :func:`_first_unstable`).
     """
-    memo = getattr(fam, "axis_memo", None)
+    memo = fam.axis_memo
     if memo is not None and fam.kind in memo:  # the other direction of the same family: the same zeros
         found = memo[fam.kind]
     else:
@@ -345,8 +347,7 @@ def nominal_stable(pencil: Pencil, q: float, G: np.ndarray) -> bool:
 def roots_stable(lam: np.ndarray) -> bool:
     """:func:`nominal_stable` of given closed-loop roots: neutral roots at the origin (below 1e-8 of the largest)
     left out, every other one strictly in the left half-plane."""
-    scale = max(np.max(np.abs(lam)), 1e-300)
-    active = np.abs(lam) >= 1e-8 * scale
+    active = ~at_origin(lam)
     return bool(np.all(lam[active].real < 0))
 
 
@@ -384,7 +385,7 @@ def margins(
         for key, kind, t_end, npts in SEARCHES:
             fam = GainFamily(pencil, q_design, G, int(i), int(j), kind)
             sfam = fam if search is pencil else GainFamily(search, q_design, G, i, j, kind)
-            sfam.axis_memo = axis_memo
+            sfam.axis_memo = axis_memo  # the searched family's zeros, kept for its other direction
             c = _first_unstable(sfam, t_end, npts) if stable else _restoring(sfam, -t_end, npts)
             if c is None:
                 continue
