@@ -260,3 +260,70 @@ def test_a_root_at_the_origin_at_the_start_is_not_unstable_there():
     for _ in range(20):
         fam = _FromTheOrigin(np.eye(4) + 0.3 * rng.standard_normal((4, 4)))
         assert sweep(fam, np.linspace(0.0, 3.0, 31)).unstable_at_start == []
+
+
+class _BranchPoint:
+    """Two roots ``c +- sqrt(k (t - t0))`` (``sign`` +1: a complex pair that meets on the real axis at ``t0`` and
+    splits into two real roots; -1: two real roots that merge there into a pair), beside stable roots, in a random
+    non-orthogonal basis: a square-root branch point, where the roots' first-order prediction fails at every step."""
+
+    real = True
+
+    def __init__(self, S: np.ndarray, c: float, k: float, t0: float, sign: float):
+        self.S, self.Si, self.c, self.k, self.t0, self.sign = S, np.linalg.inv(S), c, k, t0, sign
+
+    def _block(self, t, d=False):
+        B = np.zeros((5, 5))
+        if d:
+            B[1, 0] = self.sign * self.k
+        else:
+            B[:2, :2] = [[self.c, 1.0], [self.sign * self.k * (t - self.t0), self.c]]
+            B[2:, 2:] = np.diag([-200.0, -300.0, -400.0])  # clear of the pair's path
+        return B
+
+    def matrices(self, t):
+        return self.S @ self._block(t) @ self.Si, np.eye(5)
+
+    def dmatrices(self, t):
+        return self.S @ self._block(t, d=True) @ self.Si, np.zeros((5, 5))
+
+    def pair(self, t):
+        """The pair's two roots at t (the upper or right one first)."""
+        r = np.sqrt(complex(self.sign * self.k * (t - self.t0)))
+        return self.c + r, self.c - r
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_a_split_on_the_real_axis_far_from_the_axis_is_not_halved_and_follows_one_convention(sign):
+    """A split (or merger) on the real axis well left of the imaginary axis: no step size resolves the match there,
+    so the sweep does not halve it (it halved down to its smallest step: 13-14 more eigen-solutions per split), and
+    the pair's upper root continues the right real root, whatever round-off says (both are equally close). The
+    roots at every sweep point are the analytic ones."""
+    from omase.stability.eigen import sweep
+
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        fam = _BranchPoint(np.eye(5) + 0.3 * rng.standard_normal((5, 5)), -50.0, 400.0, rng.uniform(1.1, 1.9), sign)
+        grid = np.linspace(0.0, 3.0, 31)
+        n0 = EIG_COUNT.n
+        sw = sweep(fam, grid)
+        assert sw.t.size == grid.size and EIG_COUNT.n - n0 == grid.size
+        branch = int(np.argmin(np.abs(sw.lam[0] - fam.pair(0.0)[0])))  # the upper (or right) root's branch
+        lam, exact = sw.lam[:, branch], np.array([fam.pair(t)[0] for t in sw.t])
+        # 1e-10: eigenvalues of a matrix in a basis of condition ~10 (round-off ~1e-13 of |lambda| = 60)
+        np.testing.assert_allclose(lam, exact, rtol=1e-10, atol=1e-10)
+        assert sw.crossings == [] and sw.unstable_at_start == []
+
+
+def test_a_real_root_split_near_the_axis_is_halved_and_its_crossing_found():
+    """A split just left of the axis (c = -0.5), after which the right real root crosses zero at t0 + c^2 / k: the
+    interval is not clean, so it is halved as before, and the divergence is refined to the analytic point."""
+    from omase.stability.eigen import find_crossings, sweep
+
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        t0 = rng.uniform(1.1, 1.9)
+        fam = _BranchPoint(np.eye(5) + 0.3 * rng.standard_normal((5, 5)), -0.5, 40.0, t0, 1.0)
+        crossings = [c for c in find_crossings(fam, sweep(fam, np.linspace(0.0, 3.0, 31))) if c.direction == "unstable"]
+        assert len(crossings) == 1 and crossings[0].lam.imag == 0.0
+        assert crossings[0].t == pytest.approx(t0 + 0.25 / 40.0, rel=1e-9)  # the refinement's rtol 1e-10

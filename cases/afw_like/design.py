@@ -33,28 +33,25 @@ from omase.reproducible import PIN_FLAG, is_pinned, pinned_environment
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 
-# (study, arguments, arguments with --quick), the longest first so that two workers finish together: on a 2-core AMD
-# EPYC 9005 (Zen 5), pinned kernels, filter 43 s, KS 38 s, minimum J 38 s, flutter path 3 s with the structure study
-# on the six-mode basis (10 s), 82 s wall; with the structure study on the 20-vector multi-design basis (57 states,
-# docs/structure.md) the same machine ran structure 131 s, filter 68 s, minimum J 64 s, KS 63 s, 201 s wall; with the
-# faster 20-mode fits structure 56 s (100 s wall), and since the divergence refinement's correction structure 92 s,
-# minimum J 85 s (four refit rounds), filter 46 s, KS 38 s: each worker's own times add up to about 132 s. The
-# minimum-J study starts at once and computes the flutter-only path itself (3 s) when the path study on the other
-# worker has not yet written it to the run's memo (PATH_STUDIES; the path is deterministic: the same either way).
-# Unpinned (--native-simd) the minimum-J run took 89-95 s there (four refit rounds instead of two).
+# (study, arguments, arguments with --quick), the longest first so that two workers finish together (the flutter-only
+# path, 5 s, goes first: the minimum-J, filter and structure studies start from it and read it from the run's memo when
+# it is there, PATH_STUDIES; else each computes it itself, the same path: it is deterministic). Measured on a 2-core
+# AMD EPYC 9005 (Zen 5), pinned kernels, in a busy hour: structure 146 s, minimum J 143 s, filter 72 s, KS 69 s,
+# flutter path 5 s, start 2 s, the case report 1 s (430 s of CPU). In the order before (minimum J, path, KS, filter,
+# structure) the structure study started only when the minimum-J study ended, 143 s in: 292 s wall; in this order the
+# two longest run side by side and the two workers end together (with the faster sweeps, in a quieter hour: structure
+# 77 s, filter 39 s, KS 37 s, minimum J 16 s, path 3 s; 97 s wall). With --quick the structure study is the longest
+# too (its 20-mode refits do not shorten with the iterations): the same order serves both.
 STUDIES = [
-    ("study_min_j", [], ["--maxiter", "3", "--slsqp-maxiter", "3"]),
     ("study_flutter_path", [], []),
-    ("study_ks", [], ["--maxiter", "3", "--scan", "5"]),
-    ("study_filter", [], ["--maxiter", "3"]),
     ("study_structure", [], ["--maxiter", "3", "--weights", "1"]),
+    ("study_min_j", [], ["--maxiter", "3", "--slsqp-maxiter", "3"]),
+    ("study_filter", [], ["--maxiter", "3"]),
+    ("study_ks", [], ["--maxiter", "3", "--scan", "5"]),
     ("study_start", [], []),
     ("analyse", [], []),
 ]
 PATH_STUDIES = {"study_flutter_path", "study_structure", "study_min_j", "study_filter"}
-# With --quick the structure study is the longest by far (24 s against 18 s for all the others together on that
-# machine: its 20-mode refits do not shorten with the iterations), so it starts first there: 33 -> 27 s wall.
-QUICK_FIRST = "study_structure"
 REPORTS = [
     ("The case", "afw_like.md"),
     ("1. Start point: Table 2 and the root loci (Fig. 2)", "start.md"),
@@ -246,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     ):
         futs = [
             pool.submit(_run, n, [*(q if args.quick else a), *(memo if n in PATH_STUDIES else [])], out, args.quiet)
-            for n, a, q in (sorted(STUDIES, key=lambda st: st[0] != QUICK_FIRST) if args.quick else STUDIES)
+            for n, a, q in STUDIES
         ]
         for k, f in enumerate(as_completed(futs), 1):
             name, dt, rc = f.result()

@@ -138,9 +138,11 @@ def main(argv=None) -> int:
     singles = [
         design(args.maxiter, (m,), L_req, lambda x, m=m: lines_log.append(f"Mach {m:g} alone, {x}"), G0) for m in MACHS
     ]
-    # The envelope starts from the Mach 0.9 design: the other conditions' constraints added to a design that meets
-    # Mach 0.9's (fewer iterations than from the flutter path's start).
-    both = design(args.maxiter, MACHS, L_req, lambda m: lines_log.append(f"together, {m}"), singles[-1]["G"])
+    # The envelope starts where the single-Mach runs do, the flutter path's first point stable at q_d. (It had started
+    # from the Mach 0.9 design, which is no first-order optimum: where that run stops moves with round-off, and with it
+    # the envelope's path; a last-digit change of the sweep took the together run from converged, verified and cleared
+    # at all three Mach numbers to unverified at Mach 0.7.)
+    both = design(args.maxiter, MACHS, L_req, lambda m: lines_log.append(f"together, {m}"), G0)
     records = [
         evaluate_everywhere(
             s["G"], L_req, s["label"], lambda x, s=s: lines_log.append(f"{s['label']}: the design everywhere, {x}")

@@ -214,9 +214,10 @@ def fresh_check(case, scase, r: dict) -> dict:
 
 
 def main(argv=None) -> int:
-    # 80 SLSQP iterations per round: the w = 0.25 run needs 76 to converge (at 30 it stopped on the limit with
-    # KKT 4e-2 and PM-_4 -58.96 deg exact, not cleared); the others end before either way.
-    ap = frame.parser(maxiter=80, path_memo=True)
+    # 100 SLSQP iterations per round: the w = 0.25 run needs 76-80 to converge (at 30 it stopped on the limit with
+    # KKT 4e-2 and PM-_4 -58.96 deg exact, not cleared; the sweep's last-digit changes moved 76 to 80, at the 80 limit
+    # of before), so the limit leaves room; the others end before either way (20-32 and 60-62 iterations).
+    ap = frame.parser(maxiter=100, path_memo=True)
     ap.add_argument("--weights", type=float, nargs="*", default=[4.0, 0.25], help="mass-penalty weights w")
     args, case, out = frame.start(ap, argv, histories=True)
     scase = load_case(STRUCTURE_CASE)

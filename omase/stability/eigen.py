@@ -121,21 +121,21 @@ def _complex_vectors(v: np.ndarray, pair: np.ndarray) -> np.ndarray:
 
 
 def eigen_point(family: Family, t: float) -> EigenPoint:
-    """All roots at ``t`` with vectors and their derivatives with respect to ``t``."""
-    F, E = family.matrices(t)
-    lam, X, Y = eig_lr(F, E)
-    dF, dE = family.dmatrices(t)
-    YH = Y.conj().T
-    den = np.einsum("ij,ji->i", YH, E @ X)
-    num = np.einsum("ij,ji->i", YH, dF @ X) - lam * np.einsum("ij,ji->i", YH, dE @ X)
-    return EigenPoint(t, lam, X, Y, num / den)
+    """All roots at ``t`` with vectors and their derivatives with respect to ``t`` (Eq. 16)."""
+    return eigen_points(family, [t])[0]
 
 
 def eigen_points(family: Family, ts: list[float]) -> list[EigenPoint]:
-    """:func:`eigen_point` at every ``t`` of ``ts``: the same numbers, with the pencils, the solves and the
-    derivative contractions done on stacks of matrices (one call each instead of one per point: at the sizes of a
-    sweep the per-call overhead is most of the cost). A family may offer ``matrices_many(ts)`` and
-    ``dmatrices_many(ts)`` (stacks of shape (m, N, N)); otherwise its matrices are stacked point by point."""
+    """:func:`eigen_point` at every ``t`` of ``ts``, with the pencils, the solves and the derivative contractions
+    done on stacks of matrices (one call each instead of one per point: at the sizes of a sweep the per-call overhead
+    is most of the cost). A family may offer ``matrices_many(ts)`` and ``dmatrices_many(ts)`` (stacks of shape
+    (m, N, N)); otherwise its matrices are stacked point by point.
+
+    ``dlambda/dt = y^H (dF - lambda dE) x / y^H E x`` (Eq. 16) costs no product with E: the pencil's left vector
+    solves ``E^H y = w`` for the left vector ``w`` of ``E^-1 F``, so ``y^H E x = w^H x``; and only the rows where
+    ``dF`` or ``dE`` has an entry take part in the numerator (for q, the structural rows of Eq. 22-23; for a gain,
+    one actuator's).
+    """
     if not len(ts):
         return []
     F, E = _stack(family, "matrices", ts)
@@ -150,9 +150,10 @@ def eigen_points(family: Family, ts: list[float]) -> list[EigenPoint]:
     X = np.array([s[2] for s in sols])
     Y = np.linalg.solve(np.conj(np.swapaxes(E, 1, 2)), W)
     dF, dE = _stack(family, "dmatrices", ts)
-    YH = np.conj(np.swapaxes(Y, 1, 2))
-    den = np.einsum("mij,mji->mi", YH, E @ X)
-    num = np.einsum("mij,mji->mi", YH, dF @ X) - lam * np.einsum("mij,mji->mi", YH, dE @ X)
+    rows = np.flatnonzero(np.any(dF != 0.0, axis=(0, 2)) | np.any(dE != 0.0, axis=(0, 2)))
+    Yr = np.conj(Y[:, rows, :])
+    den = np.einsum("mji,mji->mi", np.conj(W), X)
+    num = np.einsum("mri,mri->mi", Yr, dF[:, rows, :] @ X) - lam * np.einsum("mri,mri->mi", Yr, dE[:, rows, :] @ X)
     dlam = num / den
     return [EigenPoint(t, lam[i], X[i], Y[i], dlam[i]) for i, t in enumerate(ts)]
 
@@ -194,7 +195,63 @@ def _match(prev: EigenPoint, cur: EigenPoint) -> tuple[np.ndarray, float]:
         rows, cols = linear_sum_assignment(cost)
         perm = np.empty(N, dtype=int)
         perm[rows] = cols
-    return perm, float(np.max(cost[np.arange(N), perm]))
+    return perm, cost[np.arange(N), perm]
+
+
+AMBIGUOUS = 0.6  # a branch whose matched root costs more than this is ambiguous: the step is halved
+
+
+def _branch_point(prev: EigenPoint, cur: EigenPoint, perm: np.ndarray, ambiguous: np.ndarray) -> tuple | None:
+    """The two branches of a split or merger on the real axis, when they are all that is ambiguous between ``prev``
+    and ``cur``: ``(r, s, clean)`` with ``r, s`` the two branches (rows of ``prev``), or None.
+
+    Two real roots that meet and leave as a complex pair (or a pair that meets on the real axis and splits) pass a
+    square-root branch point, ``lambda ~ lambda_0 +- c sqrt(t - t_0)``: the first-order prediction fails there at
+    every step size, and the two real roots are equally close to both roots of the conjugate pair, so halving the
+    step resolves nothing (down to the smallest step it cost 10-22 eigen-solutions per split on the AFW-like wing).
+    ``clean``: the four roots lie on one side of the imaginary axis, farther from it than twice the largest distance
+    between a root at one end and one at the other (each root moves monotonically away from the branch point, so
+    none of them comes nearer the axis inside the interval than that): no crossing can hide in the interval.
+    """
+    rows = np.flatnonzero(ambiguous)
+    if not 1 <= rows.size <= 2:
+        return None
+    r = int(rows[0])
+    p, c = prev.lam[r], cur.lam[perm[r]]
+    if p.imag == 0.0 and c.imag != 0.0:  # a merger: the partner is the row matched to the conjugate root
+        hit = np.flatnonzero(cur.lam[perm] == np.conj(c))
+    elif p.imag != 0.0 and c.imag == 0.0:  # a split: the partner is the conjugate root's row
+        hit = np.flatnonzero(prev.lam == np.conj(p))
+    else:
+        return None
+    if hit.size != 1 or hit[0] == r:
+        return None
+    s = int(hit[0])
+    if not set(rows.tolist()) <= {r, s}:
+        return None
+    ends = np.array([prev.lam[r], prev.lam[s], cur.lam[perm[r]], cur.lam[perm[s]]])
+    real_side = ends[:2] if p.imag == 0.0 else ends[2:]
+    if np.any(real_side.imag != 0.0):
+        return None
+    move = np.max(np.abs(ends[:2, None] - ends[None, 2:]))
+    clean = bool(np.all(np.sign(ends.real) == np.sign(ends[0].real)) and np.min(np.abs(ends.real)) > 2.0 * move)
+    return r, s, clean
+
+
+def _branch_point_convention(prev: EigenPoint, cur: EigenPoint, perm: np.ndarray, r: int, s: int) -> np.ndarray:
+    """At a split or merger on the real axis the upper root of the pair continues the right real root (as
+    :func:`omase.plots` draws it): the match there is a tie that round-off would otherwise decide."""
+    perm = perm.copy()
+    a, b = perm[r], perm[s]
+    if prev.lam[r].imag == 0.0:  # merger: the right real root goes on as the upper root
+        right = r if prev.lam[r].real >= prev.lam[s].real else s
+        upper = a if cur.lam[a].imag > 0 else b
+        perm[right], perm[s if right == r else r] = upper, (b if upper == a else a)
+    else:  # split: the upper root goes on as the right real root
+        upper = r if prev.lam[r].imag > 0 else s
+        right = a if cur.lam[a].real >= cur.lam[b].real else b
+        perm[upper], perm[s if upper == r else r] = right, (b if right == a else a)
+    return perm
 
 
 def _permute(p: EigenPoint, perm: np.ndarray) -> EigenPoint:
@@ -316,7 +373,8 @@ def _sweep(
 ) -> Sweep:
     """Track every root of ``family`` over ``t_grid`` (monotone) and list its axis crossings.
 
-    Intervals are halved where the branch match is ambiguous, and where a root's Hermite
+    Intervals are halved where the branch match is ambiguous (except across a split or merger on the real axis away
+    from the imaginary axis, which no step resolves: :func:`_branch_point`), and where a root's Hermite
     interpolant (values and exact slopes) rises near the axis between two stable points, so a
     hump mode that goes unstable and back between grid points is caught.
     """
@@ -342,10 +400,15 @@ def _sweep(
         i = 1
         while i < len(ts):
             cur = at(ts[i])
-            perm, worst = _match(pts[-1], cur)
-            if worst > 0.6 and abs(ts[i] - ts[i - 1]) > 2 * min_step:
-                ts.insert(i, 0.5 * (ts[i - 1] + ts[i]))
-                continue
+            perm, cost = _match(pts[-1], cur)
+            ambiguous = cost > AMBIGUOUS
+            if np.any(ambiguous):
+                bp = _branch_point(pts[-1], cur, perm, ambiguous)
+                if bp is not None:
+                    perm = _branch_point_convention(pts[-1], cur, perm, bp[0], bp[1])
+                if (bp is None or not bp[2]) and abs(ts[i] - ts[i - 1]) > 2 * min_step:
+                    ts.insert(i, 0.5 * (ts[i - 1] + ts[i]))
+                    continue
             pts.append(_permute(cur, perm))
             i += 1
         lam = np.array([p.lam for p in pts])
