@@ -326,6 +326,14 @@ class EigenDerivatives:
     law: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))  # per filter parameter (ControlLaw)
 
 
+def real_mv(A: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``A @ v`` without numpy's copy of a real ``A`` to complex when ``v`` is complex (N^2 memory: at 2000 states
+    each such copy costs more than the product)."""
+    if np.isrealobj(A) and np.iscomplexobj(v):
+        return A @ v.real + 1j * (A @ v.imag)
+    return A @ v
+
+
 def eigen_derivatives(
     pencil: Pencil, q: float, G: np.ndarray, lam: complex, x: np.ndarray, y: np.ndarray
 ) -> EigenDerivatives:
@@ -342,12 +350,13 @@ def eigen_derivatives(
     yBG = yB @ Ga if Ga.size else np.zeros(pencil.Cv.shape[0], complex)
     # y^H E x of the closed loop E = E0 + q E1 - B G Ca from matrix-vector products: no N x N assembly (a quarter of
     # this function's time at 2000 states).
-    den = yc @ (pencil.E0 @ x) + q * (yc @ (pencil.E1 @ x)) - yBG @ (pencil.Ca @ x)
+    yE1x, Cax = yc @ real_mv(pencil.E1, x), real_mv(pencil.Ca, x)
+    den = yc @ real_mv(pencil.E0, x) + q * yE1x - yBG @ Cax
     xd = pencil.xd
     x_xi, x_xd = x[pencil.xi], x[xd]
     y_xd = yc[xd]
-    dq = (yc @ (pencil.F1 @ x) - lam * (yc @ (pencil.E1 @ x))) / den
-    z = pencil.Cv @ x + lam * (pencil.Ca @ x)  # sensor (and filter) outputs of the mode (ns [+ nz],)
+    dq = (yc @ real_mv(pencil.F1, x) - lam * yE1x) / den
+    z = real_mv(pencil.Cv, x) + lam * Cax  # sensor (and filter) outputs of the mode (ns [+ nz],)
     dG = np.outer(yB, z) / den
     if pencil.place is not None:
         dG = pencil.place.grad(dG)

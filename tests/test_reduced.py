@@ -49,3 +49,12 @@ def test_margins_equal_the_dense_solution(model):
         assert (a is None) == (b is None), key
         if a is not None:
             assert b == pytest.approx(a, rel=1e-8), key
+
+
+def test_each_margin_is_refined_on_one_full_model_factorisation(model):
+    """A gain or phase family changes F and E through one actuator column and one sensor row, so the Newton steps of
+    the full-model refinement share the first step's LU (Sherman-Morrison, inverse iteration at a fixed shift): one
+    factorisation per margin instead of one per step (two or three), the margins the dense ones (above)."""
+    red = margins_reduced(model, 1.5, G, flutter_reduced(model, 6.0, G=G, q_design=1.5).basis, loops=[(1, 0), (3, 0)])
+    crossings = [getattr(lp, k).crossing for lp in red.loops for k in ("gm_pos", "gm_neg", "pm_pos", "pm_neg")]
+    assert [c.n_eig for c in crossings if c is not None] == [1] * sum(c is not None for c in crossings)

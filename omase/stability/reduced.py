@@ -31,20 +31,30 @@ from scipy.sparse.linalg import LinearOperator, eigs
 
 from ..errors import ConvergenceError
 from ..statespace import ASEModel, Pencil
+from ..statespace import real_mv as _mv
 from .eigen import EIG_COUNT, Crossing, find_crossings, on_blas_threads, sweep
 from .flutter import DEFAULT_N_Q, FlutterResult, QFamily, classify, q_grid, rigid_branches
 from .margins import GainFamily, MarginsResult, margins
 
 
-def nearest_roots(F: np.ndarray, E: np.ndarray, sigma: float, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """The ``k`` eigenvalues of ``F x = lambda E x`` nearest ``sigma`` (real) and their right vectors."""
+def nearest_roots(
+    F: np.ndarray, E: np.ndarray, sigma: float, k: int, pencil: Pencil | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` eigenvalues of ``F x = lambda E x`` nearest ``sigma`` (real) and their right vectors.
+
+    With the ``pencil`` whose closed loop ``(F, E)`` is, the shift-invert solves go through its kinematic rows
+    (:class:`KinematicLU`: one LU of size N - n instead of N, about 8 x cheaper when the structure dominates N)."""
     N = F.shape[0]
     if k >= N - 1:
         lam, X = sla.eig(F, E)
         idx = np.argsort(np.abs(lam - sigma))[:k]
         return lam[idx], X[:, idx]
-    lu = sla.lu_factor(F - sigma * E, check_finite=False)
-    op = LinearOperator((N, N), matvec=lambda v: sla.lu_solve(lu, E @ v, check_finite=False), dtype=F.dtype)
+    if pencil is not None:
+        klu = KinematicLU(pencil, F, E, sigma)
+        op = LinearOperator((N, N), matvec=lambda v: klu.solve(E @ v), dtype=F.dtype)
+    else:
+        lu = sla.lu_factor(F - sigma * E, check_finite=False)
+        op = LinearOperator((N, N), matvec=lambda v: sla.lu_solve(lu, E @ v, check_finite=False), dtype=F.dtype)
     nu, X = eigs(op, k=k, which="LM", ncv=min(N, 2 * k + 1), tol=1e-12)
     EIG_COUNT.n += 1
     return sigma + 1.0 / nu, X
@@ -56,7 +66,7 @@ def ritz_modes(pencil: Pencil, samples: list[tuple[float, np.ndarray]], k: int, 
     parts), completed by nothing else: the aerodynamic lag and actuator states are kept whole."""
     cols = []
     for q, G in samples:
-        _, X = nearest_roots(*pencil.closed(q, G), sigma, k)
+        _, X = nearest_roots(*pencil.closed(q, G), sigma, k, pencil)
         Xs = X[pencil.xi]
         cols += [Xs.real, Xs.imag]
     U, s, _ = np.linalg.svd(np.hstack(cols), full_matrices=False)
@@ -115,16 +125,22 @@ class KinematicLU:
 
     def __init__(self, pencil: Pencil, F: np.ndarray, E: np.ndarray, lam: complex):
         N = F.shape[0]
-        self.xi = np.arange(N)[pencil.xi]
-        self.xd = np.arange(N)[pencil.xd]
-        self.rest = np.setdiff1d(np.arange(N), self.xi)  # rows other than the kinematic ones
-        self.o = np.setdiff1d(self.rest, self.xd)  # states other than displacements and velocities
+        n = pencil.xi.stop - pencil.xi.start
+        if (pencil.xi.start, pencil.xd.start, pencil.xd.stop) == (0, n, 2 * n):
+            # The assembled layout (displacements, velocities, the rest): slices, so the rows and columns below are
+            # views, not copies (at 2000 states each copy of those rows is 32 MB).
+            self.xi, self.xd, self.rest, self.o = pencil.xi, pencil.xd, slice(n, N), slice(2 * n, N)
+        else:
+            self.xi = np.arange(N)[pencil.xi]
+            self.xd = np.arange(N)[pencil.xd]
+            self.rest = np.setdiff1d(np.arange(N), self.xi)  # rows other than the kinematic ones
+            self.o = np.setdiff1d(self.rest, self.xd)  # states other than displacements and velocities
         self.lam, self.N = lam, N
         A = F[self.rest] - lam * E[self.rest]
         self.A_xd = A[:, self.xd]
         S = np.hstack([A[:, self.xi] + lam * self.A_xd, A[:, self.o]])
         self.lu = sla.lu_factor(S, check_finite=False)
-        self.n = self.xi.size
+        self.n = n
 
     def solve(self, r: np.ndarray) -> np.ndarray:
         n = self.n
@@ -139,15 +155,8 @@ class KinematicLU:
         y_r = sla.lu_solve(self.lu, rhs, trans=2, check_finite=False)
         y = np.zeros(self.N, dtype=y_r.dtype)
         y[self.rest] = y_r
-        y[self.xi] = r[self.xd] - self.A_xd.conj().T @ y_r
+        y[self.xi] = r[self.xd] - (y_r.conj() @ self.A_xd).conj()  # A_xd^H y_r without a conjugate copy of A_xd
         return y
-
-
-def _mv(A: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``A @ v`` without numpy's copy of a real ``A`` to complex when ``v`` is complex (N^2 memory)."""
-    if np.isrealobj(A) and np.iscomplexobj(v):
-        return A @ v.real + 1j * (A @ v.imag)
-    return A @ v
 
 
 def _vm(v: np.ndarray, A: np.ndarray) -> np.ndarray:
@@ -163,7 +172,12 @@ def refine_full(family, t: float, lam: complex, x: np.ndarray, step_tol: float =
     Newton converges quadratically from the reduced model's crossing: after a step below ``step_tol``
     (relative) the crossing is exact to round-off, and the eigenvectors, taken at the last iterate,
     are within ``step_tol`` of the crossing's (so are the derivatives). One complex LU per step is the
-    cost that matters for large N; two or three steps are usual."""
+    cost that matters for large N; two or three steps are usual. A gain or phase family (:class:`GainFamily`) needs
+    only the first: :func:`_refine_on_one_lu`."""
+    if isinstance(family, GainFamily):
+        c = _refine_on_one_lu(family, t, lam, x, step_tol, max_iter)
+        if c is not None:
+            return c
     n0 = EIG_COUNT.n
     y = x.copy()
     for _ in range(max_iter):
@@ -175,18 +189,64 @@ def refine_full(family, t: float, lam: complex, x: np.ndarray, step_tol: float =
             x /= np.linalg.norm(x)
             y = lu.solve_h(_vm(y.conj(), E).conj())  # E^H y without forming E^H
             y /= np.linalg.norm(y)
-        yc = y.conj()
-        den = yc @ _mv(E, x)
-        lam = complex((yc @ _mv(F, x)) / den)
-        yFx, yEx = _derivative_forms(family, t, yc, x)
-        dl = complex((yFx - lam * yEx) / den)
-        dt = -lam.real / dl.real
-        t_new = t + dt
-        lam = lam + dl * dt
-        if abs(dt) <= step_tol * max(abs(t), 1.0):
-            return Crossing(t_new, lam, x, y, dl, "unstable", -1, EIG_COUNT.n - n0)
-        t = t_new
+        t, lam, c = _newton_step(family, t, x, y, _mv(E, x), _mv(F, x), step_tol, n0)
+        if c is not None:
+            return c
     raise RuntimeError(f"full-model refinement did not converge near t = {t:.6g} (lambda = {lam:.6g})")
+
+
+INVERSE_STEPS = 2  # inverse iterations per Newton step at the fixed shift of _refine_on_one_lu
+
+
+def _refine_on_one_lu(
+    family: GainFamily, t: float, lam: complex, x: np.ndarray, step_tol: float, max_iter: int
+) -> Crossing | None:
+    """:func:`refine_full` of a gain or phase family on one LU: ``F(t) - sigma E(t) = A_0 + dg(t) B_i w^T`` with
+    ``A_0`` the pencil at the first iterate, ``dg = G_ij(t) - G_ij(t_0)`` and ``w = Cv_j + sigma Ca_j`` (the loop's
+    gain enters F and E through one actuator column and one sensor row), so every Newton step solves with ``A_0``'s
+    LU and a Sherman-Morrison correction, by inverse iteration at the fixed shift ``sigma`` (the reduced model's root:
+    the step's root stays far nearer it than any other). None when Newton does not settle in ``max_iter`` steps
+    (the caller then refactors at every step)."""
+    n0 = EIG_COUNT.n
+    F0, E0 = family.matrices(t)
+    sigma, g0 = lam, family.Gn * family.factor(t)
+    lu = KinematicLU(family.pencil, F0, E0, sigma)
+    EIG_COUNT.n += 1
+    u, cv, ca = family.Bi, family.Cvj, family.Caj
+    w = cv + sigma * ca
+    z = lu.solve(u.astype(complex))  # A_0^-1 B_i
+    z_h = lu.solve_h(np.conj(w))  # A_0^-H conj(w)
+    wz, uz_h = w @ z, u @ z_h
+    y = x.copy()
+    for _ in range(max_iter):
+        dg = family.Gn * family.factor(t) - g0
+        for _ in range(INVERSE_STEPS):
+            a = lu.solve(_mv(E0, x) - dg * u * (ca @ x))
+            x = a - z * (dg * (w @ a) / (1.0 + dg * wz))
+            x /= np.linalg.norm(x)
+            a = lu.solve_h(_vm(y.conj(), E0).conj() - np.conj(dg) * ca * (u @ y))
+            y = a - z_h * (np.conj(dg) * (u @ a) / (1.0 + np.conj(dg) * uz_h))
+            y /= np.linalg.norm(y)
+        Ex, Fx = _mv(E0, x) - dg * u * (ca @ x), _mv(F0, x) + dg * u * (cv @ x)
+        t, lam, c = _newton_step(family, t, x, y, Ex, Fx, step_tol, n0)
+        if c is not None:
+            return c
+    return None
+
+
+def _newton_step(family, t, x, y, Ex, Fx, step_tol, n0) -> tuple[float, complex, Crossing | None]:
+    """One Newton step on ``Re lambda(t) = 0`` from the vectors ``x``, ``y`` and the products ``E x``, ``F x`` at
+    ``t`` (Eq. 16): ``(t, lambda)`` of the next iterate, and the crossing when the step was below ``step_tol``."""
+    yc = y.conj()
+    den = yc @ Ex
+    lam = complex((yc @ Fx) / den)
+    yFx, yEx = _derivative_forms(family, t, yc, x)
+    dl = complex((yFx - lam * yEx) / den)
+    dt = -lam.real / dl.real
+    t_new, lam = t + dt, lam + dl * dt
+    if abs(dt) <= step_tol * max(abs(t), 1.0):
+        return t_new, lam, Crossing(t_new, lam, x, y, dl, "unstable", -1, EIG_COUNT.n - n0)
+    return t_new, lam, None
 
 
 def _derivative_forms(family, t: float, yc: np.ndarray, x: np.ndarray) -> tuple[complex, complex]:
