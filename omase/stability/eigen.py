@@ -169,8 +169,9 @@ def _stack(family: Family, name: str, ts: list[float]) -> tuple[np.ndarray, np.n
     return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
 
 
-def _match(prev: EigenPoint, cur: EigenPoint) -> tuple[np.ndarray, float]:
-    """Permutation of ``cur`` roots onto ``prev`` branches and the worst assignment cost."""
+def _match(prev: EigenPoint, cur: EigenPoint) -> tuple[np.ndarray, np.ndarray]:
+    """Permutation of ``cur`` roots onto ``prev`` branches and each branch's cost of its assigned root (above
+    :data:`AMBIGUOUS`: an ambiguous branch)."""
     dt = cur.t - prev.t
     pred = prev.lam + prev.dlam * dt
     N = pred.size
@@ -201,7 +202,9 @@ def _match(prev: EigenPoint, cur: EigenPoint) -> tuple[np.ndarray, float]:
 AMBIGUOUS = 0.6  # a branch whose matched root costs more than this is ambiguous: the step is halved
 
 
-def _branch_point(prev: EigenPoint, cur: EigenPoint, perm: np.ndarray, ambiguous: np.ndarray) -> tuple | None:
+def _branch_point(
+    prev: EigenPoint, cur: EigenPoint, perm: np.ndarray, ambiguous: np.ndarray
+) -> tuple[int, int, bool] | None:
     """The two branches of a split or merger on the real axis, when they are all that is ambiguous between ``prev``
     and ``cur``: ``(r, s, clean)`` with ``r, s`` the two branches (rows of ``prev``), or None.
 
