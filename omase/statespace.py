@@ -334,6 +334,13 @@ def real_mv(A: np.ndarray, v: np.ndarray) -> np.ndarray:
     return A @ v
 
 
+def real_vm(v: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """``v @ A``, likewise (:func:`real_mv`)."""
+    if np.isrealobj(A) and np.iscomplexobj(v):
+        return v.real @ A + 1j * (v.imag @ A)
+    return v @ A
+
+
 def eigen_derivatives(
     pencil: Pencil, q: float, G: np.ndarray, lam: complex, x: np.ndarray, y: np.ndarray
 ) -> EigenDerivatives:

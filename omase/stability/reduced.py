@@ -32,6 +32,7 @@ from scipy.sparse.linalg import LinearOperator, eigs
 from ..errors import ConvergenceError
 from ..statespace import ASEModel, Pencil
 from ..statespace import real_mv as _mv
+from ..statespace import real_vm as _vm
 from .eigen import EIG_COUNT, Crossing, find_crossings, on_blas_threads, sweep
 from .flutter import DEFAULT_N_Q, FlutterResult, QFamily, classify, q_grid, rigid_branches
 from .margins import GainFamily, MarginsResult, margins
@@ -159,13 +160,6 @@ class KinematicLU:
         return y
 
 
-def _vm(v: np.ndarray, A: np.ndarray) -> np.ndarray:
-    """``v @ A``, likewise."""
-    if np.isrealobj(A) and np.iscomplexobj(v):
-        return v.real @ A + 1j * (v.imag @ A)
-    return v @ A
-
-
 def refine_full(family, t: float, lam: complex, x: np.ndarray, step_tol: float = 1e-8, max_iter: int = 6) -> Crossing:
     """Newton on ``Re lambda(t) = 0`` for the full family's root near ``lam`` (start vector ``x``).
 
@@ -217,18 +211,21 @@ def _refine_on_one_lu(
     z = lu.solve(u.astype(complex))  # A_0^-1 B_i
     z_h = lu.solve_h(np.conj(w))  # A_0^-H conj(w)
     wz, uz_h = w @ z, u @ z_h
+
+    def e_x(v: np.ndarray, dg: complex) -> np.ndarray:  # E(t) v, with dg = G_ij(t) - G_ij(t_0)
+        return _mv(E0, v) - dg * u * (ca @ v)
+
     y = x.copy()
     for _ in range(max_iter):
         dg = family.Gn * family.factor(t) - g0
         for _ in range(INVERSE_STEPS):
-            a = lu.solve(_mv(E0, x) - dg * u * (ca @ x))
+            a = lu.solve(e_x(x, dg))
             x = a - z * (dg * (w @ a) / (1.0 + dg * wz))
             x /= np.linalg.norm(x)
             a = lu.solve_h(_vm(y.conj(), E0).conj() - np.conj(dg) * ca * (u @ y))
             y = a - z_h * (np.conj(dg) * (u @ a) / (1.0 + np.conj(dg) * uz_h))
             y /= np.linalg.norm(y)
-        Ex, Fx = _mv(E0, x) - dg * u * (ca @ x), _mv(F0, x) + dg * u * (cv @ x)
-        t, lam, c = _newton_step(family, t, x, y, Ex, Fx, step_tol, n0)
+        t, lam, c = _newton_step(family, t, x, y, e_x(x, dg), _mv(F0, x) + dg * u * (cv @ x), step_tol, n0)
         if c is not None:
             return c
     return None
