@@ -200,37 +200,36 @@ def _arrow_lstsq(
     ``A1_aj + (Lf_a / lags) . E_j = slope_aj`` (A1 eliminated there). The local unknowns of row a meet only that
     row's equations (an arrow-shaped system): a Householder QR of each row's local columns splits its equations
     into as many that hold them and the rest, which hold ``E_j`` alone; the stacked rest is one small problem in
-    ``E_j`` (L columns instead of 2 r + L), solved for every column by one batched QR (the rows padded to one
-    length with zero rows, which change no least-squares solution), then each row's local unknowns follow from its
-    triangle. The same minimiser as the full constrained problem (1e-13 relative on the AFW-like structure case).
-    Returns ``(A1, A2, E)`` of shapes (r, c), (r, c), (L, c), or None where a row's unknowns are not determined
-    (then the caller solves each column in full). ``cache``: a dict kept by the caller across the iterations of one
-    step (the same ``s``, ``W``, ``B``, ``fixed`` and ``slope`` every time, only ``Lf`` changes): the local QRs, the
-    lag columns they reflect and their right-hand sides do not depend on ``Lf`` and are computed once
-    (:func:`_arrow_local`); each iteration scales the reflected lag columns by ``Lf`` and solves the reduced problem."""
+    ``E_j`` (L columns instead of 2 r + L), solved for every column by one batched QR, then each row's local
+    unknowns follow from its triangle. Row a's rest is its stored lag columns times ``Lf_a`` column by column, so
+    the triangle of their QR (L rows, kept) times ``Lf_a`` is the same problem up to a constant residual: the
+    batched QR has ``r L`` rows per column instead of ``r (2 nk - 1)`` (rows padded with zero rows where a row has
+    fewer, which change no least-squares solution). The same minimiser as the full constrained problem (1e-12
+    relative on the AFW-like structure case). Returns ``(A1, A2, E)`` of shapes (r, c), (r, c), (L, c), or None
+    where a row's unknowns are not determined (then the caller solves each column in full). ``cache``: a dict kept
+    by the caller across the iterations of one step (the same ``s``, ``W``, ``B``, ``fixed`` and ``slope`` every
+    time, only ``Lf`` changes): the local QRs and the triangles of the rest do not depend on ``Lf`` and are
+    computed once (:func:`_arrow_local`); each iteration scales the stored triangles by ``Lf`` and solves the
+    reduced problem."""
     nk, r, c = W.shape
     L = lag.shape[1]
     fx = np.asarray(fixed, bool).T  # (c, r)
     cache = {} if cache is None else cache
     if "rows" not in cache:
-        cache["rows"] = _arrow_local(s, lag, W, B, fx, slope)
+        cache["rows"] = _arrow_local(s, lag, W, B, fx, slope, lags)
     if cache["rows"] is None:
         return None
     g = Lf / lags[None, :]  # (r, L): d/ds at s = 0 of the lag terms
-    m2 = 2 * nk
-    red_a = np.zeros((c, r, m2 - 1, L))
-    red_b = np.zeros((c, r, m2 - 1))
+    red_a = np.zeros((c, r, L, L))
+    red_b = np.zeros((c, r, L))
     backs = []
-    for mask, rows, local, R, P, F, rq in cache["rows"]:
-        # The shared columns of row a are W (Lf_a * lag) = (W lag) * Lf_a (Lf is real), so their reduction is the
-        # stored Q^T W lag times Lf_a; a fixed row's A1 column, eliminated, brings -s (Lf_a / lags).
-        shq = P * Lf[rows][:, None, :]
-        if F is not None:
-            shq -= F[:, :, None] * g[rows][:, None, :]
-        m = len(local)
-        red_a[mask, : m2 - m] = shq[:, m:, :]
-        red_b[mask, : m2 - m] = rq[:, m:]
-        backs.append((mask, local, R, shq[:, :m, :], rq[:, :m]))
+    for mask, rows, local, R, head, tail_r, tail_b, head_b in cache["rows"]:
+        # Row a's shared columns are its stored lag columns times Lf_a (Lf is real): the triangle of its equations
+        # beyond the local unknowns' scales the same way, so row a brings L rows to the reduced problem.
+        scale = Lf[rows][:, None, :]
+        red_a[mask, : tail_r.shape[1]] = tail_r * scale
+        red_b[mask, : tail_b.shape[1]] = tail_b
+        backs.append((mask, local, R, head * scale, head_b))
     Qe, Re = np.linalg.qr(red_a.reshape(c, -1, L))
     de = np.abs(np.diagonal(Re, axis1=1, axis2=2))
     if not np.all(de > 1e-12 * np.maximum(de.max(axis=1, keepdims=True), 1e-300)):
@@ -247,11 +246,14 @@ def _arrow_lstsq(
     return A[..., 0].T, A[..., 1].T, E.T
 
 
-def _arrow_local(s, lag, W, B, fx, slope):
+def _arrow_local(s, lag, W, B, fx, slope, lags):
     """The parts of :func:`_arrow_lstsq` that do not change over the iterations of one step: for the free rows
-    (local unknowns A1, A2) and the fixed rows (A2 alone), the Householder QR of each row's local columns, the
-    reflected lag columns ``Q^T W lag`` (nm, 2 nk, L), the reflected eliminated A1 column (fixed rows) and the
-    reflected right-hand side. None where a row's local unknowns are not determined."""
+    (local unknowns A1, A2) and the fixed rows (A2 alone), the Householder QR of each row's local columns and, of
+    the reflected lag columns ``Q^T W lag`` (nm, 2 nk, L; on a fixed row with its eliminated A1 column, which is
+    ``-s / lags`` times the same ``Lf_a``, folded in), the rows that meet the local unknowns (``head``) and the
+    triangle of the rest (``tail_r``, from a second QR, with its right-hand side ``tail_b``): the rest's
+    least-squares problem in ``E_j`` is that triangle's, times ``Lf_a`` column by column, up to a constant
+    residual. None where a row's local unknowns are not determined."""
     ww = np.concatenate([W, W]).transpose(2, 1, 0)  # (c, r, 2 nk)
     cols = np.stack([np.concatenate([s.real, s.imag]), np.concatenate([(s * s).real, (s * s).imag])], axis=1)
     lagri = np.concatenate([lag.real, lag.imag])  # (2 nk, L)
@@ -270,9 +272,12 @@ def _arrow_local(s, lag, W, B, fx, slope):
             return None
         qt = np.swapaxes(q, 1, 2)
         P = qt @ (ww[mask][:, :, None] * lagri[None])
-        F = (qt @ s1[mask][:, :, None])[:, :, 0] if m == 1 else None
+        if m == 1:  # the eliminated A1 column: -s (Lf_a / lags) per lag, the same Lf_a scaling as the lag columns
+            P -= (qt @ s1[mask][:, :, None]) / lags[None, None, :]
         rq = (qt @ rhs[mask][:, :, None])[:, :, 0]
-        parts.append((mask, np.nonzero(mask)[1], local, R[:, :m, :m], P, F, rq))
+        q2, tail_r = np.linalg.qr(P[:, m:, :])
+        tail_b = (np.swapaxes(q2, 1, 2) @ rq[:, m:, None])[:, :, 0]
+        parts.append((mask, np.nonzero(mask)[1], local, R[:, :m, :m], P[:, :m, :], tail_r, tail_b, rq[:, :m]))
     return parts
 
 
@@ -429,15 +434,15 @@ def fit_minimum_state(
                 axis=2,
             ).reshape(-1, 2 * r + L)
 
-        base = basis(s, lag)
-        cbase = basis(sc, lagc_) if ex.size else None
-        sbase = np.hstack([eye, np.zeros((r, r)), Lf / lags[None, :]])  # d/ds at s = 0
         # Only slope rows as equalities and many rows: the arrow-structured solve (the full one is as fast for a
         # few: a six-mode fit 0.09 s either way; twenty modes 6.2 s full, 1.8 s arrow, on one core).
-        if cbase is None and r >= ARROW_ROWS:
+        if not ex.size and r >= ARROW_ROWS:
             fast = _arrow_lstsq(s, Lf, lag, W_, dQ_, sm_, sl_, lags, cache)
             if fast is not None:
                 return fast
+        base = basis(s, lag)
+        cbase = basis(sc, lagc_) if ex.size else None
+        sbase = np.hstack([eye, np.zeros((r, r)), Lf / lags[None, :]])  # d/ds at s = 0
         for j in range(c):
             w = W_[:, :, j].reshape(-1)
             A = _ri(w[:, None] * base)
