@@ -33,21 +33,21 @@ from omase.reproducible import PIN_FLAG, is_pinned, pinned_environment
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 
-# (study, arguments, arguments with --quick), the longest first so that two workers finish together (the flutter-only
-# path, 5 s, goes first: the minimum-J, filter and structure studies start from it and read it from the run's memo when
-# it is there, PATH_STUDIES; else each computes it itself, the same path: it is deterministic). Measured on a 2-core
-# AMD EPYC 9005 (Zen 5), pinned kernels, in a busy hour: structure 146 s, minimum J 143 s, filter 72 s, KS 69 s,
-# flutter path 5 s, start 2 s, the case report 1 s (430 s of CPU). In the order before (minimum J, path, KS, filter,
-# structure) the structure study started only when the minimum-J study ended, 143 s in: 292 s wall; in this order the
-# two longest run side by side and the two workers end together (with the faster sweeps, in a quieter hour: structure
-# 77 s, filter 39 s, KS 37 s, minimum J 16 s, path 3 s; 97 s wall). With --quick the structure study is the longest
-# too (its 20-mode refits do not shorten with the iterations): the same order serves both.
+# (study, arguments, arguments with --quick), handed to the workers in this order (the flutter-only path, 3 s, first:
+# the minimum-J, filter and structure studies start from it and read it from the run's memo when it is there,
+# PATH_STUDIES; else each computes it itself, the same path: it is deterministic). The structure study is the longest
+# and starts at once on the second worker; the first takes the filter and KS studies (the next longest) and the
+# minimum-J study goes to whichever is free first. Measured on a 2-core AMD EPYC 9005 (Zen 5), pinned kernels, in a
+# slow hour: structure 95 s, KS 64 s, filter 55 s, minimum J 18 s, path 3 s, start 2 s, the case report 1 s (238 s
+# of CPU, 119 s for two workers at best): 141 s wall in the order before (path, structure, minimum J, filter, KS:
+# the KS study started last, at 77 s), about 121 s in this one. With --quick the structure study is the longest too
+# (27 s against 23 s for all the others): the same order serves both.
 STUDIES = [
     ("study_flutter_path", [], []),
     ("study_structure", [], ["--maxiter", "3", "--weights", "1"]),
-    ("study_min_j", [], ["--maxiter", "3", "--slsqp-maxiter", "3"]),
     ("study_filter", [], ["--maxiter", "3"]),
     ("study_ks", [], ["--maxiter", "3", "--scan", "5"]),
+    ("study_min_j", [], ["--maxiter", "3", "--slsqp-maxiter", "3"]),
     ("study_start", [], []),
     ("analyse", [], []),
 ]
