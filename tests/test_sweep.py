@@ -42,9 +42,14 @@ def test_executors_agree_and_nominal_matches_the_exact_flutter_point(tmp_path, a
     for kind in ("serial", "process", "dask"):
         spec = load_spec(_spec(tmp_path, kind))
         rows[kind] = run_sweep(spec)
+    # The workers run one BLAS thread each and the serial run the default: the same answers, round-off apart (seen:
+    # 3e-15 relative in one phase margin; numbers to 1e-12, everything else exactly).
     for kind in ("process", "dask"):
         for a, b in zip(rows["serial"], rows[kind]):
-            assert {k: a[k] for k in a if k != "seconds"} == {k: b[k] for k in b if k != "seconds"}
+            assert a.keys() == b.keys()
+            for k in a.keys() - {"seconds"}:
+                num = isinstance(a[k], float) and isinstance(b[k], float)
+                assert b[k] == (pytest.approx(a[k], rel=1e-12) if num else a[k]), (kind, k)
     nominal = [r for r in rows["serial"] if r["gains"] == "nominal"]
     assert len(rows["serial"]) == 4 and not any(r["error"] for r in rows["serial"])
     # The ASE section's closed-loop flutter point, exact frequency domain with Theodorsen's Q(ik) computed here

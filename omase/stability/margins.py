@@ -207,6 +207,10 @@ def _axis_roots(fam: GainFamily):
     # not a crossing is dropped by the check on the family.
     near = z[np.abs(z.real) <= 1e-2 * np.abs(z)]
     omega = np.unique(np.abs(near.imag))
+    # The pencil's zeros come in pairs s, -conj(s) (g(s) - g(-s) and g(s) + g(-s) are even in s), which give the same
+    # omega to round-off: one refinement each.
+    if omega.size > 1:
+        omega = omega[np.r_[True, np.diff(omega) > 1e-9 * omega[1:]]]
     eye = np.eye(N)
     # A real root through the origin (gain only): Im g(0) = 0 always, so s = 0 is a zero of g(s) - g(-s) whatever
     # kappa, and its kappa is 1 + 1/g(0). g(0) is read just off the origin: a neutral root there (a rigid-body
@@ -227,6 +231,7 @@ def _refined_axis_root(A, b, C, d, gn, kind, w, eye) -> tuple[float, complex]:
     # per-call checks (most of the cost at these sizes, and this runs ~10 times per candidate).
     getrf, getrs = sla.lapack.get_lapack_funcs(("getrf", "getrs"), (eye.astype(complex),))
     bc = np.asarray(b, complex)
+    last = np.inf
     with np.errstate(all="ignore"):  # a zero on a pole of g (a cancelled root) gives inf: the caller drops it
         for _ in range(12):
             s = 1j * w
@@ -242,9 +247,13 @@ def _refined_axis_root(A, b, C, d, gn, kind, w, eye) -> tuple[float, complex]:
             if abs(w_new - w0) > 0.1 * w0:  # wandered off to another zero (or none): keep the pencil's
                 w = w0
                 break
-            if abs(w_new - w) <= 1e-14 * max(w, 1.0):
+            # Converged, or stalled at round-off (a step that no longer shrinks, as at the high-frequency zeros where
+            # g is 1e-3..1e-7 and the steps settle at 1e-13..1e-11 of omega; there were 12 LUs each).
+            small = abs(step) <= 1e-9 * max(w, 1.0)
+            if abs(w_new - w) <= 1e-14 * max(w, 1.0) or (small and abs(step) >= 0.5 * last):
                 w = w_new
                 break
+            last = abs(step)
             w = w_new
         g = gn * (C @ np.linalg.solve(1j * w * eye - A, b) + d)
     return w, complex(g)
