@@ -127,3 +127,44 @@ def test_afw_gain_margins_from_the_return_ratio_match_a_brute_force_scan():
             assert m.value == pytest.approx(20 * t / np.log(10), abs=1e-5), (lp.actuator, key)
             zero_frequency += m.omega < 1e-6
     assert zero_frequency == 3
+
+
+def test_each_axis_zero_is_refined_once_and_stops_at_round_off(monkeypatch):
+    """The return-ratio pencil's zeros come in pairs s, -conj(s) with the same omega: each omega is refined once (the
+    code before refined both: 35 refinements on this model for 19 omegas), and a refinement that reaches round-off
+    stops there (before, high-frequency zeros, where |g| is 1e-3..1e-7, ran all 12 Newton LUs with their steps
+    stalled at 1e-13..1e-11 of omega). Seen: 70 LUs in all, the code before 144; limit 100. The margins themselves
+    the brute-force test above checks."""
+    import scipy.linalg as sla
+
+    from omase.analysis import model_of
+    from omase.case import load_case
+    from omase.stability import margins as mg
+
+    case = load_case("cases/afw_like/afw_like.yaml")
+    model = model_of(case)
+    G = np.array([[0.16], [-0.0255], [-0.0722], [-0.0127]])
+    starts, lus = [], [0]
+    refine, lapack = mg._refined_axis_root, sla.lapack.get_lapack_funcs
+
+    def counted(names, arrays):
+        getrf, getrs = lapack(names, arrays)
+
+        def getrf_counted(*a, **k):
+            lus[0] += 1
+            return getrf(*a, **k)
+
+        return getrf_counted, getrs
+
+    def recorded(A, b, C, d, gn, kind, w, eye, *rest):
+        starts.append((id(A), kind, w))
+        return refine(A, b, C, d, gn, kind, w, eye, *rest)
+
+    monkeypatch.setattr(mg, "_refined_axis_root", recorded)
+    monkeypatch.setattr(sla.lapack, "get_lapack_funcs", counted)
+    margins(model, case.q_design, G, loops=[(1, 0), (3, 0)])
+    assert starts
+    for key in {(a, kind) for a, kind, _ in starts}:
+        w = np.sort([x for a, kind, x in starts if (a, kind) == key])
+        assert np.all(np.diff(w) > 1e-9 * w[1:]), key
+    assert lus[0] <= 100, (lus[0], len(starts))
