@@ -211,7 +211,7 @@ def _arrow_lstsq(
     time, only ``Lf`` changes): the local QRs and the triangles of the rest do not depend on ``Lf`` and are
     computed once (:func:`_arrow_local`); each iteration scales the stored triangles by ``Lf`` and solves the
     reduced problem."""
-    nk, r, c = W.shape
+    _, r, c = W.shape
     L = lag.shape[1]
     fx = np.asarray(fixed, bool).T  # (c, r)
     cache = {} if cache is None else cache

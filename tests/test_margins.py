@@ -144,8 +144,8 @@ def test_each_axis_zero_is_refined_once_and_stops_at_round_off(monkeypatch):
     case = load_case("cases/afw_like/afw_like.yaml")
     model = model_of(case)
     G = np.array([[0.16], [-0.0255], [-0.0722], [-0.0127]])
-    starts, lus = [], [0]
-    refine, lapack = mg._refined_axis_root, sla.lapack.get_lapack_funcs
+    groups, lus = [], [0]  # the starting omegas of each call of _axis_roots (one family and kind), LUs in all
+    axis_roots, refine, lapack = mg._axis_roots, mg._refined_axis_root, sla.lapack.get_lapack_funcs
 
     def counted(names, arrays):
         getrf, getrs = lapack(names, arrays)
@@ -156,15 +156,21 @@ def test_each_axis_zero_is_refined_once_and_stops_at_round_off(monkeypatch):
 
         return getrf_counted, getrs
 
+    def grouped(fam):
+        groups.append([])
+        return axis_roots(fam)
+
     def recorded(A, b, C, d, gn, kind, w, eye, *rest):
-        starts.append((id(A), kind, w))
+        groups[-1].append(w)
         return refine(A, b, C, d, gn, kind, w, eye, *rest)
 
+    monkeypatch.setattr(mg, "_axis_roots", grouped)
     monkeypatch.setattr(mg, "_refined_axis_root", recorded)
     monkeypatch.setattr(sla.lapack, "get_lapack_funcs", counted)
     margins(model, case.q_design, G, loops=[(1, 0), (3, 0)])
+    starts = [w for g in groups for w in g]
     assert starts
-    for key in {(a, kind) for a, kind, _ in starts}:
-        w = np.sort([x for a, kind, x in starts if (a, kind) == key])
-        assert np.all(np.diff(w) > 1e-9 * w[1:]), key
+    for g in groups:
+        w = np.sort(g)
+        assert np.all(np.diff(w) > 1e-9 * w[1:]), w
     assert lus[0] <= 100, (lus[0], len(starts))

@@ -40,8 +40,9 @@ ROOT = HERE.parents[1]
 # minimum-J study goes to whichever is free first. Measured on a 2-core AMD EPYC 9005 (Zen 5), pinned kernels, in a
 # slow hour: structure 95 s, KS 64 s, filter 55 s, minimum J 18 s, path 3 s, start 2 s, the case report 1 s (238 s
 # of CPU, 119 s for two workers at best): 141 s wall in the order before (path, structure, minimum J, filter, KS:
-# the KS study started last, at 77 s), about 121 s in this one. With --quick the structure study is the longest too
-# (27 s against 23 s for all the others): the same order serves both.
+# the KS study started last, at 77 s), 121 s in this order by those times; the next run in this order, slower still
+# (255 s of CPU), took 137 s. With --quick the structure study is the longest too (27 s against 23 s for all the
+# others): the same order serves both.
 STUDIES = [
     ("study_flutter_path", [], []),
     ("study_structure", [], ["--maxiter", "3", "--weights", "1"]),
