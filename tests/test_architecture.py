@@ -22,6 +22,7 @@ LAYERS = [
         "structure.basis",
         "structure.modification",
         "case",
+        "structure.design_modes",
         "rfa",
         "gaf",
         "aero.theodorsen",

@@ -300,6 +300,7 @@ def optimise_verified(
     log: Callable[[str], None] | None = None,
     verify: bool = True,
     progress: Callable[[str], None] | None = None,
+    rfa=None,
     **problem_kwargs,
 ) -> VerifiedOptimisation:
     """Optimise ``case`` with drivers from ``make_driver`` until the final design is verified (see the module).
@@ -325,7 +326,7 @@ def optimise_verified(
         if tell is not None:
             prob.driver.add_recorder(ProgressRecorder(tell, prob.model, label))
 
-    rfa = load_or_fit(case)
+    rfa = load_or_fit(case) if rfa is None else rfa
     if not verify:
         drv = make_driver()
         prob = problem_from_case(
