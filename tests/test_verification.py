@@ -21,7 +21,13 @@ from omase.verification import TOLERANCE, check_flutter, verify
 from omase_test_support import ROOT
 
 AFW = ROOT / "cases" / "afw_like" / "afw_like.yaml"
-CASES = sorted(p for p in (ROOT / "cases").glob("*/*.yaml") if p.parent.name != "sweeps")
+# goland_structure.yaml is a 20-vector basis (modes to 9000 rad/s, k = 59) that is analysed through the design modes of
+# each design, never fitted whole (docs/structure.md: no fit of all 20 vectors holds); its design modes' fit is
+# verified in tests/cases/test_goland_structure.py.
+DESIGN_MODE_BASES = {"goland_structure.yaml"}
+CASES = sorted(
+    p for p in (ROOT / "cases").glob("*/*.yaml") if p.parent.name != "sweeps" and p.name not in DESIGN_MODE_BASES
+)
 
 
 @pytest.fixture(scope="module")

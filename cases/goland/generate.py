@@ -80,19 +80,33 @@ def goland() -> Case:
     )
 
 
-# Zone design (issue: structure beyond the fixed basis): the EI and GJ scale of ZONES spanwise zones (0.5..2), in
-# the multi-design modal basis of N_BASIS vectors (omase.structure.basis; docs/structure.md). Its higher vectors
-# reach 9000 rad/s (k = 59 at 140 m/s): strip theory is tabulated to k = 60 for them (K_TABLE_HIGH).
+# Zone design (structure beyond the fixed basis, docs/structure.md): the EI and GJ scale of ZONES spanwise zones
+# (0.5..2), in the multi-design modal basis of N_BASIS vectors (omase.structure.basis). The material that carries
+# them is part of the section: SHARE_EI of the mass and pitch inertia goes with EI (spar caps), SHARE_GJ with GJ
+# (skin), so a stiffer zone is heavier. The basis's higher vectors reach 9000 rad/s (k = 59 at 140 m/s): strip theory
+# is tabulated to k = 60 for them (K_TABLE_HIGH).
 ZONES, N_BASIS = 4, 20
+SHARE_EI, SHARE_GJ = 0.15, 0.15
+ZONE_P0, ZONE_LOWER, ZONE_UPPER = np.ones(2 * ZONES), np.full(2 * ZONES, 0.5), np.full(2 * ZONES, 2.0)
 K_TABLE_HIGH = np.r_[K_TABLE, 7.0, 10.0, 15.0, 20.0, 30.0, 45.0, 60.0]
+# The structure study's design dynamic pressure: V_d = 121.2 m/s at sea level; FM >= 0.44 is V_f >= 1.2 V_d
+# (q_f >= 12960 Pa against the baseline's 11540 Pa, strip theory).
+Q_DESIGN_ZONE = 9000.0
+DESIGN_MODES = 6  # the modes of the design-mode path (omase.structure.design_modes)
+
+
+def zone_of(e: int) -> int:
+    return e * ZONES // N_EL
 
 
 def zone_beam(p: np.ndarray) -> Beam:
-    """The FE beam at zone design variables ``p = (EI scale of zones 1..ZONES, GJ scale of zones 1..ZONES)``."""
+    """The FE beam at zone design variables ``p = (EI scale of zones 1..ZONES, GJ scale of zones 1..ZONES)``,
+    with the mass and pitch inertia of the material that carries them."""
     bm = beam()
-    z = np.arange(N_EL) * ZONES // N_EL
+    z = np.array([zone_of(e) for e in range(N_EL)])
     p = np.asarray(p, float)
-    return Beam(bm.y, bm.EI * p[:ZONES][z], bm.GJ * p[ZONES:][z], bm.m, bm.x_cg, bm.I_alpha, bm.bc)
+    fm = 1.0 + SHARE_EI * (p[:ZONES][z] - 1.0) + SHARE_GJ * (p[ZONES:][z] - 1.0)
+    return Beam(bm.y, bm.EI * p[:ZONES][z], bm.GJ * p[ZONES:][z], bm.m * fm, bm.x_cg, bm.I_alpha * fm, bm.bc)
 
 
 def design_basis(n_basis: int = N_BASIS):
@@ -100,10 +114,72 @@ def design_basis(n_basis: int = N_BASIS):
     and GJ at 0.5 and 2 and of all at 0.5 and at 2 (19 designs)."""
     from omase.structure.basis import multi_design_basis, sample_designs
 
-    p0 = np.ones(2 * ZONES)
-    designs = sample_designs(p0, 0.5 * p0, 2.0 * p0)
+    designs = sample_designs(ZONE_P0, ZONE_LOWER, ZONE_UPPER)
     K, M, _ = assemble(beam())
     return multi_design_basis([modal_analysis(zone_beam(p), N_MODES).phi for p in designs], K, M, n_basis, designs)
+
+
+def zone_design(phi: np.ndarray) -> dict:
+    """The zone variables (Eq. 25-26) in the fixed basis ``phi``: the ``structure.design`` arrays with the design
+    point, bounds and structural mass (mass0 + p . dmass, the beam's mass)."""
+    bm = beam()
+    _, _, parts = assemble(bm)
+    n = phi.shape[1]
+    dK, dM, dmass = [], [], []
+    for kind, share in (("EI", SHARE_EI), ("GJ", SHARE_GJ)):
+        for zz in range(ZONES):
+            mask = np.array([float(zone_of(e) == zz) for e in range(N_EL)])
+            dK.append(sum(parts[kind][e] for e in range(N_EL) if mask[e]))
+            zb = Beam(bm.y, bm.EI, bm.GJ, share * bm.m * mask, bm.x_cg, share * bm.I_alpha * mask, bm.bc)
+            dM.append(assemble(zb)[1])
+            dmass.append(float(np.sum(zb.m * np.diff(zb.y))))
+    K, M, _ = assemble(zone_beam(ZONE_P0))
+    K0 = K - sum(p * d for p, d in zip(ZONE_P0, dK))
+    M0 = M - sum(p * d for p, d in zip(ZONE_P0, dM))
+    mass = float(np.sum(bm.m * np.diff(bm.y)))
+    return {
+        "names": np.array([f"{kind}_zone_{z + 1}" for kind in ("EI", "GJ") for z in range(ZONES)]),
+        "Ms0": phi.T @ M0 @ phi,
+        "Ks0": phi.T @ K0 @ phi,
+        "Mc0": np.zeros((n, 0)),
+        "dMs": np.array([phi.T @ d @ phi for d in dM]),
+        "dKs": np.array([phi.T @ d @ phi for d in dK]),
+        "dMc": np.zeros((len(dK), n, 0)),
+        "p0": ZONE_P0.copy(),
+        "lower": ZONE_LOWER.copy(),
+        "upper": ZONE_UPPER.copy(),
+        "mass0": np.array(mass - float(ZONE_P0 @ np.array(dmass))),
+        "dmass": np.array(dmass),
+    }
+
+
+def goland_structure(basis=None) -> Case:
+    """The Goland wing in the zone variables' multi-design basis (``design_basis``): its generalized matrices, the
+    strip-theory tables of its 20 vectors to k = 60 and the zone design arrays; the design dynamic pressure of the
+    structure study. Its fit is made per design cycle in the design modes (cases/goland/study_structure.py)."""
+    basis = design_basis() if basis is None else basis
+    phi = basis.Psi
+    n = phi.shape[1]
+    K, M, _ = assemble(beam())
+    return Case(
+        name=f"Goland wing, multi-design basis of {n} vectors for the zone variables (beam FE, strip theory)",
+        units="SI",
+        b=B,
+        V=140.0,
+        Ms=phi.T @ M @ phi,
+        Ks=phi.T @ K @ phi,
+        Bs=np.zeros((n, n)),
+        Mc=np.zeros((n, 0)),
+        k=K_TABLE_HIGH.copy(),
+        Qs=strip_gaf(beam(), phi, K_TABLE_HIGH, B, A),
+        Qc=np.zeros((K_TABLE_HIGH.size, n, 0), complex),
+        modes=[f"mode {i + 1}" for i in range(N_MODES)] + [f"basis {i + 1}" for i in range(N_MODES, n)],
+        rfa={"method": "minimum-state", "auto": True},
+        q_design=Q_DESIGN_ZONE,
+        q_max=30000.0,
+        density=1.225,
+        design=zone_design(phi),
+    )
 
 
 DLM_MESH = (8, 24)  # chordwise x spanwise panels on the half wing
@@ -148,6 +224,8 @@ def main(argv: list[str]) -> int:
     case = load_case(path)
     fit = save_fit(case, fit_case(case))
     print(f"wrote {path}, its design variables and its RFA fit {fit.name}")
+    spath = save_case(goland_structure(), out / "goland_structure.yaml")
+    print(f"wrote {spath} (the zone variables' basis; fitted per design cycle in its design modes)")
     try:
         dpath = save_case(goland_dlm(), out / "goland_dlm.yaml")
     except Exception as exc:  # PanelAero is the optional extra `dlm`
