@@ -189,6 +189,18 @@ def derivatives(p: np.ndarray, case20: Case) -> dict:
     return {"p": p, "analytic": ana, "own": own, "held": held, "resolved": resolved, "chain": chain}
 
 
+def through_fit(p: np.ndarray, case20: Case) -> float:
+    """d q_f / dp_0 by central differences of the chain through a new automatic fit (six new modes, new tables, a
+    fit at each of p +- h e_0): printed, not reported (a new fit's optimum follows round-off)."""
+    low = replace(case20, k=gen.K_TABLE)
+    ends = []
+    for s in (1, -1):
+        q = p.copy()
+        q[0] += s * H
+        ends.append(state_space(fresh_case(q, gen.N_MODES, low))["q_f"])
+    return (ends[0] - ends[1]) / (2 * H)
+
+
 def pct(x: float) -> str:
     """A relative difference as a percentage with two significant digits."""
     return f"{100 * x:.2g} %"
@@ -387,6 +399,14 @@ def main(argv=None) -> int:
     run, checks, ders = study(case20, say=lambda msg: print(msg, flush=True))
     write_atomic_text(out / "structure.md", report(case20, run, checks, ders))
     print(f"wrote {out / 'structure.md'}")
+    # Not in the report: a new fit's optimum follows round-off, and so does this difference (docs/structure.md).
+    name = str(case20.design["names"][0])
+    for d in ders:
+        tf = through_fit(d["p"], case20)
+        print(
+            f"d q_f / d {name} at p = [{_vec(d['p'])}]: {tf:.4g} Pa through a new automatic fit at p +- h, "
+            f"{d['chain'][0][0]:.4g} on the exact chain, {d['analytic'][0][0]:.4g} analytic"
+        )
     if args.cost:
         cost(case20, run.cycles[-1].end)
     return 0
