@@ -250,6 +250,8 @@ def report(case20: Case, run, checks: list[dict], ders: list[dict]) -> str:
         "",
         "## Design cycles",
         "",
+        "![zones](structure-zones.png)",
+        "",
     ]
     for cy in run.cycles:
         L.append(f"- {cy.line()}")
@@ -373,6 +375,46 @@ def study(case20: Case, say=None) -> tuple:
     return run, checks, ders
 
 
+def plot(run, checks: list[dict], path: Path) -> None:
+    """The zone designs along the span (EI and GJ scale: cycle 0 and the final design) and the cycles' moves."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from omase.outputs import save_png
+
+    edges = np.linspace(0.0, gen.SPAN, gen.ZONES + 1)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
+    for cy, ls, lab in ((run.cycles[0], "--", "cycle 0 (the baseline's six modes)"), (run.cycles[-1], "-", "final")):
+        for j, (kind, colour) in enumerate((("EI", "C0"), ("GJ", "C1"))):
+            vals = cy.end[j * gen.ZONES : (j + 1) * gen.ZONES]
+            a1.stairs(vals, edges, baseline=None, color=colour, ls=ls, lw=2, label=f"{kind} scale, {lab}")
+    a1.axhline(1.0, color="0.6", lw=0.8)
+    a1.set_xlabel("span station y [m]")
+    a1.set_ylabel("stiffness scale of the zone [-] (bounds 0.5..2)")
+    a1.set_ylim(0.4, 1.3)
+    a1.legend(fontsize=8)
+    a1.grid(alpha=0.3)
+    moves = [cy.move for cy in run.cycles]
+    a2.semilogy(range(len(moves)), moves, "o-", color="C2", label="largest move of a variable in the cycle")
+    a2.axhline(1e-3, color="0.5", ls="--", label="convergence: 1e-3 of a variable's range")
+    a2.set_xlabel("design cycle")
+    a2.set_ylabel("move / (upper - lower) [-]")
+    a2.legend(fontsize=8)
+    a2.grid(alpha=0.3, which="both")
+    ref = f"reference: fresh {N_REF} modes (exact)"
+    q0, qf = (c["rows"][ref]["q_x"] for c in checks[:2])
+    fig.suptitle(
+        f"Goland wing, minimum mass with q_f >= {(1 + FM_REQ) * gen.Q_DESIGN_ZONE:g} Pa: fresh-analysis q_f "
+        f"{q0:.0f} Pa at cycle 0, {qf:.0f} Pa at the final design",
+        wrap=True,
+    )
+    fig.tight_layout()
+    save_png(fig, path)
+    plt.close(fig)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="Goland zone design in design modes (writes <out>/structure.md)")
     ap.add_argument("--out", type=Path, default=HERE.parents[1] / "reports" / "goland", help="output folder")
@@ -397,6 +439,7 @@ def main(argv=None) -> int:
         set_sink(lambda msg: print(msg, file=sys.stderr, flush=True))
     case20 = load_case(CASE)
     run, checks, ders = study(case20, say=lambda msg: print(msg, flush=True))
+    plot(run, checks, out / "structure-zones.png")
     write_atomic_text(out / "structure.md", report(case20, run, checks, ders))
     print(f"wrote {out / 'structure.md'}")
     # Not in the report: a new fit's optimum follows round-off, and so does this difference (docs/structure.md).
