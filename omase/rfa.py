@@ -179,7 +179,11 @@ def _lstsq_eq(A: np.ndarray, b: np.ndarray, C: np.ndarray | None, d: np.ndarray 
     return up + N @ z
 
 
-ARROW_ROWS = 12  # rows of the data from which the minimum-state steps use the arrow-structured solve
+# Rows of the data from which the minimum-state steps use the arrow-structured solve: every size since its reduced
+# problem is solved on each row's triangle (one six-mode, 7-lag candidate fit of the AFW-like wing 0.36 -> 0.07 s,
+# a ten-mode BAH fit 0.9 -> 0.11 s, two-mode sections the same; the fits the same to 1e-11). Tests raise it to
+# force the full constrained solve, the reference.
+ARROW_ROWS = 1
 
 
 def _arrow_lstsq(
@@ -434,8 +438,7 @@ def fit_minimum_state(
                 axis=2,
             ).reshape(-1, 2 * r + L)
 
-        # Only slope rows as equalities and many rows: the arrow-structured solve (the full one is as fast for a
-        # few: a six-mode fit 0.09 s either way; twenty modes 6.2 s full, 1.8 s arrow, on one core).
+        # Only slope rows as equalities: the arrow-structured solve (ARROW_ROWS); exact points take the full one.
         if not ex.size and r >= ARROW_ROWS:
             fast = _arrow_lstsq(s, Lf, lag, W_, dQ_, sm_, sl_, lags, cache)
             if fast is not None:

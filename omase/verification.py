@@ -31,6 +31,8 @@ import numpy as np
 from .stability.disk import disk_geometry
 from .stability.eigen import NOISE, at_origin, eig_lr
 from .stability.frequency_domain import (
+    DB,
+    GAIN_RANGE,
     ExactFlutter,
     ExactSolveError,
     FDSystem,
@@ -48,6 +50,11 @@ SAME = 0.1  # crossings agreeing within 10 % in q and omega (and in direction) a
 FULL_LIMIT = 400  # states; above, only the critical points are checked (the large-model path)
 MARGIN_KEYS = (("gm_pos", "gm_pos_db", "gm_db"), ("gm_neg", "gm_neg_db", "gm_db"))
 MARGIN_KEYS += (("pm_pos", "pm_pos_deg", "pm_deg"), ("pm_neg", "pm_neg_deg", "pm_deg"))
+# The end of each margin's search range (gain 1/100..100, phase +-180 deg), where both solutions stop looking: a
+# margin one of them finds within tolerance of it while the other's crossing lies just beyond it ("none") is the
+# same answer, not a disagreement (an optimiser that maximises a margin stops exactly there: GM+ 40.000 dB exact,
+# none in the state space, in the two-condition typical-section design).
+RANGE_END = {"gm_pos": DB * np.log(GAIN_RANGE), "gm_neg": -DB * np.log(GAIN_RANGE), "pm_pos": 180.0, "pm_neg": -180.0}
 
 
 @dataclass
@@ -452,6 +459,27 @@ def unstable_count(pencil, q: float, G: np.ndarray) -> int:
     return int(np.sum(live & (lam.real > NOISE * np.abs(lam))))
 
 
+def margin_disagreement(
+    key: str, value: float | None, omega: float | None, exact: tuple | None, tol: float, unit: str
+) -> str | None:
+    """How a state-space margin ``value`` at ``omega`` (None: no crossing in the searched range) disagrees with the
+    exact ``(value, omega)`` (or None) of margin ``key`` (``gm_pos``, ...) beyond ``tol`` [dB or deg]; None when it
+    agrees. A margin found within ``tol`` of the range's end (RANGE_END) agrees with none found."""
+    if (value is None) != (exact is None):
+        present = value if value is not None else exact[0]
+        if abs(present - RANGE_END[key]) <= tol:
+            return None
+        a = "none" if value is None else f"{value:.3f} {unit} at {omega:.4g} rad/s"
+        b = "none" if exact is None else f"{exact[0]:.3f} {unit} at {exact[1]:.4g} rad/s"
+        return f"{a} (state space) vs {b} (exact)"
+    if value is not None and abs(value - exact[0]) > tol:
+        return (
+            f"{value:.3f} {unit} (state space) vs {exact[0]:.3f} {unit} (exact): {value - exact[0]:+.3f} {unit} "
+            f"(tolerance {tol:g} {unit})"
+        )
+    return None
+
+
 def check_margins(model, mres, tol: dict, flutter_check: Verification | None = None, system: FDSystem | None = None):
     """Check a :class:`~omase.stability.margins.MarginsResult`: the exact broken-loop margins of every loop.
 
@@ -508,17 +536,10 @@ def check_margins(model, mres, tol: dict, flutter_check: Verification | None = N
             item[f"{key}_omega_exact"] = None if e is None else e[1]
             unit = "dB" if tkey == "gm_db" else "deg"
             label = f"{name[:2].upper()}{'+' if 'pos' in key else '-'} of {lp.actuator} <- {lp.sensor}"
-            if (m.value is None) != (e is None):
+            problem = margin_disagreement(key, m.value, m.omega, e, tol[tkey], unit)
+            if problem is not None:
                 ok = False
-                a = "none" if m.value is None else f"{m.value:.3f} {unit} at {m.omega:.4g} rad/s"
-                b = "none" if e is None else f"{e[0]:.3f} {unit} at {e[1]:.4g} rad/s"
-                problems.append(f"{label}: {a} (state space) vs {b} (exact)")
-            elif m.value is not None and abs(m.value - e[0]) > tol[tkey]:
-                ok = False
-                problems.append(
-                    f"{label}: {m.value:.3f} {unit} (state space) vs {e[0]:.3f} {unit} (exact): "
-                    f"{m.value - e[0]:+.3f} {unit} (tolerance {tol[tkey]:g} {unit})"
-                )
+                problems.append(f"{label}: {problem}")
         item["ok"] = ok
         loops.append(item)
     return loops, problems

@@ -155,16 +155,18 @@ def test_error_per_term_reported(generator):
     assert np.all(fit.error >= 0) and fit.error.max() < 0.05
 
 
-def test_arrow_solve_is_the_full_least_squares_solve(monkeypatch):
-    """The minimum-state steps' arrow-structured solve (many rows) against the full constrained least-squares solve
-    (the reference, forced by raising ARROW_ROWS): the AFW-like structure case (20 rows, 24 columns, the rigid roll
-    column's slope constrained), 30 iterations. Seen: 1e-12 relative in every matrix after 200 iterations."""
+@pytest.mark.parametrize("name", ["afw_like_structure", "afw_like"])
+def test_arrow_solve_is_the_full_least_squares_solve(monkeypatch, name):
+    """The minimum-state steps' arrow-structured solve against the full constrained least-squares solve (the
+    reference, forced by raising ARROW_ROWS): the AFW-like structure case (20 rows, 24 columns) and the six-mode
+    case (6 rows, 10 columns), the rigid roll column's slope constrained, 30 iterations. Seen: 1e-12 relative in
+    every matrix after 200 iterations (20 rows), 5e-12 (6 rows)."""
     from omase import rfa as rfa_mod
     from omase.case import load_case
     from omase.statespace import case_gaf
     from omase_test_support import ROOT
 
-    case = load_case(ROOT / "cases" / "afw_like" / "afw_like_structure.yaml")
+    case = load_case(ROOT / "cases" / "afw_like" / f"{name}.yaml")
     assert case.n >= rfa_mod.ARROW_ROWS  # the arrow solve serves this case
     Q = np.concatenate([case.Qs, case.Qc], axis=2)
     rigid = np.r_[np.max(np.abs(case.Ks), axis=0) == 0.0, np.zeros(case.nc, bool)]

@@ -297,3 +297,20 @@ def test_the_automatic_fit_computes_each_exact_solution_once(afw, monkeypatch):
     np.testing.assert_allclose(plain.D, rfa.D, rtol=1e-12)
     np.testing.assert_allclose(plain.E, rfa.E, rtol=1e-12)
     np.testing.assert_allclose(plain.A0, rfa.A0, rtol=1e-12)
+
+
+def test_a_margin_at_the_end_of_the_searched_range_agrees_with_none_beyond_it():
+    """Both solutions search gains 1/100..100 and phases +-180 deg: a margin one finds within tolerance of the end
+    (20 log10(100) = 40 dB, 180 deg) and the other does not find (its crossing just beyond) is one answer; away
+    from the end, or beyond the tolerance, it is a disagreement, and so is a plain difference beyond tolerance."""
+    from omase.verification import margin_disagreement
+
+    assert margin_disagreement("gm_pos", None, None, (39.8, 230.0), 0.5, "dB") is None
+    assert margin_disagreement("gm_pos", 39.6, 230.0, None, 0.5, "dB") is None
+    assert margin_disagreement("gm_neg", None, None, (-39.9, 10.0), 0.5, "dB") is None
+    assert margin_disagreement("pm_pos", 178.5, 40.0, None, 2.0, "deg") is None
+    assert "none (state space) vs 39.400 dB" in margin_disagreement("gm_pos", None, None, (39.4, 230.0), 0.5, "dB")
+    assert margin_disagreement("gm_neg", None, None, (39.9, 10.0), 0.5, "dB") is not None  # the other end's sign
+    assert margin_disagreement("pm_neg", None, None, (-120.0, 5.0), 2.0, "deg") is not None
+    assert "+0.600 dB" in margin_disagreement("gm_pos", 10.6, 50.0, (10.0, 50.0), 0.5, "dB")
+    assert margin_disagreement("gm_pos", 10.4, 50.0, (10.0, 50.0), 0.5, "dB") is None
