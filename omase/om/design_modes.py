@@ -100,6 +100,10 @@ def optimise_design_modes(
                 f(msg)
 
     d = case.design
+    if d is None or "lower" not in d or "upper" not in d:
+        raise ValueError(
+            f"{case.file}: design cycles need structural design arrays with bounds (structure.design: lower, upper)"
+        )
     span = np.asarray(d["upper"], float) - np.asarray(d["lower"], float)
     values = dict(start or {})
     p = np.asarray(values.get("p_struct", d.get("p0", np.ones(len(d["names"])))), float).ravel()

@@ -122,3 +122,14 @@ def test_the_committed_report_is_what_the_study_writes(study, case20):
     for i, (a, b) in enumerate(zip(new, ref), 1):
         cmp._text(a, b, f"reports/goland/structure.md line {i}", 1e-6, 1e-9, diffs)
     assert not diffs, "\n".join(diffs[:10])
+
+
+def test_design_cycles_need_a_basis_with_bounds(case20):
+    """A case without structural design arrays, or without their bounds, is refused with the field named."""
+    from omase.om.design_modes import optimise_design_modes
+
+    with pytest.raises(ValueError, match="structure.design"):
+        design_mode_case(replace(case20, design=None), st.P30, 6)
+    d = {k: v for k, v in case20.design.items() if k not in ("lower", "upper")}
+    with pytest.raises(ValueError, match="lower, upper"):
+        optimise_design_modes(replace(case20, design=d), 6, st.slsqp)
