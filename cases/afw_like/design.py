@@ -42,17 +42,28 @@ ROOT = HERE.parents[1]
 # of CPU, 119 s for two workers at best): 141 s wall in the order before (path, structure, minimum J, filter, KS:
 # the KS study started last, at 77 s), 121 s in this order by those times; the next run in this order, slower still
 # (255 s of CPU), took 137 s. With --quick the structure study is the longest too (27 s against 23 s for all the
-# others): the same order serves both.
+# others): the same order serves both. Its runs are independent, so it runs in two parts (part B, the
+# w = 0.25 run, alone; part A, the control-only and w = 4 runs), one on each worker, and its report is written from
+# both: --quick 32-33 -> 29 s wall in the same slow hour (part B 24 s, the other seven jobs 30 s of CPU); the full
+# study 139 s either way in a slow hour (268 s of CPU, the floor 134 s).
 STUDIES = [
     ("study_flutter_path", [], []),
-    ("study_structure", [], ["--maxiter", "3", "--weights", "1"]),
+    (
+        "study_structure_b",
+        ["--no-control-only", "--weights", "0.25"],
+        ["--no-control-only", "--maxiter", "3", "--weights", "1"],
+    ),
+    ("study_structure_a", ["--weights", "4"], ["--maxiter", "3", "--weights"]),
     ("study_filter", [], ["--maxiter", "3"]),
     ("study_ks", [], ["--maxiter", "3", "--scan", "5"]),
     ("study_min_j", [], ["--maxiter", "3", "--slsqp-maxiter", "3"]),
     ("study_start", [], []),
     ("analyse", [], []),
 ]
-PATH_STUDIES = {"study_flutter_path", "study_structure", "study_min_j", "study_filter"}
+PATH_STUDIES = {"study_flutter_path", "study_structure_a", "study_structure_b", "study_min_j", "study_filter"}
+# The structure study's runs in two parts on the two workers (its runs are independent), each saved to the run's
+# scratch folder; its report is written from both when both are done.
+PARTS = {"study_structure_a": "study_structure", "study_structure_b": "study_structure"}
 REPORTS = [
     ("The case", "afw_like.md"),
     ("1. Start point: Table 2 and the root loci (Fig. 2)", "start.md"),
@@ -98,7 +109,8 @@ def _study(name: str, argv: list[str], out: Path) -> int:
         nv = ["--no-verify"] if os.environ.get("OMASE_VERIFY") == "0" else []
         rc = cli(["analyse", rel(HERE / "afw_like.yaml"), "--report", rel(out), "--max-omega", "400", *nv])
         return 0 if rc == 3 else rc  # 3: the start law is not cleared (it flutters below q_d): the report says so
-    spec = importlib.util.spec_from_file_location(f"afw_like_{name}", HERE / f"{name}.py")
+    script = PARTS.get(name, name)
+    spec = importlib.util.spec_from_file_location(f"afw_like_{script}", HERE / f"{script}.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod.main([*argv, "--out", str(out)])
@@ -233,7 +245,8 @@ def main(argv: list[str] | None = None) -> int:
     write_atomic_text(out / MARKER, "written by omase design; its files are regenerated on every run\n")
     t0 = time.perf_counter()
     failed = []
-    print(f"omase design: {len(STUDIES)} studies of the AFW-like wing on {args.jobs} processes -> {out}", flush=True)
+    n_studies = len({PARTS.get(n, n) for n, _, _ in STUDIES})
+    print(f"omase design: {n_studies} studies of the AFW-like wing on {args.jobs} processes -> {out}", flush=True)
     if is_pinned():
         print(f"  {pinned_environment()[1]}", flush=True)
     scratch = tempfile.TemporaryDirectory(prefix="omase-design-")  # private (0700), removed at the end
@@ -242,16 +255,33 @@ def main(argv: list[str] | None = None) -> int:
         scratch,
         ProcessPoolExecutor(max_workers=max(1, args.jobs), mp_context=multiprocessing.get_context("fork")) as pool,
     ):
+        parts = {n: Path(scratch.name) / f"{n}.pickle" for n in PARTS}
         futs = [
-            pool.submit(_run, n, [*(q if args.quick else a), *(memo if n in PATH_STUDIES else [])], out, args.quiet)
+            pool.submit(
+                _run,
+                n,
+                [
+                    *(q if args.quick else a),
+                    *(memo if n in PATH_STUDIES else []),
+                    *(["--save", str(parts[n])] if n in parts else []),
+                ],
+                out,
+                args.quiet,
+            )
             for n, a, q in STUDIES
         ]
-        for k, f in enumerate(as_completed(futs), 1):
-            name, dt, rc = f.result()
+        n_jobs = len(STUDIES) + 1  # and the structure study's report from its parts
+
+        def done(k: int, name: str, dt: float, rc: int) -> None:
             if rc:
                 failed.append(name)
             state = "done" if rc == 0 else f"FAILED (exit {rc}: {_last_line(out, name)}; see histories/{name}.log)"
-            print(f"  [{k}/{len(STUDIES)}] {name:20s} {state} in {dt:5.1f} s", flush=True)
+            print(f"  [{k}/{n_jobs}] {name:20s} {state} in {dt:5.1f} s", flush=True)
+
+        for k, f in enumerate(as_completed(futs), 1):
+            done(k, *f.result())
+        if not any(n in failed for n in parts):
+            done(n_jobs, *_run("study_structure", ["--merge", *map(str, parts.values())], out, args.quiet))
     dpath, records = designs_json(out)
     path = readme(out, args.quick, records)
     n_ok = sum(1 for r in records if r["verified"])

@@ -16,6 +16,7 @@ doublet-lattice aerodynamics) beside the prediction of the baseline's six modes,
 
 from __future__ import annotations
 
+import pickle
 import sys
 import time
 from pathlib import Path
@@ -25,6 +26,7 @@ import numpy as np
 from omase.case import load_case
 from omase.fits import fit_case, load_or_fit
 from omase.om.verified import design_record
+from omase.outputs import write_atomic
 from omase.stability.flutter import flutter
 from omase.stability.frequency_domain import FDSystem, exact_flutter, exact_margins
 from omase.stability.margins import margins
@@ -219,13 +221,48 @@ def main(argv=None) -> int:
     # of before), so the limit leaves room; the others end before either way (20-32 and 60-62 iterations).
     ap = frame.parser(maxiter=100, path_memo=True)
     ap.add_argument("--weights", type=float, nargs="*", default=[4.0, 0.25], help="mass-penalty weights w")
+    ap.add_argument(
+        "--no-control-only", action="store_true", help="leave out the control-only run (default: it runs first)"
+    )
+    ap.add_argument(
+        "--save",
+        type=Path,
+        default=None,
+        help="write the runs and their fresh checks to this pickle instead of the report (a part of the study, "
+        "for `omase design` to run on two workers)",
+    )
+    ap.add_argument(
+        "--merge", type=Path, nargs="+", default=None, help="write the report of the parts saved with --save"
+    )
     args, case, out = frame.start(ap, argv, histories=True)
     scase = load_case(STRUCTURE_CASE)
+    if args.merge:
+        runs, checks = [], []
+        for f in args.merge:
+            with open(f, "rb") as fh:
+                part = pickle.load(fh)
+            runs += part["runs"]
+            checks += part["checks"]
+            G0 = part["G0"]
+        # The control-only run first, then the structural runs in the order of the parts and their weights.
+        runs.sort(key=lambda r: r["weight"] is not None)
+        return report(case, scase, G0, runs, checks, out)
     G0 = start_gains(case, args.path_memo)
-    runs = [design(scase, None, args.maxiter, out / "histories" / "structure_control_only.sql", G0)]
+    runs = []
+    if not args.no_control_only:
+        runs.append(design(scase, None, args.maxiter, out / "histories" / "structure_control_only.sql", G0))
     for w in args.weights:
         runs.append(design(scase, w, args.maxiter, out / "histories" / f"structure_w{w:g}.sql", G0))
-    checks = [(r, fresh_check(case, scase, r)) for r in runs[1:]]
+    checks = [(r, fresh_check(case, scase, r)) for r in runs if r["weight"] is not None]
+    if args.save is not None:
+        write_atomic(args.save, lambda fh: pickle.dump({"runs": runs, "checks": checks, "G0": G0}, fh))
+        return 0
+    return report(case, scase, G0, runs, checks, out)
+
+
+def report(case, scase, G0: np.ndarray, runs: list[dict], checks: list[tuple], out: Path) -> int:
+    """The trade plot and the report of the runs (the control-only run first) and their fresh checks, from the
+    start gains ``G0``."""
 
     # One colour per design in every panel (the legend of the first names them); o cleared, x not cleared.
     fig, (a1, a2, a3) = frame.subplots(1, 3, figsize=(14, 4.2))

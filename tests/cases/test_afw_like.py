@@ -224,7 +224,7 @@ def test_design_quick_runs_every_study_and_writes_the_readme(tmp_path):
         timeout=600,
     )
     assert r.returncode in (0, 3), r.stdout + r.stderr  # 3: a final design of the shortened runs not verified
-    assert "[7/7]" in r.stdout and "summary:" in r.stdout
+    assert "[9/9]" in r.stdout and "summary:" in r.stdout  # 7 studies, the structure study in two parts and its report
     text = (tmp_path / "README.md").read_text()
     for name in ("afw_like.md", "start.md", "flutter_path.md", "min_j.md", "structure.md", "ks.md", "filter.md"):
         assert (tmp_path / name).is_file(), name
