@@ -147,7 +147,7 @@ def check(label: str, p: np.ndarray, case20: Case, base6: Case, path_rfa=None) -
                 if (a is None) != (ref_v is None):
                     r["off"].append(f"{name} ({src}) {a} vs {ref_v}")
                 elif a is not None and abs(a / ref_v - 1) > AGREE:
-                    r["off"].append(f"{name} ({src}) {a / ref_v - 1:+.2%}")
+                    r["off"].append(f"{name} ({src}) {100 * (a / ref_v - 1):+.2f} %")
     rows[f"reference: fresh {N_REF} modes (exact)"] = {"q_x": q_ref, "w_x": w_ref, "w": frequencies(ref)}
     mass = float(ModalBasis.from_design(case20.design).mass(p))
     return {"label": label, "p": p, "rows": rows, "mass": mass}
@@ -286,7 +286,7 @@ def report(case20: Case, run, checks: list[dict], ders: list[dict]) -> str:
         "modes and the 20-vector basis with Eq. 25-26 (exact on their tables), a fresh six-mode analysis with its "
         f"own automatic fit, and the reference: a fresh modal analysis with {N_REF} modes of the modified FE model, "
         f"exact on its own strip-theory tables. State space [exact]; a row agrees when q_f and omega_f are within "
-        f"{AGREE:.0%} of the reference.",
+        f"{100 * AGREE:g} % of the reference.",
         "",
         "| design | model | frequencies 1-3 [rad/s] | q_f [Pa] | omega_f [rad/s] | agrees with the reference |",
         "|---|---|---|---|---|---|",
