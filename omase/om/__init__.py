@@ -7,6 +7,7 @@ The components hold no numerics of their own: they map core functions and core d
 
 from .control import ControlEffectivenessComp, DependentGainComp, RollMomentComp
 from .damping import DampingKSComp, MarginDampingKSComp
+from .design_modes import DesignModeOptimisation, optimise_design_modes
 from .disk import DiskMarginsComp
 from .driver import SteepestDescentDriver
 from .flutter import FlutterComp, MatchedFlutterComp
@@ -40,6 +41,8 @@ __all__ = [
     "optimise_verified_conditions",
     "verify_conditions",
     "optimise_verified",
+    "optimise_design_modes",
+    "DesignModeOptimisation",
     "verify_design",
     "VerifiedOptimisation",
 ]
