@@ -105,6 +105,7 @@ def optimise_design_modes(
             f"{case.file}: design cycles need structural design arrays with bounds (structure.design: lower, upper)"
         )
     span = np.asarray(d["upper"], float) - np.asarray(d["lower"], float)
+    span = np.where(span > 0, span, 1.0)  # a variable fixed by its bounds does not move: any scale
     values = dict(start or {})
     p = np.asarray(values.get("p_struct", d.get("p0", np.ones(len(d["names"])))), float).ravel()
     recorder = kwargs.pop("recorder", None)
