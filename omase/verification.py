@@ -31,8 +31,6 @@ import numpy as np
 from .stability.disk import disk_geometry
 from .stability.eigen import NOISE, at_origin, eig_lr
 from .stability.frequency_domain import (
-    DB,
-    GAIN_RANGE,
     ExactFlutter,
     ExactSolveError,
     FDSystem,
@@ -43,6 +41,7 @@ from .stability.frequency_domain import (
     k_floor,
     refine_exact,
 )
+from .stability.margins import RANGE_END
 
 METHOD = "frequency-domain, tabulated Q(ik), cubic spline in k"
 TOLERANCE = {"q_f": 0.01, "omega_f": 0.01, "gm_db": 0.5, "pm_deg": 2.0}  # docs/conventions.md defaults
@@ -50,11 +49,10 @@ SAME = 0.1  # crossings agreeing within 10 % in q and omega (and in direction) a
 FULL_LIMIT = 400  # states; above, only the critical points are checked (the large-model path)
 MARGIN_KEYS = (("gm_pos", "gm_pos_db", "gm_db"), ("gm_neg", "gm_neg_db", "gm_db"))
 MARGIN_KEYS += (("pm_pos", "pm_pos_deg", "pm_deg"), ("pm_neg", "pm_neg_deg", "pm_deg"))
-# The end of each margin's search range (gain 1/100..100, phase +-180 deg), where both solutions stop looking: a
-# margin one of them finds within tolerance of it while the other's crossing lies just beyond it ("none") is the
-# same answer, not a disagreement (an optimiser that maximises a margin stops exactly there: GM+ 40.000 dB exact,
-# none in the state space, in the two-condition typical-section design).
-RANGE_END = {"gm_pos": DB * np.log(GAIN_RANGE), "gm_neg": -DB * np.log(GAIN_RANGE), "pm_pos": 180.0, "pm_neg": -180.0}
+# RANGE_END (omase.stability.margins): where both solutions stop looking for a margin. A margin one of them finds
+# within tolerance of it while the other's crossing lies just beyond it ("none") is the same answer, not a
+# disagreement (an optimiser that maximises a margin stops exactly there: GM+ 40.000 dB exact, none in the state
+# space, in the two-condition typical-section design).
 
 
 @dataclass

@@ -19,7 +19,6 @@ import argparse
 import os
 import subprocess
 import sys
-import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -105,7 +104,7 @@ def state_space(case: Case, rfa=None) -> dict:
     m = ASEModel.from_case(case, fit_case(case) if rfa is None else rfa)
     f = flutter(m, case.q_max)
     v = verify(m, f, None, tolerance_of(case), q_unit="Pa")
-    return {"q_f": f.q_f, "omega_f": f.omega_f, "q_x": v.q_f_exact, "w_x": v.omega_f_exact, "ok": bool(v.ok)}
+    return {"q_f": f.q_f, "omega_f": f.omega_f, "q_x": v.q_f_exact, "w_x": v.omega_f_exact}
 
 
 def frequencies(case: Case, n: int = 3) -> np.ndarray:
@@ -149,8 +148,7 @@ def check(label: str, p: np.ndarray, case20: Case, base6: Case, path_rfa=None) -
                 elif a is not None and abs(a / ref_v - 1) > AGREE:
                     r["off"].append(f"{name} ({src}) {100 * (a / ref_v - 1):+.2f} %")
     rows[f"reference: fresh {N_REF} modes (exact)"] = {"q_x": q_ref, "w_x": w_ref, "w": frequencies(ref)}
-    mass = float(ModalBasis.from_design(case20.design).mass(p))
-    return {"label": label, "p": p, "rows": rows, "mass": mass}
+    return {"label": label, "p": p, "rows": rows}
 
 
 def derivatives(p: np.ndarray, case20: Case) -> dict:
@@ -457,15 +455,8 @@ def main(argv=None) -> int:
 
 def cost(case20: Case, p: np.ndarray) -> None:
     """Wall times of one design evaluation with its gradients, a re-basis with its fit, and a fresh evaluation."""
+    from omase.bench import median_time
     from omase.om import problem_from_case
-
-    def t(fn, n=5):
-        ts = []
-        for _ in range(n):
-            t0 = time.perf_counter()
-            fn()
-            ts.append(time.perf_counter() - t0)
-        return float(np.median(ts))
 
     dm = design_mode_case(case20, p, gen.DESIGN_MODES)
     rfa = fit_case(dm)
@@ -481,13 +472,14 @@ def cost(case20: Case, p: np.ndarray) -> None:
     prob.run_model()
     n_states = 2 * dm.n + int(rfa.n_states)
     print(f"states: {n_states} (2 x {dm.n} structural + {int(rfa.n_states)} aerodynamic)")
-    print(f"one design evaluation with gradients (8 variables): {t(evaluate):.3f} s")
-    print(f"one design cycle's design modes: {t(lambda: design_mode_case(case20, p, gen.DESIGN_MODES)):.3f} s")
-    print(f"their automatic fit: {t(lambda: fit_case(dm), 3):.2f} s")
+    print(f"one design evaluation with gradients (8 variables): {median_time(evaluate, 5):.3f} s")
+    modes = median_time(lambda: design_mode_case(case20, p, gen.DESIGN_MODES), 5)
+    print(f"one design cycle's design modes: {modes:.3f} s")
+    print(f"their automatic fit: {median_time(lambda: fit_case(dm), 3):.2f} s")
     low = replace(case20, k=gen.K_TABLE)
-    fresh = t(lambda: state_space(fresh_case(p, gen.N_MODES, low)), 3)
+    fresh = median_time(lambda: state_space(fresh_case(p, gen.N_MODES, low)), 3)
     print(f"one fresh evaluation (six modes, strip tables, automatic fit, flutter): {fresh:.2f} s")
-    ref = t(lambda: exact(fresh_case(p, N_REF, case20)), 3)
+    ref = median_time(lambda: exact(fresh_case(p, N_REF, case20)), 3)
     print(f"one fresh exact evaluation ({N_REF} modes, strip tables, no fit): {ref:.2f} s")
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import openmdao.api as om
 
-from ..stability.margins import DB, GAIN_RANGE, margin_pencil_derivatives, margins
+from ..stability.margins import RANGE_END, margin_pencil_derivatives, margins
 from ..statespace import ASEModel
 from .at_design import AtDesignPressure
 from .checks import declare_eig_checks
@@ -19,7 +19,7 @@ KEYS = (
 )
 # A margin with no crossing in the searched range is saturated at the range's end: at least 40 dB / 180 deg for a
 # stable loop; for an unstable one with no restoring change in the range, the far end the other way (-40 dB, ...).
-CAPS = {"gm_pos": DB * np.log(GAIN_RANGE), "gm_neg": -DB * np.log(GAIN_RANGE), "pm_pos": 180.0, "pm_neg": -180.0}
+CAPS = RANGE_END
 
 
 class MarginsComp(AtDesignPressure, om.ExplicitComponent):

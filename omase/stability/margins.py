@@ -24,6 +24,8 @@ from .sensitivity import Derivatives, map_derivatives
 DB = 20.0 / np.log(10.0)
 DEG = 180.0 / np.pi
 GAIN_RANGE = 100.0
+# The end of each margin's search range (gain 1/GAIN_RANGE..GAIN_RANGE, phase +-180 deg) [dB or deg].
+RANGE_END = {"gm_pos": DB * np.log(GAIN_RANGE), "gm_neg": -DB * np.log(GAIN_RANGE), "pm_pos": 180.0, "pm_neg": -180.0}
 N_GAIN = 61
 N_PHASE = 73
 
