@@ -62,7 +62,7 @@ def test_design_mode_case_is_a_valid_case_file(case20, tmp_path):
     and gives the same exact flutter point."""
     dm = design_mode_case(case20, st.P30, 6)
     back = load_case(save_case(dm, tmp_path / "design_modes.yaml"))
-    assert back.design["p0"] == pytest.approx(st.P30, rel=0, abs=0)
+    assert back.design["p0"] == pytest.approx(st.P30, rel=0, abs=0)  # stored and read back (NPZ float64): exact
     assert st.exact(back)[0] == pytest.approx(st.exact(dm)[0], rel=1e-12)
 
 
