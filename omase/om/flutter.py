@@ -41,7 +41,11 @@ class _InstabilityComp(om.ExplicitComponent):
             # No default that could pass for a design dynamic pressure: NaN until it is set (refused by name).
             self.add_input("q_design", val=np.nan, units=self.options["q_units"], desc="design dynamic pressure")
             self.add_output("FM", val=0.0, desc="flutter margin (q_inst - q_d)/q_d")
-            self.declare_partials("FM", [*self._wrt, "q_design"])
+            # The margin of each mechanism: FM = min(FM_f, FM_div) has a kink where the two meet, and an optimum
+            # there is a smooth one only with each as its own constraint (DesignSpec.fm_bound).
+            self.add_output("FM_f", val=0.0, desc="flutter margin of the flutter crossing alone (q_f - q_d)/q_d")
+            self.add_output("FM_div", val=0.0, desc="margin of the zero-frequency crossing alone (q_div - q_d)/q_d")
+            self.declare_partials(["FM", "FM_f", "FM_div"], [*self._wrt, "q_design"])
         declare_eig_checks(self, self.options["model"])
         self._key = None
         self.result = None
@@ -72,27 +76,35 @@ class _InstabilityComp(om.ExplicitComponent):
         mechanisms."""
         return res.divergence is None or (res.q_f is not None and res.q_f <= res.divergence_q)
 
+    def _q_values(self, res) -> dict:
+        """``q_f``, ``q_div`` and ``q_inst`` as the outputs give them (no crossing below q_max: q_max)."""
+        q_max = self.options["q_max"]
+        found = res.q_f is not None and res.critical is not None
+        q = {"q_f": res.q_f if found else q_max, "q_div": res.divergence_q if res.divergence is not None else q_max}
+        return q | {"q_inst": min(q["q_f"], q["q_div"])}
+
+    _FM_OF = (("FM", "q_inst"), ("FM_f", "q_f"), ("FM_div", "q_div"))  # each margin and the q it is made of
+
     def _fm(self, inputs, outputs, start) -> None:
         if self.options["with_fm"]:
-            if start is not None:
-                outputs["FM"] = -1.0 - start[0]
-            else:
-                outputs["FM"] = (outputs["q_inst"] - inputs["q_design"]) / inputs["q_design"]
+            for fm, q in self._FM_OF:
+                if start is not None:
+                    outputs[fm] = -1.0 - start[0]
+                else:
+                    outputs[fm] = (outputs[q] - inputs["q_design"]) / inputs["q_design"]
 
-    def _fm_partials(self, inputs, partials, res, start, d_inst: dict) -> None:
-        """FM's partials: d q_inst / q_d, or (unstable from the start) minus the root's damping derivative."""
+    def _fm_partials(self, inputs, partials, outputs: dict, start, d_q: dict) -> None:
+        """The margins' partials: ``d q / q_d`` of each (``outputs``: the q values as computed, ``d_q``: their
+        partials by output name), or (unstable from the start) minus the root's damping derivative."""
         if not self.options["with_fm"]:
             return
         q_d = inputs["q_design"]
         start_d = self._iface.restrict(start[1]) if start is not None else None
-        for n in self._wrt:
-            # Unstable from the start: FM = -1 - sigma of the most unstable root (its Eq. 15 derivative).
-            partials["FM", n] = -start_d[n] if start is not None else np.ravel(d_inst[n]) / q_d
-        if start is not None:
-            partials["FM", "q_design"] = 0.0
-        else:
-            q_inst = res.q_inst if res.q_inst is not None else self.options["q_max"]
-            partials["FM", "q_design"] = -q_inst / q_d**2
+        for fm, q in self._FM_OF:
+            for n in self._wrt:
+                # Unstable from the start: FM = -1 - sigma of the most unstable root (its Eq. 15 derivative).
+                partials[fm, n] = -start_d[n] if start is not None else np.ravel(d_q[q][n]) / q_d
+            partials[fm, "q_design"] = 0.0 if start is not None else -outputs[q] / q_d**2
 
 
 class FlutterComp(_InstabilityComp):
@@ -140,16 +152,14 @@ class FlutterComp(_InstabilityComp):
 
     def compute(self, inputs, outputs):
         res, start = self._solve(inputs)
-        q_max = self.options["q_max"]
         if start is not None:  # an elastic root unstable as q -> 0: no flutter point, FM from its damping
             outputs["q_f"] = outputs["q_div"] = outputs["q_inst"] = 0.0
             outputs["omega_f"] = self._start_omega(res)
         else:
             found = res.q_f is not None and res.critical is not None
-            outputs["q_f"] = res.q_f if found else q_max
+            for k, v in self._q_values(res).items():
+                outputs[k] = v
             outputs["omega_f"] = res.omega_f if found else 0.0
-            outputs["q_div"] = res.divergence_q if res.divergence is not None else q_max
-            outputs["q_inst"] = min(outputs["q_f"][0], outputs["q_div"][0])
         self._fm(inputs, outputs, start)
 
     def _crossing_partials(self, res, c, q: float) -> tuple[dict, dict]:
@@ -175,7 +185,7 @@ class FlutterComp(_InstabilityComp):
             partials["omega_f", n] = d_w[n]
             partials["q_div", n] = d_d[n]
             partials["q_inst", n] = d_i[n]
-        self._fm_partials(inputs, partials, res, start, d_i)
+        self._fm_partials(inputs, partials, self._q_values(res), start, {"q_f": d_f, "q_div": d_d, "q_inst": d_i})
 
 
 class MatchedFlutterComp(_InstabilityComp):
@@ -232,7 +242,6 @@ class MatchedFlutterComp(_InstabilityComp):
 
     def compute(self, inputs, outputs):
         res, start = self._solve(inputs)
-        q_max = self.options["q_max"]
         if start is not None:
             for k in ("V_f", "q_f", "V_div", "q_div", "q_inst"):
                 outputs[k] = 0.0
@@ -240,12 +249,10 @@ class MatchedFlutterComp(_InstabilityComp):
         else:
             found = res.V_f is not None and res.critical is not None
             outputs["V_f"] = res.V_f if found else self._V_max()
-            outputs["q_f"] = res.q_f if found else q_max
             outputs["omega_f"] = res.omega_f if found else 0.0
-            div = res.divergence is not None
-            outputs["V_div"] = float(res.divergence.t) if div else self._V_max()
-            outputs["q_div"] = res.divergence_q if div else q_max
-            outputs["q_inst"] = min(outputs["q_f"][0], outputs["q_div"][0])
+            outputs["V_div"] = float(res.divergence.t) if res.divergence is not None else self._V_max()
+            for k, v in self._q_values(res).items():
+                outputs[k] = v
         self._fm(inputs, outputs, start)
 
     def compute_partials(self, inputs, partials):
@@ -262,14 +269,15 @@ class MatchedFlutterComp(_InstabilityComp):
         Vf = res.V_f if res.V_f is not None else 0.0
         Vd = float(res.divergence.t) if res.divergence is not None else 0.0
         flutter_lower = self._flutter_lower(res)
-        d_inst = {}
+        d_q = {"q_f": {}, "q_div": {}, "q_inst": {}}
         for n in names:
             dqf, dqd = rho * Vf * np.ravel(dVf[n]), rho * Vd * np.ravel(dVd[n])  # q = rho V^2 / 2
-            d_inst[n] = dqf if flutter_lower else dqd
+            d_q["q_f"][n], d_q["q_div"][n] = dqf, dqd
+            d_q["q_inst"][n] = dqf if flutter_lower else dqd
             partials["V_f", n] = np.ravel(dVf[n])
             partials["q_f", n] = dqf
             partials["omega_f", n] = np.ravel(dwf[n])
             partials["V_div", n] = np.ravel(dVd[n])
             partials["q_div", n] = dqd
-            partials["q_inst", n] = d_inst[n]
-        self._fm_partials(inputs, partials, res, start, d_inst)
+            partials["q_inst", n] = d_q["q_inst"][n]
+        self._fm_partials(inputs, partials, self._q_values(res), start, d_q)

@@ -22,7 +22,7 @@ from .disk import DiskMarginsComp
 from .driver import SteepestDescentDriver
 from .flutter import FlutterComp, MatchedFlutterComp
 from .margins import MarginsComp
-from .objective import ObjectiveComp
+from .objective import FMBoundComp, ObjectiveComp
 from .pencil import pencil_names
 from .statespace import StateSpaceComp
 from .structure import GeneralizedStructureComp, StructuralModificationComp
@@ -62,7 +62,10 @@ class DesignSpec:
     (options of :class:`~omase.om.disk.DiskMarginsComp`: ``skew``, ``ks_rho``); ``struct_bounds`` may
     hold arrays (one bound per structural variable); ``mass_penalty`` ``w``: add the output
     ``J_mass = J + w (m - m0)/m0`` with ``m`` the basis's structural mass ``mass_struct``;
-    ``fm_weight``: the 0.1 of J (0: J = 1/GM_m, when flutter is a constraint); ``law``: filter parameters of
+    ``fm_weight``: the 0.1 of J (0: J = 1/GM_m, when flutter is a constraint); ``fm_bound``: J made of a design
+    variable ``FM_b`` with the constraint ``FM_gap = [FM_f - FM_b, FM_div - FM_b] >= 0`` instead of
+    ``FM = min(FM_f, FM_div)`` (the same optimum, as J decreases in FM, but smooth where the flutter and the
+    zero-frequency crossings meet: SLSQP stalls on that kink of FM); ``law``: filter parameters of
     the case's dynamic law that are design variables (their names, ``law[<loop>].<block>.<param>``, or True for
     all), within ``law_bounds`` times their starting values; ``density``: flutter as the matched point at that
     density (:class:`~omase.om.flutter.MatchedFlutterComp`: ``V_f``, ``q_f = rho V_f^2 / 2``, ``omega_f``, the
@@ -91,6 +94,7 @@ class DesignSpec:
     disk: dict | None = None
     mass_penalty: float | None = None
     fm_weight: float = 0.1
+    fm_bound: bool = False
     law: list[str] | bool | None = None
     law_bounds: tuple = (0.5, 2.0)
     density: float | None = None
@@ -261,8 +265,11 @@ class ASEDesignGroup(om.Group):
                 self.add_subsystem(
                     "objective",
                     ObjectiveComp(n_loops=len(loops), ks_rho=spec.ks_rho, fm_weight=spec.fm_weight),
-                    promotes=["*"],
+                    promotes=["*"] if not spec.fm_bound else ["J", "gm_pos_db", ("FM", "FM_b")],
                 )
+                if spec.fm_bound:
+                    self.add_subsystem("fm_bound", FMBoundComp(), promotes=["*"])
+                    self.set_input_defaults("FM_b", val=0.0)
                 if spec.mass_penalty is not None:
                     if basis is None or not np.any(basis.dmass) or basis.mass0 <= 0:
                         raise ValueError("mass_penalty needs structural variables whose basis carries mass0 and dmass")
@@ -458,6 +465,11 @@ def problem_from_case(
         prob.model.add_objective(objective, **(objective_options or {}))
         if s.roll_constraint and s.roll is not None:
             prob.model.add_constraint("roll_moment", equals=s.L_req, ref=abs(s.L_req) or 1.0)
+        if s.fm_bound:
+            # FM >= -2 everywhere (-1 - sigma with |sigma| <= 1 for a loop unstable from the start); FM_f and
+            # FM_div saturate at q_max/q_d - 1.
+            prob.model.add_design_var("FM_b", lower=-2.0, upper=float(q_max / q_d) - 1.0, ref=1.0)
+            prob.model.add_constraint("FM_gap", lower=0.0, ref=1.0)
         for name, kw in (constraints or {}).items():
             prob.model.add_constraint(name, **({"ref": CONSTRAINT_REF[name]} if name in CONSTRAINT_REF else {}) | kw)
         if recorder is not None:
@@ -468,7 +480,16 @@ def problem_from_case(
     set_condition_start(prob, "", case, model, s, q_d, case_design=spec.get("struct") == "case")
     prob.model_path = Path(case.path) if case.path is not None else None
     prob.omase_case, prob.omase_spec, prob.omase_q_max = case, s, float(q_max)
+    if s.fm_bound and driver is not None:
+        start_fm_bound(prob)
     return prob
+
+
+def start_fm_bound(prob: om.Problem) -> None:
+    """``FM_b`` (``DesignSpec.fm_bound``) at the margin of the current design, ``min(FM_f, FM_div)``: a feasible
+    start whose J is the paper's (one evaluation, which the driver's first one reuses)."""
+    prob.run_model()
+    prob.set_val("FM_b", prob.get_val("FM"))
 
 
 UNIT_STEADY_BLOCKS = ("notch", "lowpass2", "lowpass1", "leadlag")  # F(0) = 1 whatever their parameters

@@ -131,6 +131,9 @@ def problem_from_cases(
     bounds moved inward (:func:`omase.om.verified.offset_constraints`)."""
     if not conditions:
         raise ValueError("problem_from_cases needs at least one flight condition")
+    if spec.get("fm_bound"):
+        # J_worst aggregates each condition's J; one bound per condition would be a design variable per condition.
+        raise ValueError("fm_bound is an option of one flight condition (problem_from_case), not of problem_from_cases")
     prepared = []
     for i, c in enumerate(conditions):
         own = dict(spec) | {k: v for k, v in (("q_design", c.q_design), ("density", c.density), ("q_max", c.q_max))}

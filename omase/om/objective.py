@@ -1,4 +1,4 @@
-"""ObjectiveComp: J = 0.1/FM + 1/GM_m (Eq. 42-43)."""
+"""ObjectiveComp: J = 0.1/FM + 1/GM_m (Eq. 42-43); FMBoundComp: the margin of J bounded by each mechanism's."""
 
 from __future__ import annotations
 
@@ -33,3 +33,22 @@ class ObjectiveComp(om.ExplicitComponent):
         _, dfm, dgm = objective(inputs["FM"][0], inputs["gm_pos_db"], o["ks_rho"], o["fm_weight"])
         partials["J", "FM"] = dfm
         partials["J", "gm_pos_db"] = dgm
+
+
+class FMBoundComp(om.ExplicitComponent):
+    """``FM_gap = [FM_f - FM_b, FM_div - FM_b]``: with ``FM_gap >= 0`` a design variable ``FM_b`` in J is the
+    smaller of the flutter and the zero-frequency margins at an optimum (J decreases in FM), without the kink of
+    ``FM = min(FM_f, FM_div)`` where the two meet (``DesignSpec.fm_bound``). Linear: constant partials."""
+
+    def setup(self):
+        self.add_input("FM_f", val=1.0, desc="flutter margin of the flutter crossing (q_f - q_d)/q_d")
+        self.add_input("FM_div", val=1.0, desc="margin of the zero-frequency crossing (q_div - q_d)/q_d")
+        self.add_input("FM_b", val=0.0, desc="the flutter margin J is made of, bounded by both")
+        self.add_output("FM_gap", shape=2, desc="FM_f - FM_b, FM_div - FM_b (>= 0 at a feasible design)")
+        self.declare_partials("FM_gap", "FM_f", rows=[0], cols=[0], val=1.0)
+        self.declare_partials("FM_gap", "FM_div", rows=[1], cols=[0], val=1.0)
+        self.declare_partials("FM_gap", "FM_b", rows=[0, 1], cols=[0, 0], val=-1.0)
+        declare_cs_checks(self)
+
+    def compute(self, inputs, outputs):
+        outputs["FM_gap"] = [inputs["FM_f"][0] - inputs["FM_b"][0], inputs["FM_div"][0] - inputs["FM_b"][0]]

@@ -42,7 +42,7 @@ from ..stability.flutter import flutter
 from ..statespace import ASEModel, model_inputs, model_with_inputs
 from ..verification import Verification, tolerance_of, unverified, verify
 from .driver import SteepestDescentDriver
-from .group import ASEDesignGroup, problem_from_case
+from .group import ASEDesignGroup, problem_from_case, start_fm_bound
 from .optimality import driver_optimality
 from .progress import ProgressRecorder, sink
 
@@ -334,6 +334,8 @@ def optimise_verified(
         )
         for k, v in (start or {}).items():
             prob.set_val(k, v)
+        if prob.omase_spec.fm_bound and start:
+            start_fm_bound(prob)
         watch(prob, "")
         begin = design_values(prob)
         prob.run_driver()
@@ -372,6 +374,8 @@ def optimise_verified(
         prob = problem_from_case(case, driver=drv, recorder=rec, rfa=rfa, **problem_kwargs)
         for k, v in values.items():
             prob.set_val(k, v)
+        if prob.omase_spec.fm_bound and values:
+            start_fm_bound(prob)  # at this round's start design, on this round's fit
         watch(prob, f"round {r}, ")
         begin = design_values(prob)
         prob.run_driver()

@@ -178,6 +178,14 @@ def test_objective_is_eq42_and_checks_by_complex_step(ks_rho):
     assert_check_partials(p.check_partials(out_stream=None), atol=1e-12, rtol=1e-12)
 
 
+def test_fm_bound_gap_is_each_margin_above_the_bound_and_checks_plainly():
+    from omase.om.objective import FMBoundComp
+
+    p = _prob(FMBoundComp(), {"FM_f": 0.7, "FM_div": 0.35, "FM_b": 0.3})
+    assert p.get_val("FM_gap") == pytest.approx([0.4, 0.05], abs=1e-15)
+    assert_check_partials(p.check_partials(out_stream=None), atol=1e-12, rtol=1e-12)
+
+
 def test_objective_is_continuous_and_decreasing_through_instability():
     """J never rewards instability and never freezes: it falls as each margin grows, also below zero, with a
     gradient that is never zero; it is Eq. 42 above the knees and continuous at them."""

@@ -63,6 +63,8 @@ def test_totals_of_the_worst_case_match_finite_differences():
 def test_conditions_must_share_the_layout():
     with pytest.raises(ValueError, match="actuators and sensors"):
         problem_from_cases([FlightCondition(CASE), FlightCondition(CASES / "ase.yaml")])
+    with pytest.raises(ValueError, match="fm_bound is an option of one flight condition"):
+        problem_from_cases(_conditions(), gains=GAINS, fm_bound=True)
 
 
 def test_slsqp_designs_for_every_condition_and_verifies_each():
