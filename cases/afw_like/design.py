@@ -33,19 +33,12 @@ from omase.reproducible import PIN_FLAG, is_pinned, pinned_environment
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 
-# (study, arguments, arguments with --quick), handed to the workers in this order (the flutter-only path, 3 s, first:
-# the minimum-J, filter and structure studies start from it and read it from the run's memo when it is there,
-# PATH_STUDIES; else each computes it itself, the same path: it is deterministic). The structure study is the longest
-# and starts at once on the second worker; the first takes the filter and KS studies (the next longest) and the
-# minimum-J study goes to whichever is free first. Measured on a 2-core AMD EPYC 9005 (Zen 5), pinned kernels, in a
-# slow hour: structure 95 s, KS 64 s, filter 55 s, minimum J 18 s, path 3 s, start 2 s, the case report 1 s (238 s
-# of CPU, 119 s for two workers at best): 141 s wall in the order before (path, structure, minimum J, filter, KS:
-# the KS study started last, at 77 s), 121 s in this order by those times; the next run in this order, slower still
-# (255 s of CPU), took 137 s. With --quick the structure study is the longest too (27 s against 23 s for all the
-# others): the same order serves both. Its runs are independent, so it runs in two parts (part B, the
-# w = 0.25 run, alone; part A, the control-only and w = 4 runs), one on each worker, and its report is written from
-# both: --quick 32-33 -> 29 s wall in the same slow hour (part B 24 s, the other seven jobs 30 s of CPU); the full
-# study 139 s either way in a slow hour (268 s of CPU, the floor 134 s).
+# (study, arguments, arguments with --quick). The flutter-only path (3-6 s) goes first: the minimum-J, filter and
+# structure studies start from it and read it from the run's memo when it is there (PATH_STUDIES; else each computes
+# it itself, the same path: it is deterministic). The structure study's runs are independent, so it runs in two parts
+# (part B, the w = 0.25 run, alone; part A, the control-only and w = 4 runs), one on each worker, and its report is
+# written from both. With --quick the jobs are handed out in this order (part B, 24-27 s, is the longest job: the
+# other seven take 30 s of CPU together; 29 s wall in a slow hour); without, in FULL_ORDER.
 STUDIES = [
     ("study_flutter_path", [], []),
     (
@@ -54,11 +47,26 @@ STUDIES = [
         ["--no-control-only", "--maxiter", "3", "--weights", "1"],
     ),
     ("study_structure_a", ["--weights", "4"], ["--maxiter", "3", "--weights"]),
-    ("study_filter", [], ["--maxiter", "3"]),
+    ("study_filter", [], ["--maxiter", "3", "--maxiter-joint", "3"]),
     ("study_ks", [], ["--maxiter", "3", "--scan", "5"]),
     ("study_min_j", [], ["--maxiter", "3", "--slsqp-maxiter", "3"]),
     ("study_start", [], []),
     ("analyse", [], []),
+]
+# The order the workers take the jobs in. Full runs (2-core AMD EPYC 9005, pinned kernels, a slow hour, after the
+# filter study's FM bound): structure part A 73 s, KS 60 s, structure part B 40 s, filter 31 s, minimum J 22 s,
+# path 6 s, the rest 2 s (234 s of CPU): in the order above the KS study waited for part A (133 s wall); taking
+# part A, then the KS and filter studies, then part B, about 120 s by those times. With --quick part B is the
+# longest job (27 s against 4-8 s for each other): the order above.
+FULL_ORDER = [
+    "study_flutter_path",
+    "study_structure_a",
+    "study_ks",
+    "study_filter",
+    "study_structure_b",
+    "study_min_j",
+    "study_start",
+    "analyse",
 ]
 PATH_STUDIES = {"study_flutter_path", "study_structure_a", "study_structure_b", "study_min_j", "study_filter"}
 # The structure study's runs in two parts on the two workers (its runs are independent), each saved to the run's
@@ -268,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
                 out,
                 args.quiet,
             )
-            for n, a, q in STUDIES
+            for n, a, q in (STUDIES if args.quick else sorted(STUDIES, key=lambda x: FULL_ORDER.index(x[0])))
         ]
         n_jobs = len(STUDIES) + 1  # and the structure study's report from its parts
 

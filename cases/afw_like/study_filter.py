@@ -32,6 +32,10 @@ import study_frame as frame  # noqa: E402
 
 LOWPASS = {"omega": 250.0, "zeta": 0.7}  # above the flutter frequencies (184-214 rad/s), below the actuators'
 NOTCH_DAMPING = {"zeta_zero": 0.1, "zeta_pole": 0.5}
+# The joint run has 12 variables (2 gains, 10 filter parameters): one round of up to 150 SLSQP iterations (it
+# stopped by itself after 111) reached J 0.296 in 36 s where rounds of 30 reached 0.389 in one round (with the
+# FM bound) or 0.301 in four (without it, 55 s): each refit round restarted the quasi-Newton model.
+MAXITER_JOINT = 150
 ROLL_OMEGA = 2 * np.pi  # rad/s: the roll response's band (1 Hz) where the filters' phase lag is read
 
 
@@ -49,11 +53,14 @@ def filtered(case):
 
 
 def run(case, G0, law: bool, label: str, maxiter: int = 30) -> dict:
-    spec = frame.load("generate").te_loops_spec(case) | dict(ks_rho=frame.GM_KS_RHO)
+    # fm_bound: the optimum of the held filters lies where the flutter crossing meets the roll instability, a kink
+    # of FM = min(FM_f, FM_div) that held SLSQP at its iteration limit (KKT 4e-2); bounded by each, it converges.
+    spec = frame.load("generate").te_loops_spec(case) | dict(ks_rho=frame.GM_KS_RHO, fm_bound=True)
     if law:
         spec |= dict(law=True, law_bounds=(0.5, 2.0))
     res = frame.verified_run(case, maxiter, start={"G": G0}, **spec)
     p = res.problem
+    jump = None if res.optimality is None or res.optimality.converged else frame.jump_along_descent(p)
     m = design_model(p)
     dres = disk_analysis(m, case.q_design)
     ditems, dprob = check_disk(m, dres, tolerance_of(case)) if res.verified else ([], [])
@@ -64,7 +71,15 @@ def run(case, G0, law: bool, label: str, maxiter: int = 30) -> dict:
         "q_max": p.model.ase.flutter.options["q_max"],
         "verified": res.verified and not dprob,
         "rounds": res.history_lines(),
-        "record": design_record(p, "filter", label, res.verification, res.optimality),
+        "record": design_record(
+            p,
+            "filter",
+            label,
+            res.verification,
+            res.optimality,
+            **({} if jump is None else {"not_converged_because": jump}),
+        ),
+        "jump": jump,
         "disk": dres,
         "disk_exact": ditems,
         "disk_problems": dprob,
@@ -75,7 +90,8 @@ def run(case, G0, law: bool, label: str, maxiter: int = 30) -> dict:
     return out
 
 
-def report(case, G0, results: dict) -> list[str]:
+def report(case, G0, results: dict, maxiter: int, maxiter_joint: int) -> list[str]:
+    iter_text = f"{maxiter}, {maxiter_joint} in the joint run (12 variables)"
     acts = [a.surface for a in case.actuators]
     lines = [
         "# AFW-like wing: a notch and a roll-off in the roll-rate loops, designed with the gains",
@@ -89,6 +105,9 @@ def report(case, G0, results: dict) -> list[str]:
         "lower bound of the gain margins, rho = 10/dB), the roll requirement an equality constraint, from the",
         f"flutter-only path's first stable point (G2 = {G0[1, 0]:.4f}, G4 = {G0[3, 0]:.4f}), an optimise - verify - "
         "refit loop.",
+        "FM in J is a variable bounded by the flutter and the zero-frequency margins (`fm_bound`: FM_b <= FM_f,",
+        "FM_b <= FM_div): the same optimum as FM = min(FM_f, FM_div), without the kink where the two meet. SLSQP",
+        f"iterations per round at most {iter_text}.",
         "State-space values with the exact ones of the tabulated doublet-lattice Q(ik) [in brackets]; disk margins",
         "alpha (skew 0) of each loop broken at its actuator command and of both loops at once (mu bound):",
         "",
@@ -180,6 +199,13 @@ def report(case, G0, results: dict) -> list[str]:
             else "costs flutter margin"
         )
         + " against the static-gain design, for the lag in the roll band above.",
+        *[f"- Why {k} is not a first-order optimum: {r['jump']}." for k, r in results.items() if r.get("jump")],
+        *[
+            f"- {k} is not shown to be a first-order optimum: SLSQP stopped ({r['message']}) with the KKT residual "
+            f"{r['optimality'].kkt:.0e} > 0.001 and no jump of the lowest instability along the descent direction."
+            for k, r in results.items()
+            if not r["optimality"].converged and not r.get("jump") and r["optimality"].kkt is not None
+        ],
         "- The disk margins (gain and phase varying together) say the same loop by loop and with both loops",
         "  varying at once (the last disk column, never larger than either loop's).",
         "- Every instability counts: "
@@ -225,7 +251,14 @@ def figure(case, results: dict, out: Path) -> None:
 
 
 def main(argv=None) -> int:
-    args, case, out = frame.start(frame.parser(path_memo=True), argv)
+    ap = frame.parser(path_memo=True)
+    ap.add_argument(
+        "--maxiter-joint",
+        type=int,
+        default=MAXITER_JOINT,
+        help=f"SLSQP iteration limit per round of the joint gains-and-filters run (default {MAXITER_JOINT})",
+    )
+    args, case, out = frame.start(ap, argv)
     flutter_path = frame.load("study_flutter_path")
     path = flutter_path.shared_path(case, args.path_memo)["path"]
     G0 = path[frame.load("study_min_j").start_step(path)]["G"]
@@ -233,12 +266,16 @@ def main(argv=None) -> int:
         "static gains": run(case, G0, False, "static gains", args.maxiter),
         "filters held at their start": run(filtered(case), G0, False, "filters held at their start", args.maxiter),
         "gains and filters designed together": run(
-            filtered(case), G0, True, "gains and filters designed together", args.maxiter
+            filtered(case), G0, True, "gains and filters designed together", args.maxiter_joint
         ),
     }
     figure(case, results, out)
     return frame.finish(
-        out, "filter", [r["record"] for r in results.values()], report(case, G0, results), slice(11, 16)
+        out,
+        "filter",
+        [r["record"] for r in results.values()],
+        report(case, G0, results, args.maxiter, args.maxiter_joint),
+        slice(11, 16),
     )
 
 
