@@ -254,6 +254,8 @@ class ASEDesignGroup(om.Group):
             promotes_inputs=reads if self.with_q_design else [*pencil, *closed],
             promotes_outputs=["*"],
         )
+        if spec.fm_bound and not (loops and spec.objective):
+            raise ValueError(f"{self.msginfo}: fm_bound bounds the FM of J, J needs the objective and a closed loop")
         if loops:
             self.add_subsystem(
                 "margins",
@@ -364,6 +366,8 @@ def prepare_condition(path: str | os.PathLike | Case, rfa=None, spec: dict | Non
     q_max = s.q_max if s.q_max is not None else case.q_max
     if q_max is None:
         raise CaseError(file, "analysis.q_max", "missing (give it in the case or as q_max=)")
+    if s.fm_bound and q_d is None:
+        raise CaseError(file, "analysis.q_design", "missing: fm_bound bounds the flutter margin, which needs q_d")
     if s.roll is not None:
         _roll_law_check(model, s, file)
     if s.roll is not None and s.L_req is None:

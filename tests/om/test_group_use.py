@@ -91,3 +91,16 @@ def test_steepest_descent_reports_an_analysis_error_as_a_failure():
     prob.setup()
     prob.run_driver()
     assert not prob.driver.result.success and "q_design" in prob.driver.message
+
+
+def test_fm_bound_needs_q_design_and_the_objective():
+    """fm_bound bounds the FM of J: without q_d (a flutter-only case) or without a loop (no J) it is refused by name."""
+    from omase.errors import CaseError
+
+    case = load_case(CASES / "ase.yaml")
+    case.q_design = None
+    drv = om.ScipyOptimizeDriver(optimizer="SLSQP")
+    with pytest.raises(CaseError, match="analysis.q_design.*fm_bound"):
+        problem_from_case(case, driver=drv, gains=[(0, 0)], fm_bound=True)
+    with pytest.raises(ValueError, match="fm_bound bounds the FM of J"):
+        problem_from_case(CASES / "ase.yaml", driver=drv, gains=[(0, 0)], fm_bound=True, loops=[])
