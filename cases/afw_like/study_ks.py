@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from omase.analysis import model_of
-from omase.om.verified import design_record
+from omase.om.verified import design_model, design_record
 from omase.stability.damping import damping_ks, reference_frequency
 from omase.stability.flutter import flutter
 from omase.stability.frequency_domain import FDSystem, exact_flutter
@@ -38,6 +38,7 @@ import study_frame as frame  # noqa: E402
 
 FM_REQ = 0.44
 KEYS = ("G_closed", "q_f", "q_div", "FM", "gm_pos_db", "J", "ks_damping")
+PATH_KEYS = ("G_closed", "gm_pos_db")  # what the figure draws of each optimisation path
 LABELS = {"FM": "FM >= 0.44 (root finding)", "ks": "KS damping <= 0", "q_div": "max q_div (roll instability)"}
 
 
@@ -61,11 +62,14 @@ def run(case, constraint: str, maxiter: int, recorder: Path) -> dict:
         loops=[(1, 0), (3, 0)],
         roll_constraint=True,
         fm_weight=0.0,
-        ks_damping={"fm_req": FM_REQ},
+        # The KS damping only where it is the constraint: the other runs report it at their final design (in every
+        # evaluation it was a fifth of their cost and changed nothing of their path).
+        **({"ks_damping": {"fm_req": FM_REQ}} if constraint == "ks" else {}),
     )
     p = res.problem
     seconds = time.perf_counter() - t0
-    out = frame.values(p, KEYS) | frame.counts(res)
+    out = frame.values(p, [k for k in KEYS if k != "ks_damping"]) | frame.counts(res)
+    out["ks_damping"] = frame.values(p, ["ks_damping"])["ks_damping"] if constraint == "ks" else final_ks(p)
     out |= dict(
         seconds=seconds,
         success=bool(res.driver.result.success),
@@ -76,8 +80,16 @@ def run(case, constraint: str, maxiter: int, recorder: Path) -> dict:
         optimality=res.optimality,
     )
     p.cleanup()
-    out["path"] = [c for cases in frame.recorded(recorder, len(res.rounds), KEYS) for c in cases]
+    out["path"] = [c for cases in frame.recorded(recorder, len(res.rounds), PATH_KEYS) for c in cases]
     return out
+
+
+def final_ks(p) -> np.ndarray:
+    """The KS damping of a run's final design, as DampingKSComp computes it (the group's model, q_d, the grid)."""
+    m = design_model(p)
+    w_ref = reference_frequency(p.model.ase.options["model"].Ms, p.model.ase.options["model"].Ks)
+    q_d = float(p.get_val("q_design")[0])
+    return np.array([damping_ks(m.pencil(), q_d, m.G, fm_req=FM_REQ, derivatives=False, omega_ref=w_ref).value])
 
 
 def scan(case, g4: np.ndarray) -> dict:
