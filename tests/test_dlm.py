@@ -65,6 +65,30 @@ def test_explicit_mirroring_and_cache(tmp_path):
     assert np.array_equal(again, sym)
 
 
+def test_new_modes_on_the_same_wing_reuse_its_pressure_influence(tmp_path, monkeypatch):
+    """A new set of modes (a new structural design) on a wing already solved: the same GAFs, bit for bit, as a
+    first solve with the PanelAero influence matrices computed afresh, and no PanelAero call (from memory in
+    this process, from the disk cache in a new one)."""
+    import omase.aero.dlm as dlm
+
+    grid = trapezoid_grid(2.0, 1.0, 0.6, 0.3, 4, 6, hinges=[0.75])
+    ks = [0.0, 0.3]
+    first = dlm_gaf(grid, _rigid_modes(0.5, 0.25), ks, 0.5, 0.5, symmetric=False, cache_dir=tmp_path)
+    assert len(list(tmp_path.glob("aic-*.npz"))) == 2  # one per k
+    monkeypatch.setattr(dlm, "_AIC", {})
+    fresh_pitch = dlm_gaf(grid, _rigid_modes(0.5, 0.4), ks, 0.5, 0.5, symmetric=False)  # PanelAero afresh
+    monkeypatch.setattr(dlm, "_AIC", {})  # a new process: only the disk cache
+
+    def no_panelaero():
+        raise AssertionError("PanelAero solved again")
+
+    monkeypatch.setattr(dlm, "_panelaero", no_panelaero)
+    again = dlm_gaf(grid, _rigid_modes(0.5, 0.4), ks, 0.5, 0.5, symmetric=False, cache_dir=tmp_path)
+    assert np.array_equal(again, fresh_pitch) and not np.array_equal(again, first)
+    again_mem = dlm_gaf(grid, _rigid_modes(0.5, 0.4), ks, 0.5, 0.5, symmetric=False)  # from memory now
+    assert np.array_equal(again_mem, fresh_pitch)
+
+
 def test_goland_doublet_lattice_flutter_beside_sharpy():
     """docs/benchmarks.md section 3: SHARPy's UVLM gives 166 m/s at rho = 1.02; a DLM result belongs in
     roughly 155-170 m/s (coarse 6 x 16 mesh here, the case uses 8 x 24)."""

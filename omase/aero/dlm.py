@@ -10,7 +10,8 @@
   ``Q_RR - Q_RL`` (antisymmetric) taken.
 - Generalized forces: panel force ``q Delta_cp A N`` at the 1/4-chord point; the omase matrix is
   ``Q_ij = -sum_p z_i(l_p) A_p N_z,p Delta_cp_p(mode j)`` (the aerodynamic force is ``-q Q xi``).
-- GAFs are cached on disk by a hash of every input.
+- GAFs are cached on disk by a hash of every input; the pressure influence matrix of each k (the grid, Mach and k
+  alone) in memory and on disk, so a new set of modes on the same wing costs no new PanelAero solve.
 """
 
 from __future__ import annotations
@@ -155,18 +156,48 @@ def dlm_gaf(
     if path is not None and path.is_file():
         with np.load(path) as d:
             return d["Q"]
-    DLM = _panelaero()
-    full = mirrored(grid)
-    n = grid["n"]
     sign = 1.0 if symmetric else -1.0
     weight = (grid["A"] * grid["N"][:, 2])[:, None] * zl  # (n, m)
     Q = np.zeros((k.size, zj.shape[1], zj.shape[1]), complex)
     for i, kk in enumerate(k):
-        with np.errstate(all="ignore"):  # PanelAero's kernel divides by zero by design at coincident points
-            Qjj = DLM.calc_Qjj(full, mach, kk / b)
-        Qh = Qjj[:n, :n] + sign * Qjj[:n, n:]
+        Qh = pressure_influence(grid, mach, kk / b, sign, cache_dir)
         w = -(sj + 1j * (kk / b) * zj)  # normalwash (n, m)
         Q[i] = -(weight.T @ (Qh @ w))
     if path is not None:
         save_npz_atomic(path, Q=Q)
     return Q
+
+
+_AIC: dict[str, np.ndarray] = {}  # this process's pressure influence matrices by key, oldest first
+_AIC_MAX = 64  # entries kept in memory (a 120-panel half wing: 0.23 MB each)
+
+
+def pressure_influence(
+    grid: dict, mach: float, k_len: float, sign: float, cache_dir: str | os.PathLike | None = None
+) -> np.ndarray:
+    """``Q_RR + sign Q_RL`` (n, n): PanelAero's ``Qjj`` of the mirrored grid at ``k_len = omega/V`` (1/length), the
+    half wing's pressure coefficients from its normalwash with the mirror image moving with it (sign +1) or against
+    it (-1). It depends on the grid, the Mach number and k only, not on the modes, so every structural design of one
+    wing shares it: kept in memory and, with ``cache_dir``, on disk beside the GAFs (one ``calc_Qjj`` is most of a
+    GAF's cost: 0.1 s for the AFW-like wing's 240 mirrored panels)."""
+    arrays = [np.asarray(grid[key]) for key in sorted(grid) if isinstance(grid[key], np.ndarray)]
+    key = _hash(*arrays, [mach, k_len, sign])
+    if key in _AIC:
+        return _AIC[key]
+    path = Path(cache_dir) / f"aic-{key}.npz" if cache_dir is not None else None
+    if path is not None and path.is_file():
+        with np.load(path) as d:
+            Qh = d["Qh"]
+    else:
+        DLM = _panelaero()
+        n = grid["n"]
+        with np.errstate(all="ignore"):  # PanelAero's kernel divides by zero by design at coincident points
+            Qjj = DLM.calc_Qjj(mirrored(grid), mach, k_len)
+        Qh = Qjj[:n, :n] + sign * Qjj[:n, n:]
+        if path is not None:
+            save_npz_atomic(path, Qh=Qh)
+    Qh.setflags(write=False)  # shared by every caller
+    if len(_AIC) >= _AIC_MAX:
+        _AIC.pop(next(iter(_AIC)))
+    _AIC[key] = Qh
+    return Qh
