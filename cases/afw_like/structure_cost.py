@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from omase.aero.dlm import forget_pressure_influence
 from omase.bench import median_time
 from omase.case import load_case
 from omase.rfa import default_lags, fit_minimum_state, normalised_weights
@@ -70,6 +71,7 @@ def main(argv=None) -> int:
     K, M, _ = assemble(bm)
     modal_analysis(bm, case.n, K, M)
     t_modes = time.perf_counter() - t0
+    forget_pressure_influence()  # a first solve: PanelAero's influence matrices too, as on a wing never solved
     t0 = time.perf_counter()  # the new case: its modes again (milliseconds) and its DLM tables, not cached
     fresh = gen.afw_like(cache_dir=None, bm=bm, n_modes=case.n)
     t_dlm = time.perf_counter() - t0

@@ -172,6 +172,11 @@ _AIC: dict[str, np.ndarray] = {}  # this process's pressure influence matrices b
 _AIC_MAX = 64  # entries kept in memory (a 120-panel half wing: 0.23 MB each)
 
 
+def forget_pressure_influence() -> None:
+    """Empty this process's memory of influence matrices (a timing of a first solve; the disk cache stays)."""
+    _AIC.clear()
+
+
 def pressure_influence(
     grid: dict, mach: float, k_len: float, sign: float, cache_dir: str | os.PathLike | None = None
 ) -> np.ndarray:
