@@ -46,15 +46,17 @@ def _run(ranks: int, points: int, out: Path) -> dict:
 
 
 def test_the_environment_has_real_mpi_and_petsc():
+    # Rank 0 prints what both ranks saw (gathered: two ranks printing at once interleave their lines).
     code = (
         "from mpi4py import MPI; from petsc4py import PETSc; import openmdao.utils.mpi as m; "
-        "print('omase-mpi', m.MPI is not None)"
+        "seen = MPI.COMM_WORLD.gather(m.MPI is not None, root=0); "
+        "MPI.COMM_WORLD.rank == 0 and print('omase-mpi', seen, flush=True)"
     )
     cmd = ["mpirun", "-n", "2", "--oversubscribe", str(_python()), "-c", code]
     done = subprocess.run(cmd, env=_env(), capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     # OpenMDAO sees MPI on both ranks (Open MPI may print notices of its own on stdout besides).
-    assert done.stdout.splitlines().count("omase-mpi True") == 2, done.stdout
+    assert "omase-mpi [True, True]" in done.stdout.splitlines(), done.stdout
 
 
 @pytest.mark.parametrize("points", [2, 4])
