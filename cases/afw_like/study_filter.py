@@ -60,7 +60,8 @@ def run(case, G0, law: bool, label: str, maxiter: int = 30) -> dict:
         spec |= dict(law=True, law_bounds=(0.5, 2.0))
     res = frame.verified_run(case, maxiter, start={"G": G0}, **spec)
     p = res.problem
-    jump = None if res.optimality is None or res.optimality.converged else frame.jump_along_descent(p)
+    stopped = res.optimality is not None and not res.optimality.converged
+    jump = (frame.jump_along_descent(p) or frame.gain_margin_switch(p)) if stopped else None
     m = design_model(p)
     dres = disk_analysis(m, case.q_design)
     ditems, dprob = check_disk(m, dres, tolerance_of(case)) if res.verified else ([], [])
@@ -202,7 +203,8 @@ def report(case, G0, results: dict, maxiter: int, maxiter_joint: int) -> list[st
         *[f"- Why {k} is not a first-order optimum: {r['jump']}." for k, r in results.items() if r.get("jump")],
         *[
             f"- {k} is not shown to be a first-order optimum: SLSQP stopped ({r['message']}) with the KKT residual "
-            f"{r['optimality'].kkt:.0e} > 0.001 and no jump of the lowest instability along the descent direction."
+            f"{r['optimality'].kkt:.0e} > 0.001, no jump of the lowest instability along the descent direction and "
+            "no switch of a gain margin between two crossings."
             for k, r in results.items()
             if not r["optimality"].converged and not r.get("jump") and r["optimality"].kkt is not None
         ],

@@ -233,13 +233,10 @@ REQUIREMENTS = {
 }
 
 
-def jump_along_descent(prob, step: float = 1e-3, unit: str = "psi", prefix: str = "") -> str | None:
-    """Why no first-order condition can hold where a driver stopped: the lowest instability a tiny step along the
-    descent direction away (``step`` in the driver's scaled design variables, the objective's negative gradient with
-    the equality constraints' directions removed), when it is lower than here by more than a smooth function could
-    move (a lightly damped mode touching the imaginary axis below the current instability makes FM, and J with it,
-    jump). None when nothing jumps. The problem is left at its design. ``prefix``: the flight condition's group in a
-    multi-condition problem (``conditions.<name>.``), whose lowest instability is watched."""
+def _descent(prob):
+    """``(here, move)``: the design variables' values and ``move(step)``, which sets the design ``step`` (scaled)
+    along the descent direction (the objective's negative gradient with the equality constraints' directions
+    removed) and evaluates it; None when the problem has no driver's variables or no descent direction."""
     import numpy as np
 
     dvs = prob.model.get_design_vars(recurse=True, get_sizes=True)
@@ -256,21 +253,37 @@ def jump_along_descent(prob, step: float = 1e-3, unit: str = "psi", prefix: str 
         return None
     d = -g / np.linalg.norm(g)
     here = {n: np.array(prob.get_val(n), float) for n in dvs}  # G, p_struct, law: promoted names
+
+    def move(step: float) -> None:
+        i = 0
+        for n, m in dvs.items():
+            v = here[n].copy()
+            flat = v.reshape(-1)
+            idx = m["indices"].as_array() if m.get("indices") is not None else np.arange(flat.size)
+            scaler = m["total_scaler"] if m["total_scaler"] is not None else 1.0
+            flat[idx] += step * d[i : i + idx.size] / np.broadcast_to(np.asarray(scaler, float), idx.shape)
+            i += idx.size
+            prob.set_val(n, v)
+        prob.run_model()
+
+    return here, move
+
+
+def jump_along_descent(prob, step: float = 1e-3, unit: str = "psi", prefix: str = "") -> str | None:
+    """Why no first-order condition can hold where a driver stopped: the lowest instability a tiny step along the
+    descent direction away (``step`` in the driver's scaled design variables), when it is lower than here by more
+    than a smooth function could move (a lightly damped mode touching the imaginary axis below the current
+    instability makes FM, and J with it, jump). None when nothing jumps. The problem is left at its design.
+    ``prefix``: the flight condition's group in a multi-condition problem (``conditions.<name>.``), whose lowest
+    instability is watched."""
+    descent = _descent(prob)
+    if descent is None:
+        return None
+    here, move = descent
     q0, kind0 = _lowest(prob, prefix)
-    i = 0
-    for n, m in dvs.items():
-        v = here[n].copy()
-        flat = v.reshape(-1)
-        idx = m["indices"].as_array() if m.get("indices") is not None else np.arange(flat.size)
-        scaler = m["total_scaler"] if m["total_scaler"] is not None else 1.0
-        flat[idx] += step * d[i : i + idx.size] / np.broadcast_to(np.asarray(scaler, float), idx.shape)
-        i += idx.size
-        prob.set_val(n, v)
-    prob.run_model()
+    move(step)
     q1, kind1 = _lowest(prob, prefix)
-    for n, v in here.items():
-        prob.set_val(n, v)
-    prob.run_model()
+    move(0.0)
     if q1 >= q0 * (1 - 1e-2):  # a smooth q_inst moves by O(step) = 1e-3 of itself, not 1 %
         return None
     return (
@@ -279,6 +292,39 @@ def jump_along_descent(prob, step: float = 1e-3, unit: str = "psi", prefix: str 
         "so J jumps "
         "there and no first-order condition can hold (the KS damping constraint, ks.md, is the smooth way to keep "
         "such a root away)"
+    )
+
+
+def gain_margin_switch(prob, steps: tuple[float, ...] = (1e-4, 1e-3)) -> str | None:
+    """Why no first-order condition can hold where a driver stopped: a loop's gain margin GM+ set by two crossings
+    at once (two roots reach the imaginary axis at the same gain, at different frequencies), so that a tiny step
+    (``steps``, scaled) along the descent direction or against it moves GM+ from one crossing to the other: GM+ is
+    the smaller of the two there, a kink of GM_m and of J. None when no loop's crossing frequency moves by more than
+    a smooth function could over such a step (1 % and 1 rad/s). The problem is left at its design."""
+    descent = _descent(prob)
+    if descent is None:
+        return None
+    here, move = descent
+    comp = prob.model.ase.margins
+
+    def crossings() -> dict[str, float]:
+        return {f"{lp.actuator} <- {lp.sensor}": lp.gm_pos.omega for lp in comp.result.loops}
+
+    w0 = crossings()
+    seen = {}
+    for s in (x * sign for x in steps for sign in (1.0, -1.0)):
+        move(s)
+        for loop, w in crossings().items():
+            if w is not None and w0[loop] is not None and abs(w - w0[loop]) > max(1.0, 1e-2 * abs(w0[loop])):
+                seen.setdefault(loop, (w0[loop], w))
+    move(0.0)
+    if not seen:
+        return None
+    text = "; ".join(f"{loop}: at {a:.3g} and {b:.3g} rad/s" for loop, (a, b) in seen.items())
+    return (
+        f"the minimum lies where a loop's gain margin is set by two crossings at once ({text}; a step of at most "
+        f"{max(steps):g} (scaled) along or against the descent direction moves it from one to the other), a kink of "
+        "GM_m and of J, where no first-order condition can hold"
     )
 
 

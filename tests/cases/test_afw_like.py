@@ -124,6 +124,48 @@ def test_flutter_only_design_path_follows_its_first_order_prediction(case):
         assert G[0] == G[2] == 0.0 and G @ res["L"] == pytest.approx(res["L_req"], rel=1e-12)
 
 
+def test_filter_joint_design_sits_on_a_switch_of_its_gain_margin(case):
+    """The filter study's joint design (reports/afw_like/designs.json) is not a first-order optimum because the
+    TE_in loop's GM+ is set by two crossings at once: tiny random changes of the ten filter parameters (1e-4 of each)
+    move it between the roll-subsidence crossing at zero frequency and one near 45 rad/s (the reference: the margins
+    of the core at those designs). The study's diagnosis says so, naming that loop and both frequencies."""
+    import json
+    import re
+
+    from omase.om import problem_from_case
+    from omase.om.verified import design_model
+    from omase.stability.margins import margins
+
+    frame = load_script(ROOT / "cases" / "afw_like" / "study_frame.py", "afw_like_study_frame")
+    sf = load_script(ROOT / "cases" / "afw_like" / "study_filter.py", "afw_like_study_filter")
+    rec = next(
+        r
+        for r in json.loads((ROOT / "reports" / "afw_like" / "designs.json").read_text())
+        if r["study"] == "filter" and r["design"] == "gains and filters designed together"
+    )
+    c = sf.filtered(case)
+    spec = gen.te_loops_spec(case) | dict(ks_rho=frame.GM_KS_RHO, law=True, law_bounds=(0.5, 2.0), fm_bound=True)
+    p = problem_from_case(c, driver=om.ScipyOptimizeDriver(optimizer="SLSQP"), **spec)
+    acts, sens = [a.surface for a in c.actuators], [x.name for x in c.sensors]
+    law = np.array([rec["law"][n] for n, _, _ in c.law.parameters(acts, sens)])
+    p.set_val("G", np.array(rec["G"]))
+    p.set_val("law", law)
+    p.run_model()
+    p.set_val("FM_b", p.get_val("FM"))
+    p.run_model()
+    rng = np.random.default_rng(0)
+    seen = set()
+    for _ in range(6):
+        p.set_val("law", law * (1 + 1e-4 * rng.standard_normal(law.size)))
+        p.run_model()
+        seen.add(round(margins(design_model(p), case.q_design, loops=[(1, 0)]).loops[0].gm_pos.omega, 0))
+    assert 0.0 in seen and any(40 < w < 50 for w in seen), seen  # two crossings, the nearer one switching
+    p.set_val("law", law)
+    p.run_model()
+    why = frame.gain_margin_switch(p)
+    assert why is not None and re.search(r"TE_in <- roll_rate: at 0 and 4\d\.\d rad/s", why), why
+
+
 def test_minimise_J_steepest_descent_short(case):
     """Two steepest-descent iterations of the paper's J (Eq. 42) with G1 = G3 = 0 from the first
     flutter-only point stable at q_d: J falls, the roll requirement holds (dependent G2)."""
