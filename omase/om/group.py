@@ -491,7 +491,8 @@ def problem_from_case(
 
 def start_fm_bound(prob: om.Problem) -> None:
     """``FM_b`` (``DesignSpec.fm_bound``) at the margin of the current design, ``min(FM_f, FM_div)``: a feasible
-    start whose J is the paper's (one evaluation, which the driver's first one reuses)."""
+    start whose J is the paper's (one evaluation; the driver's first reuses it unless the design is set anew after,
+    as :func:`~omase.om.verified.optimise_verified` does before it calls this again)."""
     prob.run_model()
     prob.set_val("FM_b", prob.get_val("FM"))
 
