@@ -33,8 +33,8 @@ import study_frame as frame  # noqa: E402
 LOWPASS = {"omega": 250.0, "zeta": 0.7}  # above the flutter frequencies (184-214 rad/s), below the actuators'
 NOTCH_DAMPING = {"zeta_zero": 0.1, "zeta_pole": 0.5}
 # The joint run has 12 variables (2 gains, 10 filter parameters): one round of up to 150 SLSQP iterations (it
-# stopped by itself after 111) reached J 0.296 in 36 s where rounds of 30 reached 0.389 in one round (with the
-# FM bound) or 0.301 in four (without it, 55 s): each refit round restarted the quasi-Newton model.
+# stops by itself after about 110) reached J 0.292 (filter.md) where rounds of 30 reached 0.389 in one round (with
+# the FM bound) or 0.301 in four (without it): each refit round restarted the quasi-Newton model.
 MAXITER_JOINT = 150
 ROLL_OMEGA = 2 * np.pi  # rad/s: the roll response's band (1 Hz) where the filters' phase lag is read
 

@@ -436,6 +436,7 @@ def problem_from_case(
     constraints: dict | None = None,
     rfa=None,
     objective_options: dict | None = None,
+    start: dict | None = None,
     **spec,
 ) -> om.Problem:
     """An ``om.Problem`` for a case, set up and ready; with no spec, the analysis of the case as it is.
@@ -450,6 +451,8 @@ def problem_from_case(
     ``add_objective``, e.g. ``{"scaler": -1.0}`` to maximise ``q_div``); ``constraints`` maps outputs
     to ``add_constraint`` keywords (``{"FM": {"lower": 0.44}, "gm_pos_db": {"lower": 6.0}}``).
     ``rfa`` replaces the case's stored fit (a refit of :func:`omase.om.verified.optimise_verified`).
+    ``start`` sets design inputs after the case's own (``{"G": ..., "p_struct": ..., "law": ...}``), before
+    ``FM_b`` (``fm_bound``) is started at the margin of that design.
     The problem keeps the case and the spec (``prob.omase_case``, ``prob.omase_spec``) for the exact check.
     """
     case, model, s, q_d, q_max = prepare_condition(path, rfa, spec)
@@ -484,6 +487,8 @@ def problem_from_case(
     set_condition_start(prob, "", case, model, s, q_d, case_design=spec.get("struct") == "case")
     prob.model_path = Path(case.path) if case.path is not None else None
     prob.omase_case, prob.omase_spec, prob.omase_q_max = case, s, float(q_max)
+    for k, v in (start or {}).items():
+        prob.set_val(k, v)
     if s.fm_bound and driver is not None:
         start_fm_bound(prob)
     return prob
@@ -491,8 +496,8 @@ def problem_from_case(
 
 def start_fm_bound(prob: om.Problem) -> None:
     """``FM_b`` (``DesignSpec.fm_bound``) at the margin of the current design, ``min(FM_f, FM_div)``: a feasible
-    start whose J is the paper's (one evaluation; the driver's first reuses it unless the design is set anew after,
-    as :func:`~omase.om.verified.optimise_verified` does before it calls this again)."""
+    start whose J is the paper's (one evaluation, which the driver's first reuses; a design set after it needs
+    this again: give it to ``problem_from_case`` as ``start``)."""
     prob.run_model()
     prob.set_val("FM_b", prob.get_val("FM"))
 

@@ -42,7 +42,7 @@ from ..stability.flutter import flutter
 from ..statespace import ASEModel, model_inputs, model_with_inputs
 from ..verification import Verification, tolerance_of, unverified, verify
 from .driver import SteepestDescentDriver
-from .group import ASEDesignGroup, problem_from_case, start_fm_bound
+from .group import ASEDesignGroup, problem_from_case
 from .optimality import driver_optimality
 from .progress import ProgressRecorder, sink
 
@@ -330,12 +330,13 @@ def optimise_verified(
     if not verify:
         drv = make_driver()
         prob = problem_from_case(
-            case, driver=drv, recorder=None if recorder is None else str(recorder), rfa=rfa, **problem_kwargs
+            case,
+            driver=drv,
+            recorder=None if recorder is None else str(recorder),
+            rfa=rfa,
+            start=start,
+            **problem_kwargs,
         )
-        for k, v in (start or {}).items():
-            prob.set_val(k, v)
-        if prob.omase_spec.fm_bound and start:
-            start_fm_bound(prob)
         watch(prob, "")
         begin = design_values(prob)
         prob.run_driver()
@@ -371,11 +372,8 @@ def optimise_verified(
         if recorder is not None:
             rp = Path(recorder)
             rec = str(rp if r == 0 else rp.with_name(f"{rp.stem}.round{r}{rp.suffix}"))
-        prob = problem_from_case(case, driver=drv, recorder=rec, rfa=rfa, **problem_kwargs)
-        for k, v in values.items():
-            prob.set_val(k, v)
-        if prob.omase_spec.fm_bound and values:
-            start_fm_bound(prob)  # at this round's start design, on this round's fit
+        # FM_b (fm_bound) starts at this round's start design, on this round's fit.
+        prob = problem_from_case(case, driver=drv, recorder=rec, rfa=rfa, start=values, **problem_kwargs)
         watch(prob, f"round {r}, ")
         begin = design_values(prob)
         prob.run_driver()
